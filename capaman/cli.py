@@ -1,0 +1,121 @@
+"""``capaman`` command line. Degrees appear only here and in case files; everything inside is SI.
+
+Every user error ends as one line on stderr, ``capaman: error: ...``, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from capaman_sim.cases import CASE_NUMBERS, load_case
+from capaman_sim.energy import DEFAULT_MEASURE, MEASURES
+from capaman_sim.errors import CapamanError
+from capaman_sim.evaluation import DEFAULT_SAMPLES, evaluate_trajectory, format_summary
+from capaman_sim.model import RobotParameters, default_model_path
+from capaman_sim.trajectory import DEFAULT_POINTS, check_bounds, load_trajectory
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump)."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"capaman: error: {message} (see 'capaman {self.prog.split()[-1]} --help')\n"
+                  if " " in self.prog else f"capaman: error: {message} (see 'capaman --help')\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+
+
+def _cases_arg(text: str) -> list[str]:
+    return [str(n) for n in CASE_NUMBERS] if text.strip().lower() == "all" else [text]
+
+
+def cmd_evaluate(args) -> int:
+    params = RobotParameters.load(args.model)
+    if args.trajectory is not None and args.case is not None:
+        raise CapamanError("give either --case or --trajectory, not both")
+    jobs = []
+    if args.trajectory is not None:
+        trajectory, document = load_trajectory(args.trajectory)
+        case = load_case(document["case"]) if document.get("case") is not None else None
+        if args.T is not None:
+            trajectory = trajectory.with_duration(args.T)
+        jobs.append((case, trajectory, f"trajectory {args.trajectory}"))
+    else:
+        for spec in _cases_arg(args.case or "all"):
+            case = load_case(spec)
+            trajectory = case.initial_trajectory(n_points=args.points, duration=args.T)
+            jobs.append((case, trajectory, f"{case.name}: {case.title}, initial trajectory"))
+    documents = []
+    for case, trajectory, title in jobs:
+        if case is not None:
+            check_bounds(trajectory, case.lower, case.upper, args.samples)
+        evaluation = evaluate_trajectory(params, trajectory, args.samples)
+        print(format_summary(title, evaluation, args.energy))
+        document = {"case": case.number if case is not None else None, "energy_measure": args.energy,
+                    "model": str(args.model or default_model_path())}
+        document.update(evaluation.to_json())
+        documents.append(document)
+    if args.json is not None:
+        out = documents[0] if len(documents) == 1 else {"evaluations": documents}
+        try:
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        except OSError as exc:
+            raise CapamanError(f"cannot write {args.json}: {exc.strerror}") from None
+        print(f"wrote {args.json}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="capaman", description="CaPaMan trajectory planning and MuJoCo cross-validation.")
+    parser.add_argument("--model", default=None, help=f"MJCF model (default {default_model_path()})")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    ev = sub.add_parser("evaluate", help="torques and energies of a case's initial trajectory or a trajectory file")
+    ev.add_argument("--case", help="case number 1-5, 'all', or a case file (TOML, degrees)")
+    ev.add_argument("--trajectory", help="trajectory JSON file (control_points in rad, T in s)")
+    ev.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
+    ev.add_argument("--samples", type=_positive_int, default=DEFAULT_SAMPLES, help="time samples (default %(default)s)")
+    ev.add_argument("--points", type=_positive_int, default=DEFAULT_POINTS, help="N_p interpolation points per leg")
+    ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
+                    help="the energy measure to mark (all are printed; default %(default)s)")
+    ev.add_argument("--json", help="write per-sample results to this JSON file")
+    ev.set_defaults(run=cmd_evaluate)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        with np.errstate(all="raise"):
+            return args.run(args)
+    except CapamanError as exc:
+        print(f"capaman: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except FloatingPointError as exc:
+        print(f"capaman: error: numerical failure ({exc}); the input is probably outside the workspace",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("capaman: interrupted", file=sys.stderr)
+        return 130

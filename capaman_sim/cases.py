@@ -1,0 +1,124 @@
+"""The paper's five cases (section 6) and case files in general.
+
+A case file is TOML with angles in degrees (the only place besides the command line where degrees
+appear); :class:`Case` holds them in radians. See ``capaman_sim/cases/case1.toml`` for the keys.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CaseError
+from .trajectory import DEFAULT_POINTS, CubicBSplineTrajectory, rest_to_rest_points
+
+CASE_DIR = Path(__file__).resolve().parent / "cases"
+CASE_NUMBERS = (1, 2, 3, 4, 5)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One trajectory-planning case: start and end crank angles (rad, (3,)), weights (K1, K2),
+    initial duration T0 (s), groups of legs that move identically (1-based), and the paper's
+    reported figures (``paper``: E0, T_opt, E_opt, in the paper's own units)."""
+
+    number: int | None
+    title: str
+    start: np.ndarray
+    end: np.ndarray
+    weights: tuple
+    T0: float
+    equal_legs: tuple = ()
+    paper: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"case {self.number}" if self.number is not None else Path(self.source).stem
+
+    @property
+    def lower(self) -> np.ndarray:
+        """alpha_k^l of eq. (13): the smaller of start and end angle of each leg (rad)."""
+        return np.minimum(self.start, self.end)
+
+    @property
+    def upper(self) -> np.ndarray:
+        """alpha_k^u of eq. (13) (rad)."""
+        return np.maximum(self.start, self.end)
+
+    def initial_trajectory(self, n_points: int = DEFAULT_POINTS, duration: float | None = None):
+        """The initial trajectory: each leg follows the cubic polynomial rest-to-rest profile
+        start + (end - start)(3 s^2 - 2 s^3), s = t / T, interpolated by the B-spline at N_p
+        points (exact: the spline space contains the cubic). Duration T0 unless given."""
+        points = rest_to_rest_points(self.start, self.end, n_points)
+        return CubicBSplineTrajectory.from_points(points, self.T0 if duration is None else duration)
+
+
+def _vector(data: dict, key: str, where: str) -> np.ndarray:
+    if key not in data:
+        raise CaseError(f"{where}: missing key '{key}'")
+    value = data[key]
+    if (not isinstance(value, list) or len(value) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
+        raise CaseError(f"{where}: '{key}' must be a list of 3 finite numbers (degrees), got {value!r}")
+    return np.radians(np.array(value, dtype=float))
+
+
+def case_from_dict(data: dict, source: str = "") -> Case:
+    """Validate a parsed case file and build its :class:`Case`."""
+    where = f"case file {source}" if source else "case"
+    start, end = _vector(data, "start_deg", where), _vector(data, "end_deg", where)
+    weights = data.get("weights", [0.8, 0.2])
+    if (not isinstance(weights, list) or len(weights) != 2
+            or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w >= 0
+                       for w in weights) or sum(weights) == 0):
+        raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {weights!r}")
+    T0 = data.get("T0")
+    if not isinstance(T0, (int, float)) or isinstance(T0, bool) or not math.isfinite(T0) or T0 <= 0:
+        raise CaseError(f"{where}: 'T0' must be a positive duration in seconds, got {T0!r}")
+    groups = data.get("equal_legs", [])
+    if not isinstance(groups, list) or not all(
+            isinstance(g, list) and all(isinstance(k, int) and 1 <= k <= 3 for k in g) for g in groups):
+        raise CaseError(f"{where}: 'equal_legs' must be a list of lists of leg numbers 1-3, got {groups!r}")
+    for group in groups:
+        idx = [k - 1 for k in group]
+        if np.ptp(start[idx]) > 0 or np.ptp(end[idx]) > 0:
+            raise CaseError(f"{where}: legs {group} are declared equal but their angles differ")
+    number = data.get("number")
+    if number is not None and not (isinstance(number, int) and not isinstance(number, bool)):
+        raise CaseError(f"{where}: 'number' must be an integer, got {number!r}")
+    paper = data.get("paper", {})
+    if not isinstance(paper, dict):
+        raise CaseError(f"{where}: [paper] must be a table")
+    return Case(number=number, title=str(data.get("title", "")), start=start, end=end,
+                weights=(float(weights[0]), float(weights[1])), T0=float(T0),
+                equal_legs=tuple(tuple(g) for g in groups), paper=dict(paper), source=source)
+
+
+def load_case(spec) -> Case:
+    """A case by number (1-5, int or str), by name ('case3') or from a TOML file path."""
+    text = str(spec).strip()
+    if text.lower().startswith("case") and text[4:].strip().isdigit():
+        text = text[4:].strip()
+    if text.isdigit():
+        if int(text) not in CASE_NUMBERS:
+            raise CaseError(f"unknown case {text}: the paper has cases {', '.join(map(str, CASE_NUMBERS))}")
+        path = CASE_DIR / f"case{int(text)}.toml"
+    else:
+        path = Path(text)
+        if not path.is_file():
+            raise CaseError(f"unknown case '{text}': not a case number 1-5 nor a case file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise CaseError(f"case file {path} is not valid TOML: {exc}") from None
+    return case_from_dict(data, str(path))
+
+
+def all_cases() -> list[Case]:
+    """The paper's five cases, in order."""
+    return [load_case(n) for n in CASE_NUMBERS]

@@ -1,0 +1,138 @@
+"""Newton-Euler inverse dynamics of the CaPaMan (paper eq. 9-11).
+
+The moving platform (MP) is one rigid body (eq. 9-10); the leg forces at the ball joints follow
+from its Newton-Euler equations, and each crank torque is tau_k = tau_P,k + tau_M,k (eq. 11):
+
+* tau_P,k carries the platform's load through the parallelogram: the leg force F_k at H_k does
+  work b alpha_dot_k (-sin alpha_k f_y,k + cos alpha_k f_z,k) on the coupler's translation;
+* tau_M,k moves leg k's own links: crank and follower rotate with alpha_k about fixed hinges, the
+  coupler with its connecting bar and the slider translate by b (cos alpha_k, sin alpha_k).
+
+The prismatic joint is frictionless, so along the slider's axis u_k nothing reaches the coupler:
+the ball joint's u_k component only accelerates the slider, f_x,k = -m_s s_ddot_k, and is known
+from the kinematics. The remaining six components (f_y, f_z per leg, along v_k and Z) are the
+unknowns of the platform's six equations, which share the loop equations' block structure
+(kinematics module docstring). Nothing here is specific to the nominal dimensions or inertias:
+everything comes from :class:`~capaman_sim.model.RobotParameters`.
+
+Shapes: crank arrays (..., 3); every result keeps the leading axes. Units: N, N m, SI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import PlatformMotion, _legs, _leg_first, _mask, _motion, _to_last
+from .model import RobotParameters
+
+
+@dataclass
+class InverseDynamics:
+    """Crank torques and ball-joint forces along a motion."""
+
+    tau: np.ndarray  # (..., 3) input torque per crank (N m): tau_platform + tau_legs
+    tau_platform: np.ndarray  # (..., 3) tau_P: share carrying the platform (N m)
+    tau_legs: np.ndarray  # (..., 3) tau_M: share moving the leg's own links (N m)
+    leg_forces: np.ndarray  # (..., 3, 3) force of leg k on the platform at H_k, world frame (N)
+    motion: PlatformMotion
+    alpha_dot: np.ndarray  # (..., 3) crank rates the torques belong to (rad/s)
+
+    @property
+    def power(self) -> np.ndarray:
+        """Actuator power per crank, tau_k alpha_dot_k (W), shape (..., 3)."""
+        return self.tau * self.alpha_dot
+
+
+def _cross(a, b):
+    """a x b for component-first arrays (3, ...)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _rotate(R, v, transpose=False):
+    """R v (or R^T v) for R (3, 3, ...) and v (3, ...) or a constant (3,)."""
+    v = np.reshape(v, (3,) + (1,) * (R.ndim - 2)) if np.ndim(v) == 1 else v
+    return np.sum(R * v[:, None], axis=0) if transpose else np.sum(R * v[None], axis=1)
+
+
+def _body_matvec(matrix, v):
+    """Constant 3x3 ``matrix`` times component-first v (3, ...)."""
+    return np.tensordot(matrix, v, axes=1)
+
+
+def _rnea(params: RobotParameters, a, a_dot, a_ddot, wrench, check: bool):
+    """:func:`rnea` on leg-first arrays (3, ...): tau_platform, tau_legs (legs, ...), leg forces
+    (legs, xyz, ...) and the internal motion. ``wrench`` is (6, ...) or None."""
+    m = _motion(params, a, a_dot, a_ddot, check)
+    n = a.ndim
+    g = params.gravity.reshape((3,) + (1,) * (n - 1))
+    cg, sg = _legs(params.radial[:, 0], n), _legs(params.radial[:, 1], n)  # cos, sin gamma_k
+    R, w, w_dot = m.rotation, m.omega, m.omega_dot
+
+    # Platform (eq. 9-10): the wrench about P that the in-plane leg forces must supply.
+    a_com = m.acceleration
+    com = None
+    if np.any(params.platform_com):
+        com = _rotate(R, params.platform_com)
+        a_com = a_com + _cross(w_dot, com) + _cross(w, _cross(w, com))
+    momentum_rate = params.platform_mass * (a_com - g)
+    w_body, w_dot_body = _rotate(R, w, transpose=True), _rotate(R, w_dot, transpose=True)
+    spin = _body_matvec(params.platform_inertia, w_body)
+    moment = _rotate(R, _body_matvec(params.platform_inertia, w_dot_body) + _cross(w_body, spin))
+    if com is not None:
+        moment = moment + _cross(com, momentum_rate)
+    f_x = -_legs(params.slider_mass, n) * m.slider_acceleration  # u_k components: known
+    rho = m.blocks.rho
+    force = momentum_rate - np.stack([np.sum(f_x * cg, axis=0), np.sum(f_x * sg, axis=0),
+                                      np.zeros_like(f_x[0])])
+    # minus sum_k rho_k x (f_x,k u_k), with u_k = (cos, sin, 0)
+    moment = moment - np.stack([np.sum(-rho[:, 2] * sg * f_x, axis=0), np.sum(rho[:, 2] * cg * f_x, axis=0),
+                                np.sum((rho[:, 0] * sg - rho[:, 1] * cg) * f_x, axis=0)])
+    if wrench is not None:
+        force, moment = force - wrench[:3], moment - wrench[3:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f_y, f_z = m.blocks.solve_transposed(force, moment)
+    leg_forces = np.stack([f_x * cg - f_y * sg, f_x * sg + f_y * cg, f_z], axis=1)  # (legs, xyz, ...)
+
+    b = _legs(params.crank_length, n)
+    cos_a, sin_a = m.cos_alpha, m.sin_alpha
+    tau_platform = b * (cos_a * f_z - sin_a * f_y)
+
+    # Legs: J alpha_ddot minus the gravity torque of crank, follower and translating links.
+    k_cos, k_sin = _legs(params.leg_mass_moment[:, 0], n), _legs(params.leg_mass_moment[:, 1], n)
+    g_v, g_z = _legs(params.tangential @ params.gravity, n), params.gravity[2]
+    gravity_torque = -g_v * (k_cos * sin_a + k_sin * cos_a) + g_z * (k_cos * cos_a - k_sin * sin_a)
+    tau_legs = _legs(params.leg_inertia, n) * a_ddot - gravity_torque
+    return tau_platform, tau_legs, leg_forces, m
+
+
+def rnea(params: RobotParameters, alpha, alpha_dot, alpha_ddot, external_wrench=None,
+         check: bool = True) -> InverseDynamics:
+    """Crank torques for crank angles, rates and accelerations (rad, rad/s, rad/s^2; (..., 3)).
+
+    ``external_wrench`` (..., 6), optional: force (N) and moment about P (N m), world frame,
+    applied to the platform besides gravity (F_ext, N_ext of eq. 9). ``check`` as in
+    :func:`~capaman_sim.kinematics.platform_motion`; with ``check=False`` entries outside the
+    workspace are NaN and ``motion.pose.valid`` says where.
+    """
+    alpha, alpha_dot, alpha_ddot = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                                         for x in (alpha, alpha_dot, alpha_ddot)))
+    wrench = None
+    if external_wrench is not None:
+        wrench = _leg_first(np.broadcast_to(np.asarray(external_wrench, dtype=float), alpha.shape[:-1] + (6,)))
+    tau_platform, tau_legs, leg_forces, m = _rnea(params, _leg_first(alpha), _leg_first(alpha_dot),
+                                                  _leg_first(alpha_ddot), wrench, check)
+    out = lambda x, axes=1: _to_last(_mask(x, m.valid), axes)  # noqa: E731
+    return InverseDynamics(tau=out(tau_platform + tau_legs), tau_platform=out(tau_platform),
+                           tau_legs=out(tau_legs), leg_forces=out(leg_forces, 2),
+                           motion=m.public(), alpha_dot=alpha_dot)
+
+
+
+
+
+def gravity_torques(params: RobotParameters, alpha) -> np.ndarray:
+    """Crank torques (N m, (..., 3)) that hold the mechanism still at ``alpha`` (rad)."""
+    zero = np.zeros_like(np.asarray(alpha, dtype=float))
+    return rnea(params, alpha, zero, zero).tau

@@ -1,0 +1,282 @@
+"""The MJCF model and the robot parameters the analytic model reads from it.
+
+``models/capaman.xml`` is the one place where geometry and inertia are written down. This module
+compiles it with MuJoCo and extracts, from the compiled model at its reference configuration
+(qpos0), every number the closed-form kinematics and the Newton-Euler dynamics need. It also checks
+that the model really is a CaPaMan laid out as SPEC.md section 1 says (parallelograms, leg angles,
+joint references), so that a changed robot is either described correctly or refused.
+
+All values are SI: metres, kilograms, kg m^2, radians.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .errors import ModelError
+
+N_LEGS = 3
+LEG_ANGLES = np.radians([0.0, 120.0, 240.0])  # gamma_k: the closed form of eq. (1)-(2) assumes these
+GEOMETRY_TOL = 1e-9  # m or rad: how far the MJCF may deviate from the CaPaMan layout
+
+DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "capaman.xml"
+
+
+def default_model_path() -> Path:
+    """The model file used when none is given: ``$CAPAMAN_MODEL`` or ``models/capaman.xml``."""
+    return Path(os.environ.get("CAPAMAN_MODEL", DEFAULT_MODEL_PATH))
+
+
+def _one_line(message: str) -> str:
+    return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+def load_model(path: str | os.PathLike | None = None) -> mujoco.MjModel:
+    """Compile the MJCF file at ``path`` (default :func:`default_model_path`).
+
+    Raises :class:`ModelError` with MuJoCo's own message, on one line, when the file is missing or
+    does not compile.
+    """
+    path = Path(path) if path is not None else default_model_path()
+    if not path.is_file():
+        raise ModelError(f"model file not found: {path}")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise ModelError(f"model {path} does not compile: {_one_line(exc)}") from None
+
+
+@dataclass(frozen=True)
+class JointLayout:
+    """Where each leg's joints sit in MuJoCo's qpos, qvel and ctrl vectors (shape (3,) each)."""
+
+    crank_qpos: np.ndarray
+    coupler_qpos: np.ndarray
+    follower_qpos: np.ndarray
+    slider_qpos: np.ndarray
+    crank_dof: np.ndarray
+    coupler_dof: np.ndarray
+    follower_dof: np.ndarray
+    slider_dof: np.ndarray
+    coupler_ref: np.ndarray  # coupler joint value when alpha = crank_ref (coupler horizontal)
+    crank_ref: np.ndarray
+    platform_qpos: int  # first of 7: position (3), quaternion w x y z (4)
+    platform_dof: int  # first of 6: linear velocity (world), angular velocity (platform frame)
+    actuators: np.ndarray  # actuator ids driving crank k
+    nq: int
+    nv: int
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Everything the analytic model needs, read from a compiled MJCF (see :meth:`from_model`).
+
+    Per-leg arrays have shape (3,) unless stated. Vectors are in the world frame unless stated.
+    """
+
+    leg_angle: np.ndarray  # gamma_k (rad)
+    radial: np.ndarray  # (3, 3) u_k: leg frame X axis, the prismatic axis
+    tangential: np.ndarray  # (3, 3) v_k: leg frame Y axis, along the base
+    fixed_radius: np.ndarray  # r_f: distance O-O_k (m); it only offsets the slider travel
+    base_length: np.ndarray  # a: A_k-D_k (m)
+    crank_length: np.ndarray  # b (the paper's m_i): A_k-B_k (m)
+    bar_height: np.ndarray  # h: coupler midpoint to ball joint (m)
+    platform_radius: float  # r_p: P to each ball joint H_k (m)
+    crank_range: np.ndarray  # (3, 2) alpha limits (rad) from the crank joints' range
+    leg_inertia: np.ndarray  # J_k: inertia of leg k's links reduced to its crank axis (kg m^2)
+    leg_mass_moment: np.ndarray  # (3, 2): sum m l (cos d, sin d) of the leg links (kg m), see dynamics
+    translating_mass: np.ndarray  # coupler + bar + slider, which translate with the coupler (kg)
+    slider_mass: np.ndarray  # slider's mass along u_k, armature included (kg)
+    platform_mass: float  # M (kg)
+    platform_com: np.ndarray  # (3,) centre of mass in the platform frame (m)
+    platform_inertia: np.ndarray  # (3, 3) about the centre of mass, platform frame (kg m^2)
+    gravity: np.ndarray  # (3,) (m/s^2)
+    layout: JointLayout
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> "RobotParameters":
+        """Read the parameters from a compiled model, checking the CaPaMan layout."""
+        return _read_parameters(model)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike | None = None) -> "RobotParameters":
+        """Compile ``path`` (default model) and read its parameters."""
+        return cls.from_model(load_model(path))
+
+
+def _id(model, objtype, name: str) -> int:
+    index = mujoco.mj_name2id(model, objtype, name)
+    if index < 0:
+        kind = {mujoco.mjtObj.mjOBJ_BODY: "body", mujoco.mjtObj.mjOBJ_JOINT: "joint",
+                mujoco.mjtObj.mjOBJ_SITE: "site"}.get(objtype, "element")
+        raise ModelError(f"model is not a CaPaMan: no {kind} named '{name}'")
+    return index
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ModelError(f"model is not a CaPaMan: {message}")
+
+
+def _link_inertia(model, data, root: int):
+    """Mass (kg), centre of mass (world, m) and inertia about it (world, kg m^2) of body ``root``
+    together with every descendant welded to it (bodies without joints)."""
+    bodies = [root]
+    for body in range(root + 1, model.nbody):
+        parent = model.body_parentid[body]
+        if parent in bodies and model.body_jntnum[body] == 0:
+            bodies.append(body)
+    mass = sum(model.body_mass[b] for b in bodies)
+    _require(mass > 0, f"body '{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, root)}' has no mass")
+    com = sum(model.body_mass[b] * data.xipos[b] for b in bodies) / mass
+    inertia = np.zeros((3, 3))
+    for b in bodies:
+        frame = data.ximat[b].reshape(3, 3)
+        offset = data.xipos[b] - com
+        inertia += frame @ np.diag(model.body_inertia[b]) @ frame.T
+        inertia += model.body_mass[b] * (offset @ offset * np.eye(3) - np.outer(offset, offset))
+    return mass, com, inertia
+
+
+def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0
+    mujoco.mj_kinematics(model, data)
+    body = lambda name: _id(model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+    joint = lambda name: _id(model, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
+    site = lambda name: data.site_xpos[_id(model, mujoco.mjtObj.mjOBJ_SITE, name)].copy()  # noqa: E731
+    ez = np.array([0.0, 0.0, 1.0])
+    hinge, slide, free = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE,
+                          mujoco.mjtJoint.mjJNT_FREE)
+
+    for j in range(model.njnt):
+        dof = model.jnt_dofadr[j]
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        _require(model.jnt_stiffness[j] == 0, f"joint '{name}' has a spring (stiffness)")
+        ndof = 6 if model.jnt_type[j] == free else 1
+        _require(not np.any(model.dof_damping[dof:dof + ndof]), f"joint '{name}' has damping")
+        _require(not np.any(model.dof_frictionloss[dof:dof + ndof]), f"joint '{name}' has friction")
+
+    per_leg = {key: [] for key in (
+        "radial", "tangential", "r_f", "a", "b", "h", "range", "J", "mass_moment", "m_t", "m_s",
+        "crank_qpos", "coupler_qpos", "follower_qpos", "slider_qpos", "crank_dof", "coupler_dof",
+        "follower_dof", "slider_dof", "coupler_ref", "crank_ref", "actuator")}
+    for k in range(1, N_LEGS + 1):
+        base = body(f"base_{k}")
+        frame = data.xmat[base].reshape(3, 3)
+        u, v = frame[:, 0], frame[:, 1]
+        gamma = LEG_ANGLES[k - 1]
+        _require(np.allclose(u, [np.cos(gamma), np.sin(gamma), 0.0], atol=GEOMETRY_TOL)
+                 and np.allclose(frame[:, 2], ez, atol=GEOMETRY_TOL),
+                 f"base_{k} must be rotated by {np.degrees(gamma):.0f} deg about Z")
+        jc, jo, jf, js = (joint(f"{n}_{k}") for n in ("crank", "coupler", "follower", "slider"))
+        for j, kind, label in ((jc, hinge, "crank"), (jo, hinge, "coupler"),
+                               (jf, hinge, "follower"), (js, slide, "slider")):
+            _require(model.jnt_type[j] == kind, f"joint '{label}_{k}' has the wrong type")
+            _require(np.allclose(data.xaxis[j], u, atol=GEOMETRY_TOL),
+                     f"joint '{label}_{k}' axis must be the leg's radial X axis")
+        A, B, D = data.xanchor[jc].copy(), data.xanchor[jo].copy(), data.xanchor[jf].copy()
+        C, C_follower, H = site(f"coupler_C_{k}"), site(f"follower_C_{k}"), site(f"slider_H_{k}")
+        O_k = 0.5 * (A + D)
+        _require(abs(O_k @ v) < GEOMETRY_TOL and abs(O_k[2]) < GEOMETRY_TOL,
+                 f"leg {k}'s base A-D must be centred on the radial line in the plane z = 0")
+        _require(abs((A - O_k) @ u) < GEOMETRY_TOL and abs((D - O_k) @ u) < GEOMETRY_TOL
+                 and abs((D - A) @ ez) < GEOMETRY_TOL,
+                 f"leg {k}'s base A-D must run along the leg's Y axis")
+        _require(np.allclose(C, C_follower, atol=GEOMETRY_TOL),
+                 f"leg {k}'s parallelogram is not closed at qpos0 (coupler_C_{k} != follower_C_{k})")
+        _require(np.allclose(C - D, B - A, atol=GEOMETRY_TOL) and np.allclose(C - B, D - A, atol=GEOMETRY_TOL),
+                 f"leg {k}'s A B C D is not a parallelogram")
+        crank = B - A
+        b = float(np.linalg.norm(crank))
+        alpha0 = float(np.arctan2(crank @ ez, crank @ v))
+        qc, qo, qf, qs = (model.jnt_qposadr[j] for j in (jc, jo, jf, js))
+        _require(abs(model.qpos0[qc] - alpha0) < GEOMETRY_TOL,
+                 f"crank_{k}'s ref ({model.qpos0[qc]:.6f}) must equal its angle alpha at qpos0 ({alpha0:.6f})")
+        mid = 0.5 * (B + C)
+        h = float((H - mid) @ ez)
+        _require(abs((H - mid) @ v) < GEOMETRY_TOL, f"slider_H_{k} must sit above the coupler's midpoint")
+        _require(abs(model.qpos0[qs] - (H - O_k) @ u) < GEOMETRY_TOL,
+                 f"slider_{k}'s ref must equal the leg-frame x of slider_H_{k} at qpos0")
+
+        # Inertia of the leg's links reduced to the crank: the crank and follower rotate with alpha
+        # about their fixed hinges, coupler, bar and slider translate by b (cos alpha, sin alpha).
+        J, moment = 0.0, np.zeros(2)
+        for link, pivot in ((body(f"crank_{k}"), A), (body(f"follower_{k}"), D)):
+            m, com, inertia = _link_inertia(model, data, link)
+            r = com - pivot
+            J += u @ inertia @ u + m * (r @ r - (r @ u) ** 2)
+            delta = np.arctan2(r @ ez, r @ v) - alpha0
+            moment += m * np.hypot(r @ v, r @ ez) * np.array([np.cos(delta), np.sin(delta)])
+        m_coupler = _link_inertia(model, data, body(f"coupler_{k}"))[0]
+        m_slider = _link_inertia(model, data, body(f"slider_{k}"))[0]
+        m_t = m_coupler + m_slider
+        J += m_t * b**2 + sum(model.dof_armature[model.jnt_dofadr[j]] for j in (jc, jo, jf))
+        moment += m_t * b * np.array([1.0, 0.0])
+
+        actuators = [i for i in range(model.nu)
+                     if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
+                     and model.actuator_trnid[i, 0] == jc]
+        _require(len(actuators) >= 1, f"no actuator drives crank_{k}")
+        lower, upper = (model.jnt_range[jc] if model.jnt_limited[jc] else (-np.inf, np.inf))
+
+        for key, value in (("radial", u), ("tangential", v), ("r_f", O_k @ u), ("a", np.linalg.norm(D - A)),
+                           ("b", b), ("h", h), ("range", (lower, upper)), ("J", J),
+                           ("mass_moment", moment), ("m_t", m_t),
+                           ("m_s", m_slider + model.dof_armature[model.jnt_dofadr[js]]),
+                           ("crank_qpos", qc), ("coupler_qpos", qo), ("follower_qpos", qf),
+                           ("slider_qpos", qs), ("crank_dof", model.jnt_dofadr[jc]),
+                           ("coupler_dof", model.jnt_dofadr[jo]), ("follower_dof", model.jnt_dofadr[jf]),
+                           ("slider_dof", model.jnt_dofadr[js]), ("coupler_ref", model.qpos0[qo]),
+                           ("crank_ref", alpha0), ("actuator", actuators[0])):
+            per_leg[key].append(value)
+        _require(abs(model.qpos0[qf] - alpha0) < GEOMETRY_TOL,
+                 f"follower_{k}'s ref must equal crank_{k}'s")
+
+    jp = joint("platform")
+    _require(model.jnt_type[jp] == free, "joint 'platform' must be a free joint")
+    platform = body("platform")
+    P0, R0 = data.xpos[platform].copy(), data.xmat[platform].reshape(3, 3).copy()
+    mass, com, inertia = _link_inertia(model, data, platform)
+    radii = []
+    for k in range(1, N_LEGS + 1):
+        local = R0.T @ (site(f"platform_H_{k}") - P0)
+        gamma = LEG_ANGLES[k - 1]
+        radius = float(np.hypot(local[0], local[1]))
+        _require(abs(local[2]) < GEOMETRY_TOL and abs(np.arctan2(local[1], local[0]) % (2 * np.pi)
+                                                      - gamma) < GEOMETRY_TOL,
+                 f"platform_H_{k} must lie in the platform's XY plane at {np.degrees(gamma):.0f} deg")
+        radii.append(radius)
+    _require(np.ptp(radii) < GEOMETRY_TOL, "the platform's ball joints must lie on one circle")
+    r_p = float(np.mean(radii))
+
+    for b_ in range(model.nbody):
+        if model.body_jntnum[b_] > 1:
+            _require(False, f"body '{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b_)}' has several joints")
+    known = {f"{n}_{k}" for n in ("crank", "coupler", "follower", "slider") for k in (1, 2, 3)} | {"platform"}
+    for j in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        _require(name in known, f"unexpected joint '{name}' (the analytic model knows only the CaPaMan's)")
+
+    as_array = lambda key, dtype=float: np.array(per_leg[key], dtype=dtype)  # noqa: E731
+    layout = JointLayout(
+        crank_qpos=as_array("crank_qpos", int), coupler_qpos=as_array("coupler_qpos", int),
+        follower_qpos=as_array("follower_qpos", int), slider_qpos=as_array("slider_qpos", int),
+        crank_dof=as_array("crank_dof", int), coupler_dof=as_array("coupler_dof", int),
+        follower_dof=as_array("follower_dof", int), slider_dof=as_array("slider_dof", int),
+        coupler_ref=as_array("coupler_ref"), crank_ref=as_array("crank_ref"),
+        platform_qpos=int(model.jnt_qposadr[jp]), platform_dof=int(model.jnt_dofadr[jp]),
+        actuators=as_array("actuator", int), nq=model.nq, nv=model.nv)
+    return RobotParameters(
+        leg_angle=LEG_ANGLES.copy(), radial=as_array("radial"), tangential=as_array("tangential"),
+        fixed_radius=as_array("r_f"), base_length=as_array("a"), crank_length=as_array("b"),
+        bar_height=as_array("h"), platform_radius=r_p, crank_range=as_array("range"),
+        leg_inertia=as_array("J"), leg_mass_moment=as_array("mass_moment"),
+        translating_mass=as_array("m_t"), slider_mass=as_array("m_s"),
+        platform_mass=float(mass), platform_com=R0.T @ (com - P0),
+        platform_inertia=R0.T @ inertia @ R0, gravity=model.opt.gravity.copy(), layout=layout)

@@ -1,0 +1,258 @@
+"""Crank-angle trajectories as uniform cubic B-splines (paper eq. 6-7).
+
+Each crank angle is alpha_k(t) = sum_i p_i^k B_i(t / T): N_p interpolation points at the knots
+t_j = j T / (N_p - 1), j = 0 .. N_p - 1, hence N_p - 1 spans and N_p + 2 control points per leg
+(the paper's N_p interpolation equations plus the two end-velocity equations). The basis is the
+Cox-de Boor recursion of eq. (7) on uniform knots extended by three spans at each end; on one span
+it reduces to the four cubic blending functions below (tested against ``scipy.interpolate``).
+
+One :class:`CubicBSplineTrajectory` holds the control points of a batch of trajectories, shape
+(..., 3, N_p + 2) (rad), and their durations, shape (...) (s). Time scaling keeps the control
+points and changes T: alpha_dot scales by 1/T, alpha_ddot by 1/T^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .errors import TrajectoryError
+
+MIN_POINTS = 4
+DEFAULT_POINTS = 80  # N_p of the paper (section 6)
+
+
+def _blend(u: np.ndarray, derivative: int) -> np.ndarray:
+    """The four uniform cubic B-spline blending functions (or their derivatives with respect to
+    the span parameter u in [0, 1]), shape u.shape + (4,)."""
+    if derivative == 0:
+        w = [(1 - u) ** 3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3]
+        return np.stack(w, axis=-1) / 6.0
+    if derivative == 1:
+        w = [-(1 - u) ** 2, 3 * u**2 - 4 * u, -3 * u**2 + 2 * u + 1, u**2]
+        return np.stack(w, axis=-1) / 2.0
+    if derivative == 2:
+        return np.stack([1 - u, 3 * u - 2, 1 - 3 * u, u], axis=-1)
+    if derivative == 3:
+        one = np.ones_like(u)
+        return np.stack([-one, 3 * one, -3 * one, one], axis=-1)
+    return np.zeros(u.shape + (4,))
+
+
+def _span(s: np.ndarray, n_points: int):
+    """Span index (0 .. N_p - 2) and span parameter u for normalised times s in [0, 1]."""
+    x = np.clip(s, 0.0, 1.0) * (n_points - 1)
+    index = np.minimum(np.floor(x).astype(int), n_points - 2)
+    return index, x - index
+
+
+@lru_cache(maxsize=64)
+def basis_matrix(n_points: int, samples: int, derivative: int = 0) -> np.ndarray:
+    """Basis matrix (samples, N_p + 2) on the uniform grid s = linspace(0, 1, samples), for the
+    ``derivative``-th derivative with respect to normalised time s (multiply by T^-derivative).
+
+    Cached and read-only: it is what lets a whole population be evaluated by one matrix product.
+    """
+    s = np.linspace(0.0, 1.0, samples)
+    index, u = _span(s, n_points)
+    matrix = np.zeros((samples, n_points + 2))
+    weights = _blend(u, derivative) * float(n_points - 1) ** derivative
+    for j in range(4):
+        matrix[np.arange(samples), index + j] = weights[:, j]
+    matrix.setflags(write=False)
+    return matrix
+
+
+@lru_cache(maxsize=64)
+def _interpolation_inverse(n_points: int) -> np.ndarray:
+    """Inverse of the (N_p + 2)-square system: values at the N_p knots, then the start and end
+    derivatives (with respect to s), in terms of the control points."""
+    system = np.zeros((n_points + 2, n_points + 2))
+    for j in range(n_points):
+        system[j, j:j + 3] = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
+    half = 0.5 * (n_points - 1)
+    system[n_points, 0:3] = (-half, 0.0, half)
+    system[n_points + 1, n_points - 1:n_points + 2] = (-half, 0.0, half)
+    inverse = np.linalg.inv(system)
+    inverse.setflags(write=False)
+    return inverse
+
+
+def _check_points(n_points: int) -> None:
+    if n_points < MIN_POINTS:
+        raise TrajectoryError(f"N_p must be at least {MIN_POINTS} interpolation points, got {n_points}")
+
+
+def _check_duration(duration) -> np.ndarray:
+    duration = np.asarray(duration, dtype=float)
+    if not np.all(np.isfinite(duration)) or np.any(duration <= 0):
+        bad = duration[~(np.isfinite(duration) & (duration > 0))].ravel()[0]
+        raise TrajectoryError(f"duration T must be a positive number of seconds, got {bad}")
+    return duration
+
+
+@dataclass(frozen=True)
+class TrajectorySamples:
+    """A trajectory sampled on a time grid: t (..., S) in s; alpha, alpha_dot, alpha_ddot
+    (..., S, 3) in rad, rad/s, rad/s^2."""
+
+    t: np.ndarray
+    alpha: np.ndarray
+    alpha_dot: np.ndarray
+    alpha_ddot: np.ndarray
+
+
+class CubicBSplineTrajectory:
+    """Uniform cubic B-spline crank trajectories (eq. 6-7), one or a batch.
+
+    ``control_points``: (..., 3, N_p + 2) rad; ``duration``: T (s), scalar or shape (...).
+    """
+
+    def __init__(self, control_points, duration):
+        control_points = np.asarray(control_points, dtype=float)
+        if control_points.ndim < 2 or control_points.shape[-2] != 3:
+            raise TrajectoryError(f"control points must have shape (..., 3, N_p + 2), got {control_points.shape}")
+        _check_points(control_points.shape[-1] - 2)
+        if not np.all(np.isfinite(control_points)):
+            raise TrajectoryError("control points must be finite numbers")
+        duration = _check_duration(duration)
+        self.control_points = control_points
+        self.duration = np.broadcast_to(duration, control_points.shape[:-2]).copy()
+
+    @property
+    def n_points(self) -> int:
+        """N_p, the number of interpolation points per leg."""
+        return self.control_points.shape[-1] - 2
+
+    @property
+    def batch_shape(self) -> tuple:
+        return self.control_points.shape[:-2]
+
+    @classmethod
+    def from_points(cls, points, duration, start_rate=0.0, end_rate=0.0) -> "CubicBSplineTrajectory":
+        """The spline through ``points`` (..., 3, N_p) (rad) at the N_p uniform knots, with crank
+        rates ``start_rate`` and ``end_rate`` (rad/s, default 0: rest to rest) at the ends."""
+        points = np.asarray(points, dtype=float)
+        if points.ndim < 2 or points.shape[-2] != 3:
+            raise TrajectoryError(f"interpolation points must have shape (..., 3, N_p), got {points.shape}")
+        n_points = points.shape[-1]
+        _check_points(n_points)
+        duration = _check_duration(duration)
+        T = np.broadcast_to(duration, points.shape[:-2])[..., None]
+        rates = np.stack(np.broadcast_arrays(np.asarray(start_rate) * T, np.asarray(end_rate) * T), axis=-1)
+        rhs = np.concatenate([points, np.broadcast_to(rates, points.shape[:-1] + (2,))], axis=-1)
+        return cls(rhs @ _interpolation_inverse(n_points).T, duration)
+
+    def with_duration(self, duration) -> "CubicBSplineTrajectory":
+        """The same path in crank space, traversed in ``duration`` (s) instead of T."""
+        return CubicBSplineTrajectory(self.control_points, duration)
+
+    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+        """The ``derivative``-th time derivative of alpha at times ``t`` (s).
+
+        ``t`` broadcasts against the batch: shape (S,) for every trajectory, or (..., S).
+        Returns (..., S, 3). Times outside [0, T] are clamped to the ends (rest there).
+        """
+        t = np.asarray(t, dtype=float)
+        T = self.duration[..., None]
+        s = t / T
+        index, u = _span(s, self.n_points)
+        weights = _blend(u, derivative) * ((self.n_points - 1) / T[..., None]) ** derivative
+        outside = (s < 0) | (s > 1)
+        if derivative > 0 and np.any(outside):
+            weights = np.where(outside[..., None], 0.0, weights)
+        p = self.control_points  # (..., 3, N + 2)
+        batch = np.broadcast_shapes(p.shape[:-2], index.shape[:-1])
+        p = np.broadcast_to(p, batch + p.shape[-2:])
+        index = np.broadcast_to(index, batch + index.shape[-1:])
+        weights = np.broadcast_to(weights, batch + weights.shape[-2:])
+        gathered = np.stack([np.take_along_axis(p, (index + j)[..., None, :], axis=-1)
+                             for j in range(4)], axis=-1)  # (..., 3, S, 4)
+        return np.einsum("...ksj,...sj->...sk", gathered, weights)
+
+    def sample(self, samples: int) -> TrajectorySamples:
+        """alpha and its two derivatives on the uniform grid of ``samples`` points over [0, T],
+        by the cached basis matrices (one matrix product per derivative)."""
+        t, alpha, alpha_dot, alpha_ddot = self.sample_leg_first(samples)
+        return TrajectorySamples(t=t, alpha=np.moveaxis(alpha, 0, -1), alpha_dot=np.moveaxis(alpha_dot, 0, -1),
+                                 alpha_ddot=np.moveaxis(alpha_ddot, 0, -1))
+
+    def sample_leg_first(self, samples: int):
+        """As :meth:`sample`, but t (..., S) and alpha and its derivatives leg-first, (3, ..., S),
+        contiguous: the layout the vectorised dynamics works in."""
+        if samples < 2:
+            raise TrajectoryError(f"need at least 2 time samples, got {samples}")
+        p = np.moveaxis(self.control_points, -2, 0)  # (3, ..., N + 2)
+        T = self.duration[..., None]
+        values = [(p @ basis_matrix(self.n_points, samples, d).T) / T**d for d in range(3)]
+        return (self.duration[..., None] * np.linspace(0.0, 1.0, samples), *values)
+
+    def knot_values(self) -> np.ndarray:
+        """alpha at the N_p knots (the interpolation points), shape (..., 3, N_p)."""
+        p = self.control_points
+        return (p[..., :-2] + 4 * p[..., 1:-1] + p[..., 2:]) / 6.0
+
+    def to_scipy(self):
+        """A list (one per leg) of :class:`scipy.interpolate.BSpline` in time (s); single
+        trajectories only."""
+        from scipy.interpolate import BSpline
+
+        if self.batch_shape:
+            raise TrajectoryError("to_scipy() takes a single trajectory, not a batch")
+        T, n = float(self.duration), self.n_points
+        knots = T * (np.arange(n + 6) - 3.0) / (n - 1)
+        return [BSpline(knots, self.control_points[k], 3, extrapolate=False) for k in range(3)]
+
+
+def rest_to_rest_points(start, end, n_points: int = DEFAULT_POINTS) -> np.ndarray:
+    """Interpolation points (3, N_p) of the cubic polynomial rest-to-rest motion
+    alpha(s) = start + (end - start)(3 s^2 - 2 s^3) (rad), the paper's "cubic polynomial" (sec. 3)."""
+    _check_points(n_points)
+    s = np.linspace(0.0, 1.0, n_points)
+    shape = 3 * s**2 - 2 * s**3
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    return start[:, None] + (end - start)[:, None] * shape
+
+
+def check_bounds(trajectory: CubicBSplineTrajectory, lower, upper, samples: int, slack: float = 1e-9) -> None:
+    """Raise :class:`TrajectoryError` naming leg, time and angle where a single trajectory leaves
+    [lower, upper] (rad, (3,)) on a grid of ``samples`` points."""
+    grid = trajectory.sample(samples)
+    lower, upper = np.asarray(lower), np.asarray(upper)
+    bad = (grid.alpha < lower - slack) | (grid.alpha > upper + slack)
+    if np.any(bad):
+        index = tuple(np.argwhere(bad)[0])
+        leg = index[-1]
+        raise TrajectoryError(
+            f"alpha_{leg + 1} = {np.degrees(grid.alpha[index]):.3f} deg at t = {grid.t[index[:-1]]:.4f} s "
+            f"leaves its range [{np.degrees(lower[leg]):.3f}, {np.degrees(upper[leg]):.3f}] deg")
+
+
+def load_trajectory(path) -> tuple[CubicBSplineTrajectory, dict]:
+    """Read a trajectory file: JSON with ``control_points`` (3 lists of N_p + 2 angles, rad) and
+    ``T`` (s), as written by ``capaman evaluate --json`` and the optimisers. Returns the trajectory
+    and the whole parsed document (its ``case`` key, if any, names the case it belongs to)."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise TrajectoryError(f"trajectory file not found: {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+        raise TrajectoryError(f"trajectory file {path} is not valid JSON: {exc}") from None
+    if not isinstance(document, dict) or "control_points" not in document or "T" not in document:
+        raise TrajectoryError(f"trajectory file {path} needs the keys 'control_points' and 'T'")
+    try:
+        points = np.array(document["control_points"], dtype=float)
+        duration = float(document["T"])
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"trajectory file {path}: 'control_points' must be 3 lists of numbers "
+                              "and 'T' a number") from None
+    try:
+        return CubicBSplineTrajectory(points, duration), document
+    except TrajectoryError as exc:
+        raise TrajectoryError(f"trajectory file {path}: {exc}") from None

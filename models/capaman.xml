@@ -1,0 +1,210 @@
+<!--
+  CaPaMan (Cassino Parallel Manipulator): closed-chain MJCF model.
+
+  This file is the single source of truth for the robot's geometry and inertia: the analytic model
+  in capaman_sim reads every dimension, mass and inertia from the compiled model (capaman_sim.model).
+
+  Frames (../shared/SPEC.md section 1, the paper's eq. 1-5):
+  - world: origin O at the centre of the fixed platform (FP), Z up, X towards leg 1's base centre.
+  - leg k (k = 1, 2, 3): body base_k at O_k = r_f (cos g_k, sin g_k, 0), g_k = 0, 120, 240 deg,
+    rotated by g_k about Z, so its X axis is radial (normal to the parallelogram plane, the
+    prismatic axis), Y runs along the base, Z is up.
+  - The parallelogram A B C D lies in the leg's plane x = 0: A = (0, -a/2, 0), D = (0, +a/2, 0).
+    The crank A-B is actuated; its joint value is the paper's alpha_k (angle from +Y towards +Z).
+    The coupler B-C (length a) is a tree child of the crank; its hinge reads -alpha_k, so it stays
+    horizontal. The follower D-C is a separate child of the base; an equality connect at C closes
+    the parallelogram (3 rows, of which one, along the parallel hinge axes, is redundant).
+  - The connecting bar (height h) stands on the coupler's midpoint; on its top the slider moves
+    along the leg's X axis; its joint value is the leg-frame x of the ball joint H_k.
+  - The moving platform (MP) is a free body; its frame is the paper's P X_P Y_P Z_P (origin P at
+    the centre of the ball-joint circle, X_P through H_1). Three equality connects between the
+    sliders' and the platform's H_k sites are the ball joints. So the tree has 4 x 3 + 6 = 18 DOF,
+    the loops remove 3 x 2 + 3 x 3 = 15, and the mechanism has the 3 DOF of the paper.
+
+  The model configuration (qpos0) is the home pose: every alpha_k = 90 deg, where y_k = 0,
+  z_k = b + h and the platform is level at P = (0, 0, b + h), R = I. All loops close there exactly,
+  so qpos0 and the keyframe "home" are consistent states.
+
+  Dimensions are SPEC.md's nominal values recalled from the CaPaMan literature (unverified; the
+  paper gives none): a = 200 mm, b = 80 mm, h = 50 mm, r_p = r_f = 100 mm.
+  Masses: MuJoCo computes mass and inertia from the geoms' shapes and the stated densities
+  (aluminium 6061, 2700 kg/m^3, for links and platform; steel, 7850 kg/m^3, for the sliders).
+  No published masses exist; the platform is a 10 mm aluminium disc of radius 120 mm (about
+  1.22 kg).
+-->
+<mujoco model="capaman">
+  <!-- Radians everywhere: joint refs and ranges below are in radians. -->
+  <compiler angle="radian" autolimits="true" inertiafromgeom="true"/>
+
+  <!--
+    timestep 0.5 ms: SPEC.md section 5 found that stiff loop constraints (solref time constant
+    4 ms) need timestep <= 1 ms to keep the loop error near 1e-6 m; 0.5 ms leaves a factor 8
+    between timestep and constraint time constant, well inside MuJoCo's stability rule of 2.
+    Contacts are disabled through the geoms' contype/conaffinity: the analytic model has none.
+  -->
+  <option timestep="0.0005" gravity="0 0 -9.81" integrator="implicitfast"/>
+
+  <default>
+    <!-- No contacts: links of a real CaPaMan never touch in its working range. -->
+    <geom contype="0" conaffinity="0" density="2700" rgba="0.70 0.72 0.76 1"/>
+    <!-- Frictionless, undamped, no armature: the paper's model (and the analytic one) has none. -->
+    <joint damping="0" armature="0" frictionloss="0"/>
+    <!--
+      Loop closure: default solref (0.02 1) lets the loops sag by millimetres; a 4 ms time
+      constant, critically damped, with impedance 0.99-0.999 keeps the loop error near 1e-6 m
+      (SPEC.md section 5).
+    -->
+    <equality solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
+    <default class="crank">
+      <!-- alpha range 20-160 deg: beyond it the crank folds onto the base. -->
+      <joint type="hinge" axis="1 0 0" range="0.3490658503988659 2.792526803190927"/>
+      <!-- Crank A-B: aluminium rod, radius 8 mm, length b = 80 mm, pointing up at alpha = 90 deg. -->
+      <geom type="capsule" fromto="0 0 0 0 0 0.08" size="0.008" rgba="0.85 0.35 0.20 1"/>
+    </default>
+    <default class="follower">
+      <joint type="hinge" axis="1 0 0"/>
+      <!-- Follower D-C: the same rod as the crank (a parallelogram: D-C = A-B = b). -->
+      <geom type="capsule" fromto="0 0 0 0 0 0.08" size="0.008"/>
+    </default>
+    <default class="coupler">
+      <joint type="hinge" axis="1 0 0"/>
+    </default>
+    <default class="slider">
+      <joint type="slide" axis="1 0 0" range="-0.08 0.08"/>
+      <!-- Slider: steel block 40 x 30 x 20 mm (0.188 kg). -->
+      <geom type="box" size="0.020 0.015 0.010" density="7850" rgba="0.30 0.32 0.36 1"/>
+    </default>
+  </default>
+
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <quality shadowsize="1024" offsamples="0"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256"
+             rgb1="0.82 0.84 0.86" rgb2="0.74 0.76 0.78"/>
+    <material name="floor" texture="grid" texrepeat="8 8"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" pos="0.4 -0.6 1.2" dir="-0.3 0.5 -1" directional="true"/>
+    <!-- Floor and fixed platform: visual only (world geoms carry no dynamics). -->
+    <geom name="floor" type="plane" size="0.5 0.5 0.01" pos="0 0 -0.02" material="floor"/>
+    <geom name="fixed_platform" type="cylinder" size="0.17 0.01" pos="0 0 -0.01"
+          rgba="0.35 0.38 0.42 1"/>
+
+    <!-- Leg 1, g_1 = 0 deg: O_1 = r_f (1, 0, 0). -->
+    <body name="base_1" pos="0.1 0 0">
+      <body name="crank_1" pos="0 -0.1 0">
+        <joint name="crank_1" class="crank" ref="1.5707963267948966"/>
+        <geom name="crank_1" class="crank"/>
+        <!-- Coupler B-C: hinge at B, the crank's tip (b = 80 mm). -->
+        <body name="coupler_1" pos="0 0 0.08">
+          <joint name="coupler_1" class="coupler" ref="-1.5707963267948966"/>
+          <!-- Coupler: aluminium bar 200 x 20 x 10 mm from B to C (a = 200 mm). -->
+          <geom name="coupler_1" type="box" pos="0 0.1 0" size="0.005 0.1 0.010"/>
+          <!-- Connecting bar: aluminium rod, radius 8 mm, h = 50 mm, on the coupler's midpoint. -->
+          <geom name="bar_1" type="cylinder" fromto="0 0.1 0 0 0.1 0.05" size="0.008"/>
+          <site name="coupler_C_1" pos="0 0.2 0"/>
+          <!-- Slider on the bar's top; at qpos0 H_1 has leg-frame x = r_p - r_f = 0. -->
+          <body name="slider_1" pos="0 0.1 0.05">
+            <joint name="slider_1" class="slider" ref="0"/>
+            <geom name="slider_1" class="slider"/>
+            <site name="slider_H_1"/>
+          </body>
+        </body>
+      </body>
+      <body name="follower_1" pos="0 0.1 0">
+        <joint name="follower_1" class="follower" ref="1.5707963267948966"/>
+        <geom name="follower_1" class="follower"/>
+        <site name="follower_C_1" pos="0 0 0.08"/>
+      </body>
+    </body>
+
+    <!-- Leg 2, g_2 = 120 deg: the same leg rotated about Z. -->
+    <body name="base_2" pos="-0.05 0.08660254037844388 0" euler="0 0 2.0943951023931953">
+      <body name="crank_2" pos="0 -0.1 0">
+        <joint name="crank_2" class="crank" ref="1.5707963267948966"/>
+        <geom name="crank_2" class="crank"/>
+        <body name="coupler_2" pos="0 0 0.08">
+          <joint name="coupler_2" class="coupler" ref="-1.5707963267948966"/>
+          <geom name="coupler_2" type="box" pos="0 0.1 0" size="0.005 0.1 0.010"/>
+          <geom name="bar_2" type="cylinder" fromto="0 0.1 0 0 0.1 0.05" size="0.008"/>
+          <site name="coupler_C_2" pos="0 0.2 0"/>
+          <body name="slider_2" pos="0 0.1 0.05">
+            <joint name="slider_2" class="slider" ref="0"/>
+            <geom name="slider_2" class="slider"/>
+            <site name="slider_H_2"/>
+          </body>
+        </body>
+      </body>
+      <body name="follower_2" pos="0 0.1 0">
+        <joint name="follower_2" class="follower" ref="1.5707963267948966"/>
+        <geom name="follower_2" class="follower"/>
+        <site name="follower_C_2" pos="0 0 0.08"/>
+      </body>
+    </body>
+
+    <!-- Leg 3, g_3 = 240 deg. -->
+    <body name="base_3" pos="-0.05 -0.08660254037844388 0" euler="0 0 4.1887902047863905">
+      <body name="crank_3" pos="0 -0.1 0">
+        <joint name="crank_3" class="crank" ref="1.5707963267948966"/>
+        <geom name="crank_3" class="crank"/>
+        <body name="coupler_3" pos="0 0 0.08">
+          <joint name="coupler_3" class="coupler" ref="-1.5707963267948966"/>
+          <geom name="coupler_3" type="box" pos="0 0.1 0" size="0.005 0.1 0.010"/>
+          <geom name="bar_3" type="cylinder" fromto="0 0.1 0 0 0.1 0.05" size="0.008"/>
+          <site name="coupler_C_3" pos="0 0.2 0"/>
+          <body name="slider_3" pos="0 0.1 0.05">
+            <joint name="slider_3" class="slider" ref="0"/>
+            <geom name="slider_3" class="slider"/>
+            <site name="slider_H_3"/>
+          </body>
+        </body>
+      </body>
+      <body name="follower_3" pos="0 0.1 0">
+        <joint name="follower_3" class="follower" ref="1.5707963267948966"/>
+        <geom name="follower_3" class="follower"/>
+        <site name="follower_C_3" pos="0 0 0.08"/>
+      </body>
+    </body>
+
+    <!-- Moving platform: P at height b + h = 130 mm at home; ball joints on radius r_p = 100 mm. -->
+    <body name="platform" pos="0 0 0.13">
+      <freejoint name="platform"/>
+      <!-- Aluminium disc, radius 120 mm, 10 mm thick, centred on P (so its centre of mass is P). -->
+      <geom name="platform" type="cylinder" size="0.12 0.005" rgba="0.20 0.45 0.75 1"/>
+      <site name="platform_H_1" pos="0.1 0 0"/>
+      <site name="platform_H_2" pos="-0.05 0.08660254037844388 0"/>
+      <site name="platform_H_3" pos="-0.05 -0.08660254037844388 0"/>
+      <site name="platform_P" size="0.006" rgba="1 0.8 0 1"/>
+    </body>
+  </worldbody>
+
+  <equality>
+    <!-- Parallelograms: coupler tip C meets follower tip C. -->
+    <connect name="parallelogram_1" site1="coupler_C_1" site2="follower_C_1"/>
+    <connect name="parallelogram_2" site1="coupler_C_2" site2="follower_C_2"/>
+    <connect name="parallelogram_3" site1="coupler_C_3" site2="follower_C_3"/>
+    <!-- Ball joints H_k between slider and platform. -->
+    <connect name="ball_1" site1="slider_H_1" site2="platform_H_1"/>
+    <connect name="ball_2" site1="slider_H_2" site2="platform_H_2"/>
+    <connect name="ball_3" site1="slider_H_3" site2="platform_H_3"/>
+  </equality>
+
+  <actuator>
+    <!-- Direct-drive crank motors: ctrl is the crank torque in N m. -->
+    <motor name="motor_1" joint="crank_1"/>
+    <motor name="motor_2" joint="crank_2"/>
+    <motor name="motor_3" joint="crank_3"/>
+  </actuator>
+
+  <keyframe>
+    <!-- Home: alpha = 90 deg on every leg, platform level at P = (0, 0, 0.13). -->
+    <key name="home" qpos="1.5707963267948966 -1.5707963267948966 0 1.5707963267948966
+                           1.5707963267948966 -1.5707963267948966 0 1.5707963267948966
+                           1.5707963267948966 -1.5707963267948966 0 1.5707963267948966
+                           0 0 0.13 1 0 0 0"/>
+  </keyframe>
+</mujoco>
