@@ -26,11 +26,10 @@ class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage dump)."""
 
     def error(self, message):
-        self.exit(EXIT_USAGE, f"capaman: error: {message} (see 'capaman {self.prog.split()[-1]} --help')\n"
-                  if " " in self.prog else f"capaman: error: {message} (see 'capaman --help')\n")
+        self.exit(EXIT_USAGE, f"capaman: error: {message} (see '{self.prog} --help')\n")
 
 
-def _positive_int(text: str) -> int:
+def _integer(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -94,8 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--case", help="case number 1-5, 'all', or a case file (TOML, degrees)")
     ev.add_argument("--trajectory", help="trajectory JSON file (control_points in rad, T in s)")
     ev.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
-    ev.add_argument("--samples", type=_positive_int, default=DEFAULT_SAMPLES, help="time samples (default %(default)s)")
-    ev.add_argument("--points", type=_positive_int, default=DEFAULT_POINTS, help="N_p interpolation points per leg")
+    ev.add_argument("--samples", type=_integer, default=DEFAULT_SAMPLES, help="time samples (default %(default)s)")
+    ev.add_argument("--points", type=_integer, default=DEFAULT_POINTS, help="N_p interpolation points per leg")
     ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
                     help="the energy measure to mark (all are printed; default %(default)s)")
     ev.add_argument("--json", help="write per-sample results to this JSON file")
@@ -105,7 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed on one line
+        return exc.code
     try:
         with np.errstate(all="raise"):
             return args.run(args)

@@ -195,7 +195,8 @@ class CubicBSplineTrajectory:
         return (p[..., :-2] + 4 * p[..., 1:-1] + p[..., 2:]) / 6.0
 
     def to_scipy(self):
-        """A list (one per leg) of :class:`scipy.interpolate.BSpline` in time (s); single
+        """A list (one per leg) of :class:`scipy.interpolate.BSpline` in time (s), valid on
+        [0, T] (outside it scipy extends the end polynomials, where this class rests); single
         trajectories only."""
         from scipy.interpolate import BSpline
 
@@ -203,7 +204,7 @@ class CubicBSplineTrajectory:
             raise TrajectoryError("to_scipy() takes a single trajectory, not a batch")
         T, n = float(self.duration), self.n_points
         knots = T * (np.arange(n + 6) - 3.0) / (n - 1)
-        return [BSpline(knots, self.control_points[k], 3, extrapolate=False) for k in range(3)]
+        return [BSpline(knots, self.control_points[k], 3) for k in range(3)]
 
 
 def rest_to_rest_points(start, end, n_points: int = DEFAULT_POINTS) -> np.ndarray:
