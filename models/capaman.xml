@@ -40,9 +40,12 @@
     timestep 0.5 ms: SPEC.md section 5 found that stiff loop constraints (solref time constant
     4 ms) need timestep <= 1 ms to keep the loop error near 1e-6 m; 0.5 ms leaves a factor 8
     between timestep and constraint time constant, well inside MuJoCo's stability rule of 2.
+    Integrator Euler: the implicit integrators (and Euler with joint damping) apply velocity
+    derivatives through M + h D after the constraint solve, which breaks the loop constraints of
+    this closed chain under a stiff servo (loop error 3e-4 m instead of 8e-6 m, measured).
     Contacts are disabled through the geoms' contype/conaffinity: the analytic model has none.
   -->
-  <option timestep="0.0005" gravity="0 0 -9.81" integrator="implicitfast"/>
+  <option timestep="0.0005" gravity="0 0 -9.81" integrator="Euler"/>
 
   <default>
     <!-- No contacts: links of a real CaPaMan never touch in its working range. -->
@@ -51,10 +54,13 @@
     <joint damping="0" armature="0" frictionloss="0"/>
     <!--
       Loop closure: default solref (0.02 1) lets the loops sag by millimetres; a 4 ms time
-      constant, critically damped, with impedance 0.99-0.999 keeps the loop error near 1e-6 m
-      (SPEC.md section 5).
+      constant, critically damped, keeps the loop error below 1e-5 m in motion (SPEC.md section 5).
+      The impedance is 0.9999 everywhere, not SPEC's 0.99-0.999: at zero violation MuJoCo uses
+      dmin, and a soft constraint then passes a fraction (1 - d) of the closing acceleration
+      through. Measured at consistent states of case 1 with the analytic torques applied, the
+      crank accelerations were off by 6 % with dmin = 0.99 and by 0.06 % with 0.9999.
     -->
-    <equality solref="0.004 1" solimp="0.99 0.999 0.001 0.5 2"/>
+    <equality solref="0.004 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
     <default class="crank">
       <!-- alpha range 20-160 deg: beyond it the crank folds onto the base. -->
       <joint type="hinge" axis="1 0 0" range="0.3490658503988659 2.792526803190927"/>
