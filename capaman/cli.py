@@ -13,10 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from capaman_sim.cases import CASE_NUMBERS, load_case
+from capaman_sim.comparison import comparison_json, format_comparison, partial_json, replay_case, summarise
 from capaman_sim.energy import DEFAULT_MEASURE, MEASURES
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import DEFAULT_SAMPLES, evaluate_trajectory, format_summary
-from capaman_sim.model import RobotParameters, default_model_path
+from capaman_sim.model import RobotParameters, default_model_path, load_model
+from capaman_sim.replay import SimulationDiverged, check_trajectory
 from capaman_sim.trajectory import DEFAULT_POINTS, check_bounds, load_trajectory
 
 EXIT_USAGE = 2
@@ -52,20 +54,10 @@ def cmd_evaluate(args) -> int:
     params = RobotParameters.load(args.model)
     if args.trajectory is not None and args.case is not None:
         raise CapamanError("give either --case or --trajectory, not both")
-    jobs = []
-    if args.trajectory is not None:
-        trajectory, document = load_trajectory(args.trajectory)
-        case = load_case(document["case"]) if document.get("case") is not None else None
-        if args.T is not None:
-            trajectory = trajectory.with_duration(args.T)
-        jobs.append((case, trajectory, f"trajectory {args.trajectory}"))
-    else:
-        for spec in _cases_arg(args.case or "all"):
-            case = load_case(spec)
-            trajectory = case.initial_trajectory(n_points=args.points, duration=args.T)
-            jobs.append((case, trajectory, f"{case.name}: {case.title}, initial trajectory"))
+    specs = [args.trajectory] if args.trajectory is not None else _cases_arg(args.case or "all")
     documents = []
-    for case, trajectory, title in jobs:
+    for spec in specs:
+        case, trajectory, title = resolve_trajectory(spec, n_points=args.points, duration=args.T)
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, args.samples)
         evaluation = evaluate_trajectory(params, trajectory, args.samples)
@@ -75,12 +67,65 @@ def cmd_evaluate(args) -> int:
         document.update(evaluation.to_json())
         documents.append(document)
     if args.json is not None:
-        out = documents[0] if len(documents) == 1 else {"evaluations": documents}
-        try:
-            Path(args.json).write_text(json.dumps(out, indent=1))
-        except OSError as exc:
-            raise CapamanError(f"cannot write {args.json}: {exc.strerror}") from None
-        print(f"wrote {args.json}")
+        _write_json(args.json, documents[0] if len(documents) == 1 else {"evaluations": documents})
+    return 0
+
+
+def _write_json(path, document) -> None:
+    try:
+        Path(path).write_text(json.dumps(document, indent=1))
+    except OSError as exc:
+        raise CapamanError(f"cannot write {path}: {exc.strerror}") from None
+    print(f"wrote {path}")
+
+
+def resolve_trajectory(spec: str, n_points: int = DEFAULT_POINTS, duration=None):
+    """A case (number, name or TOML file: its initial trajectory) or a trajectory JSON file.
+    Returns (case or None, trajectory, title)."""
+    if str(spec).lower().endswith(".json"):
+        trajectory, document = load_trajectory(spec)
+        case = load_case(document["case"]) if document.get("case") is not None else None
+        if duration is not None:
+            trajectory = trajectory.with_duration(duration)
+        return case, trajectory, f"trajectory {spec}"
+    case = load_case(spec)
+    return case, case.initial_trajectory(n_points=n_points, duration=duration), \
+        f"{case.name}: {case.title}, initial trajectory"
+
+
+def _stderr_progress(label):
+    def report(mode, fraction):
+        print(f"\r  {label}: {mode:<12} {100 * fraction:5.1f} %", end="", file=sys.stderr, flush=True)
+    return report
+
+
+def cmd_replay(args) -> int:
+    model = load_model(args.model)
+    params = RobotParameters.from_model(model)
+    case, trajectory, title = resolve_trajectory(args.target, duration=args.T)
+    check_trajectory(params, trajectory)
+    if case is not None:
+        check_bounds(trajectory, case.lower, case.upper, 2001)
+    if args.dt is not None and not args.dt > 0:
+        raise CapamanError(f"--dt must be a positive timestep in seconds, got {args.dt}")
+    progress = _stderr_progress(title.split(":")[0]) if sys.stderr.isatty() else None
+    try:
+        comparison = replay_case(model, params, trajectory, timestep=args.dt, progress=progress)
+    except SimulationDiverged as exc:
+        if args.json is not None:
+            _write_json(args.json, partial_json(exc.replay, str(exc)))
+        raise
+    finally:
+        if progress is not None:
+            print(file=sys.stderr)
+    summary = summarise(comparison)
+    dt = comparison.feedback.timestep
+    print(format_comparison(f"{title}; replay at dt = {1e3 * dt:g} ms, {len(comparison.t)} steps, "
+                            f"transient {1e3 * comparison.transient:g} ms left out", summary))
+    if args.json is not None:
+        document = comparison_json(comparison, summary)
+        document["case"] = case.number if case is not None else None
+        _write_json(args.json, document)
     return 0
 
 
@@ -99,6 +144,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the energy measure to mark (all are printed; default %(default)s)")
     ev.add_argument("--json", help="write per-sample results to this JSON file")
     ev.set_defaults(run=cmd_evaluate)
+
+    rp = sub.add_parser("replay", help="replay a trajectory in MuJoCo and compare with the analytic torques")
+    rp.add_argument("target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)")
+    rp.add_argument("--dt", type=_seconds, default=None, help="simulation timestep in seconds (default: the model's)")
+    rp.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
+    rp.add_argument("--json", help="write per-step results and the summary to this JSON file")
+    rp.set_defaults(run=cmd_replay)
     return parser
 
 

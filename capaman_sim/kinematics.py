@@ -375,6 +375,16 @@ def _motion(params: RobotParameters, alpha, alpha_dot, alpha_ddot, check: bool) 
                                                z_ddot - centripetal[:, 2])
     rho_u = rho[:, 0] * cg1 + rho[:, 1] * sg1
     slider = position[0] * cg1 + position[1] * sg1 + rho_u - _legs(params.fixed_radius, n)
+    beyond = ((slider < _legs(params.slider_range[:, 0], n) - RANGE_SLACK)
+              | (slider > _legs(params.slider_range[:, 1], n) + RANGE_SLACK))
+    if check and np.any(beyond):
+        def reason(index):
+            leg = int(np.argmax(beyond[(slice(None),) + index]))
+            lo, hi = params.slider_range[leg]
+            return (f"slider {leg + 1} would travel to s = {slider[(leg,) + index]:.4f} m, beyond its range "
+                    f"[{lo:.3f}, {hi:.3f}] m")
+        _raise_first_invalid(alpha, ~np.any(beyond, axis=0), reason)
+    valid = valid & ~np.any(beyond, axis=0)
     slider_acceleration = along_u(omega_dot, acceleration) + centripetal[:, 0] * cg1 + centripetal[:, 1] * sg1
     return _Motion(position=position, rotation=rotation, valid=valid, velocity=velocity, omega=omega,
                    acceleration=acceleration, omega_dot=omega_dot, slider=slider,

@@ -88,6 +88,7 @@ class RobotParameters:
     bar_height: np.ndarray  # h: coupler midpoint to ball joint (m)
     platform_radius: float  # r_p: P to each ball joint H_k (m)
     crank_range: np.ndarray  # (3, 2) alpha limits (rad) from the crank joints' range
+    slider_range: np.ndarray  # (3, 2) limits of the slider travel s_k (m) from the slider joints' range
     leg_inertia: np.ndarray  # J_k: inertia of leg k's links reduced to its crank axis (kg m^2)
     leg_mass_moment: np.ndarray  # (3, 2): sum m l (cos d, sin d) of the leg links (kg m), see dynamics
     translating_mass: np.ndarray  # coupler + bar + slider, which translate with the coupler (kg)
@@ -143,6 +144,23 @@ def _link_inertia(model, data, root: int):
     return mass, com, inertia
 
 
+def _check_home_keyframe(model: mujoco.MjModel, tol: float = 1e-9) -> None:
+    """The 'home' keyframe, if any, must close every connect loop to ``tol`` metres."""
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if key < 0:
+        return
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.key_qpos[key]
+    mujoco.mj_kinematics(model, data)
+    worst = 0.0
+    for e in range(model.neq):
+        if model.eq_type[e] == mujoco.mjtEq.mjEQ_CONNECT and model.eq_objtype[e] == mujoco.mjtObj.mjOBJ_SITE:
+            gap = data.site_xpos[model.eq_obj1id[e]] - data.site_xpos[model.eq_obj2id[e]]
+            worst = max(worst, float(np.linalg.norm(gap)))
+    if worst > tol:
+        raise ModelError(f"keyframe 'home' does not close its loops: a connect is open by {worst:.3e} m")
+
+
 def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
     data = mujoco.MjData(model)
     data.qpos[:] = model.qpos0
@@ -163,7 +181,7 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         _require(not np.any(model.dof_frictionloss[dof:dof + ndof]), f"joint '{name}' has friction")
 
     per_leg = {key: [] for key in (
-        "radial", "tangential", "r_f", "a", "b", "h", "range", "J", "mass_moment", "m_t", "m_s",
+        "radial", "tangential", "r_f", "a", "b", "h", "range", "slider_range", "J", "mass_moment", "m_t", "m_s",
         "crank_qpos", "coupler_qpos", "follower_qpos", "slider_qpos", "crank_dof", "coupler_dof",
         "follower_dof", "slider_dof", "coupler_ref", "crank_ref", "actuator")}
     for k in range(1, N_LEGS + 1):
@@ -224,9 +242,11 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
                      and model.actuator_trnid[i, 0] == jc]
         _require(len(actuators) >= 1, f"no actuator drives crank_{k}")
         lower, upper = (model.jnt_range[jc] if model.jnt_limited[jc] else (-np.inf, np.inf))
+        slider_range = model.jnt_range[js] if model.jnt_limited[js] else (-np.inf, np.inf)
 
         for key, value in (("radial", u), ("tangential", v), ("r_f", O_k @ u), ("a", np.linalg.norm(D - A)),
-                           ("b", b), ("h", h), ("range", (lower, upper)), ("J", J),
+                           ("b", b), ("h", h), ("range", (lower, upper)),
+                           ("slider_range", tuple(slider_range)), ("J", J),
                            ("mass_moment", moment), ("m_t", m_t),
                            ("m_s", m_slider + model.dof_armature[model.jnt_dofadr[js]]),
                            ("crank_qpos", qc), ("coupler_qpos", qo), ("follower_qpos", qf),
@@ -263,6 +283,7 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
         _require(name in known, f"unexpected joint '{name}' (the analytic model knows only the CaPaMan's)")
 
+    _check_home_keyframe(model)
     as_array = lambda key, dtype=float: np.array(per_leg[key], dtype=dtype)  # noqa: E731
     layout = JointLayout(
         crank_qpos=as_array("crank_qpos", int), coupler_qpos=as_array("coupler_qpos", int),
@@ -276,6 +297,7 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         leg_angle=LEG_ANGLES.copy(), radial=as_array("radial"), tangential=as_array("tangential"),
         fixed_radius=as_array("r_f"), base_length=as_array("a"), crank_length=as_array("b"),
         bar_height=as_array("h"), platform_radius=r_p, crank_range=as_array("range"),
+        slider_range=as_array("slider_range"),
         leg_inertia=as_array("J"), leg_mass_moment=as_array("mass_moment"),
         translating_mass=as_array("m_t"), slider_mass=as_array("m_s"),
         platform_mass=float(mass), platform_com=R0.T @ (com - P0),

@@ -37,9 +37,8 @@
   <compiler angle="radian" autolimits="true" inertiafromgeom="true"/>
 
   <!--
-    timestep 0.5 ms: SPEC.md section 5 found that stiff loop constraints (solref time constant
-    4 ms) need timestep <= 1 ms to keep the loop error near 1e-6 m; 0.5 ms leaves a factor 8
-    between timestep and constraint time constant, well inside MuJoCo's stability rule of 2.
+    timestep 0.5 ms: stiff loop constraints (solref time constant 2 ms, below) need a timestep of
+    at most half their time constant; 0.5 ms leaves a factor 4.
     Integrator Euler: the implicit integrators (and Euler with joint damping) apply velocity
     derivatives through M + h D after the constraint solve, which breaks the loop constraints of
     this closed chain under a stiff servo (loop error 3e-4 m instead of 8e-6 m, measured).
@@ -53,14 +52,16 @@
     <!-- Frictionless, undamped, no armature: the paper's model (and the analytic one) has none. -->
     <joint damping="0" armature="0" frictionloss="0"/>
     <!--
-      Loop closure: default solref (0.02 1) lets the loops sag by millimetres; a 4 ms time
-      constant, critically damped, keeps the loop error below 1e-5 m in motion (SPEC.md section 5).
-      The impedance is 0.9999 everywhere, not SPEC's 0.99-0.999: at zero violation MuJoCo uses
-      dmin, and a soft constraint then passes a fraction (1 - d) of the closing acceleration
-      through. Measured at consistent states of case 1 with the analytic torques applied, the
-      crank accelerations were off by 6 % with dmin = 0.99 and by 0.06 % with 0.9999.
+      Loop closure. Default solref (0.02 1) lets the loops sag by millimetres. With MuJoCo's
+      constraint stabilisation the loop error in motion grows with time constant x timestep
+      (measured on case 1 at 0.5 ms: 1.0e-5 m at 4 ms, 5.0e-6 m at 2 ms), so the time constant is
+      2 ms, critically damped: the smallest MuJoCo accepts at timesteps up to 1 ms (it clamps
+      timeconst to >= 2 timestep). The impedance is 0.9999 everywhere, not SPEC's 0.99-0.999: at
+      zero violation MuJoCo uses dmin, and a soft constraint then lets a fraction (1 - d) of the
+      closing acceleration through. Measured at consistent states of case 1 with the analytic
+      torques applied, the crank accelerations were off by 6 % with dmin = 0.99, 0.06 % with 0.9999.
     -->
-    <equality solref="0.004 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <equality solref="0.002 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
     <default class="crank">
       <!-- alpha range 20-160 deg: beyond it the crank folds onto the base. -->
       <joint type="hinge" axis="1 0 0" range="0.3490658503988659 2.792526803190927"/>

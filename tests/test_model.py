@@ -120,3 +120,9 @@ def test_a_changed_robot_is_read_not_assumed(tmp_path):
     np.testing.assert_allclose(params.bar_height, 0.07, atol=1e-12)
     assert params.platform_mass == pytest.approx(2 * 2700 * np.pi * 0.12**2 * 0.01, rel=1e-9)
     assert loop_violation(model, home_qpos(model)) < 1e-9
+
+
+def test_a_keyframe_that_does_not_close_its_loops_is_refused(tmp_path):
+    model = _edited_model(tmp_path, "0 0 0.13 1 0 0 0", "0 0 0.12 1 0 0 0")
+    with pytest.raises(ModelError, match="keyframe 'home' does not close its loops"):
+        RobotParameters.from_model(model)
