@@ -129,6 +129,27 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def _case_list(text: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of case numbers, e.g. 1,2,3")
+    return items
+
+
+def cmd_validate(args) -> int:
+    from validate.report import run_validation
+
+    model = load_model(args.model)
+    params = RobotParameters.from_model(model)
+    cases = [load_case(spec) for spec in args.cases]
+    for case in cases:
+        check_trajectory(params, case.initial_trajectory())
+    document = run_validation(model, params, cases, args.out, convergence=not args.no_convergence,
+                              log=lambda text: print(text, file=sys.stderr, flush=True))
+    print(Path(args.out, "report.md").read_text())
+    return 0 if document["all_passed"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="capaman", description="CaPaMan trajectory planning and MuJoCo cross-validation.")
     parser.add_argument("--model", default=None, help=f"MJCF model (default {default_model_path()})")
@@ -151,6 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
     rp.add_argument("--json", help="write per-step results and the summary to this JSON file")
     rp.set_defaults(run=cmd_replay)
+
+    va = sub.add_parser("validate", help="replay cases in MuJoCo, check every figure, write a report")
+    va.add_argument("--cases", type=_case_list, default=[str(n) for n in CASE_NUMBERS],
+                    help="comma-separated case numbers or case files (default 1,2,3,4,5)")
+    va.add_argument("--out", default="out/validation", help="output folder (default %(default)s)")
+    va.add_argument("--no-convergence", action="store_true", help="skip the timestep convergence study")
+    va.set_defaults(run=cmd_validate)
     return parser
 
 

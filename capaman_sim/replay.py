@@ -18,8 +18,9 @@ simulated crank angles and rates, the loop violation and MuJoCo's mechanical ene
   which makes it kp (alpha_ref - q) + kv (alpha_dot_ref - q_dot) exactly: a velocity reference
   (SPEC.md section 5: damping the absolute velocity alone lags by degrees). This is MuJoCo 4's
   ``pid`` actuator with position and velocity setpoints and no integral term.
-* ``feedforward``: the analytic torque plus a PD correction ten times softer; the correction
-  shows how little the analytic model leaves to feedback.
+* ``feedforward``: the analytic torque plus a PD correction four times softer (kp = 500 N m/rad,
+  kv = 3.5 N m s/rad, again critically damped); the correction shows how little the analytic
+  model leaves to feedback.
 * ``open_loop``: the analytic torques alone; reports how far the mechanism drifts.
 
 Before the motion the servo holds the start pose for ``settle`` seconds (default 0.2 s) so that
@@ -32,6 +33,9 @@ kv = 7 N m s/rad damps it critically. The servo is explicit (Euler integrator, s
 file), stable while kv h / J < 2 and omega h < 2: up to h = 1 ms. A step in the planned
 acceleration (a rest-to-rest spline starts with alpha_ddot != 0) cannot be followed by feedback
 alone: the servo lags for ~10/omega = 20 ms, the start-up transient that the summary keeps apart.
+(With feed-forward the same window holds a smaller numerical transient: symplectic Euler puts
+the first position step h^2 alpha_ddot ahead of the plan's h^2 alpha_ddot / 2, which rings the
+PD; it halves with the timestep.)
 """
 
 from __future__ import annotations
@@ -70,7 +74,7 @@ class ServoGains:
     kv: float  # N m s / rad
 
 
-DEFAULT_GAINS = {"feedback": ServoGains(2000.0, 7.0), "feedforward": ServoGains(200.0, 1.0),
+DEFAULT_GAINS = {"feedback": ServoGains(2000.0, 7.0), "feedforward": ServoGains(500.0, 3.5),
                  "open_loop": ServoGains(0.0, 0.0)}
 
 
@@ -210,21 +214,25 @@ def _captured_mujoco_warnings():
         mujoco.set_mju_user_warning(previous)
 
 
-def _violation(data: mujoco.MjData) -> float:
-    """Largest connect error (m) of the state the last mj_step started from."""
-    residual = data.efc_pos[:data.ne].reshape(-1, 3)
-    return float(np.max(np.linalg.norm(residual, axis=1))) if len(residual) else 0.0
+def _loop_rows(model: mujoco.MjModel) -> list:
+    """The connect equalities (3 constraint rows each, first in efc_pos)."""
+    return [e for e in range(model.neq) if model.eq_type[e] == mujoco.mjtEq.mjEQ_CONNECT]
 
 
-def _failure(data: mujoco.MjData, limit: float, warnings: list, where: str) -> str | None:
-    """Why the simulation has failed, or None."""
-    if warnings or not np.all(np.isfinite(data.qacc)) or not np.all(np.isfinite(data.qpos)):
+def _violation(residual: np.ndarray) -> np.ndarray:
+    """Largest connect error (m) per state from equality residuals (..., 3 n)."""
+    residual = np.asarray(residual)
+    if residual.shape[-1] == 0:
+        return np.zeros(residual.shape[:-1])
+    pairs = residual.reshape(residual.shape[:-1] + (residual.shape[-1] // 3, 3))
+    return np.max(np.linalg.norm(pairs, axis=-1), axis=-1)
+
+
+def _failure_text(warnings: list, violation: float, limit: float, where: str) -> str:
+    if warnings or not np.isfinite(violation):
         said = f" (MuJoCo: {warnings[0]})" if warnings else ""
         return f"simulation diverged {where}: NaN or huge acceleration{said}"
-    violation = _violation(data)
-    if violation > limit:
-        return f"simulation diverged {where}: a loop opened by {violation:.2e} m > {limit:.0e} m"
-    return None
+    return f"simulation diverged {where}: a loop opened by {violation:.2e} m > {limit:.0e} m"
 
 
 def _controls(mode: str, gains: ServoGains, alpha, alpha_dot, tau_ff):
@@ -270,41 +278,48 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     hold = _controls(mode, gains, start, zero, hold_ff)
 
     layout = params.layout
-    record = {name: np.full(shape, np.nan) for name, shape in (
-        ("tau", (steps, 3)), ("violation", (steps,)), ("energy", (steps,)),
-        ("qpos", (steps, sim.nq)), ("qvel", (steps, sim.nv)))}
-    failure, n = None, -1
-    report_every = max(1, steps // 20)
+    ne = 3 * len(_loop_rows(sim))
+    qpos_log, qvel_log = np.full((steps, sim.nq), np.nan), np.full((steps, sim.nv), np.nan)
+    force_log, energy_log = np.full((steps, sim.nv), np.nan), np.full((steps, 2), np.nan)
+    loop_log = np.full((steps, ne), np.nan)
+    failure, recorded = None, 0
+    check_every = 50  # steps between vectorised divergence checks (warnings are checked every step)
     with _captured_mujoco_warnings() as warnings:
         for _ in range(int(round(settle / timestep))):
             data.ctrl[:] = hold
             mujoco.mj_step(sim, data)
-            failure = _failure(data, divergence, warnings, "while settling before the motion")
-            if failure:
+            if warnings or _violation(data.efc_pos[:ne]) > divergence:
+                failure = _failure_text(warnings, _violation(data.efc_pos[:ne]), divergence,
+                                        "while settling before the motion")
                 break
         data.time = 0.0
+        # views stay valid for the whole run: the hot loop only copies, the checks are batched
+        qpos, qvel, qfrc, energy, control = data.qpos, data.qvel, data.qfrc_actuator, data.energy, data.ctrl
         for n in range(steps if failure is None else 0):
-            record["qpos"][n] = data.qpos
-            record["qvel"][n] = data.qvel
-            data.ctrl[:] = ctrl[n]
+            qpos_log[n], qvel_log[n] = qpos, qvel
+            control[:] = ctrl[n]
             mujoco.mj_step(sim, data)  # forces, energy and constraint errors below belong to state n
-            record["tau"][n] = data.qfrc_actuator[layout.crank_dof]
-            record["energy"][n] = data.energy[0] + data.energy[1]
-            record["violation"][n] = _violation(data)
-            failure = _failure(data, divergence, warnings, f"at step {n} (t = {t[n]:.4f} s)")
-            if failure:
-                break
-            if progress is not None and n % report_every == 0:
-                progress(n / steps)
-    recorded = n + 1 if failure is None else max(n, 0)
-    record["alpha"] = record["qpos"][:, layout.crank_qpos]
-    record["alpha_dot"] = record["qvel"][:, layout.crank_dof]
+            force_log[n], energy_log[n], loop_log[n] = qfrc, energy, data.efc_pos[:ne]
+            recorded = n + 1
+            if warnings or n % check_every == check_every - 1 or n == steps - 1:
+                violation = _violation(loop_log[recorded - check_every:recorded] if n >= check_every
+                                       else loop_log[:recorded])
+                bad = ~np.isfinite(violation) | (violation > divergence)
+                if warnings or np.any(bad):
+                    first = recorded - len(violation) + (int(np.argmax(bad)) if np.any(bad) else len(violation) - 1)
+                    failure = _failure_text(warnings, float(violation[first - recorded + len(violation)]),
+                                            divergence, f"at step {first} (t = {t[first]:.4f} s)")
+                    recorded = first
+                    break
+                if progress is not None:
+                    progress(n / steps)
     keep = slice(0, recorded)
     replay = DynamicReplay(
         mode=mode, timestep=timestep, gains=gains, t=t[keep], alpha_plan=alpha_plan[keep],
-        alpha=record["alpha"][keep], alpha_dot=record["alpha_dot"][keep], tau=record["tau"][keep],
-        tau_feedforward=tau_ff[keep], loop_violation=record["violation"][keep], energy=record["energy"][keep],
-        qpos=record["qpos"][keep], qvel=record["qvel"][keep], complete=failure is None,
+        alpha=qpos_log[keep][:, layout.crank_qpos], alpha_dot=qvel_log[keep][:, layout.crank_dof],
+        tau=force_log[keep][:, layout.crank_dof], tau_feedforward=tau_ff[keep],
+        loop_violation=_violation(loop_log[keep]), energy=energy_log[keep].sum(axis=1),
+        qpos=qpos_log[keep], qvel=qvel_log[keep], complete=failure is None,
         settings={"mode": mode, "timestep": timestep, "kp": gains.kp, "kv": gains.kv, "settle": settle,
                   "integrator": mujoco.mjtIntegrator(sim.opt.integrator).name,
                   "loop_solref": sim.eq_solref[0].tolist(), "loop_solimp": sim.eq_solimp[0].tolist()})

@@ -1,0 +1,63 @@
+"""Replay speed: simulated seconds per wall second of the recorded dynamic replay, beside the raw
+mj_step rate of the same model with nothing recorded, and the inverse replay's samples per second.
+
+    python3 benchmarks/replay_rate.py [--case 4] [--repeat 3]
+
+Prints the figures; asserts nothing.
+"""
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+from capaman_sim.cases import load_case
+from capaman_sim.model import RobotParameters, load_model
+from capaman_sim.replay import _servo_model, DEFAULT_GAINS, dynamic_replay, inverse_replay
+
+
+def best_of(repeat, run):
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", default="4")
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    model = load_model()
+    params = RobotParameters.from_model(model)
+    trajectory = load_case(args.case).initial_trajectory()
+    T, h = float(trajectory.duration), model.opt.timestep
+    steps = int(round(T / h)) + 1
+    settle = 0.2
+
+    sim = _servo_model(model, params, "feedback", DEFAULT_GAINS["feedback"], h, None)
+    data = mujoco.MjData(sim)
+
+    def raw():
+        mujoco.mj_resetDataKeyframe(sim, data, 0)
+        for _ in range(steps + int(round(settle / h))):
+            mujoco.mj_step(sim, data)
+
+    raw_time = best_of(args.repeat, raw)
+    replay_time = best_of(args.repeat, lambda: dynamic_replay(model, params, trajectory, "feedback"))
+    t = np.arange(steps) * h
+    inverse_time = best_of(args.repeat, lambda: inverse_replay(model, params, trajectory, t))
+    simulated = T + settle
+    print(f"case {args.case}: T = {T} s (+ {settle} s settling), timestep {1e3 * h:g} ms, {steps} recorded steps")
+    print(f"  raw mj_step, nothing recorded : {simulated / raw_time:8.1f} simulated s per wall s")
+    print(f"  dynamic replay, recorded      : {simulated / replay_time:8.1f} simulated s per wall s "
+          f"({replay_time:.3f} s wall for the {T} s trajectory)")
+    print(f"  recording keeps {raw_time / replay_time:.0%} of the raw rate")
+    print(f"  inverse replay                : {steps / inverse_time:8.0f} samples per s")
+
+
+if __name__ == "__main__":
+    main()
