@@ -55,12 +55,18 @@ def cmd_evaluate(args) -> int:
     if args.trajectory is not None and args.case is not None:
         raise CapamanError("give either --case or --trajectory, not both")
     specs = [args.trajectory] if args.trajectory is not None else _cases_arg(args.case or "all")
+    samples = args.samples
+    if samples is None and args.trajectory is not None:
+        # a result file says which grid its energies were computed on: use the same by default
+        _, document = load_trajectory(args.trajectory)
+        samples = (document.get("settings") or {}).get("samples")
+    samples = int(samples or DEFAULT_SAMPLES)
     documents = []
     for spec in specs:
         case, trajectory, title = resolve_trajectory(spec, n_points=args.points, duration=args.T)
         if case is not None:
-            check_bounds(trajectory, case.lower, case.upper, args.samples)
-        evaluation = evaluate_trajectory(params, trajectory, args.samples)
+            check_bounds(trajectory, case.lower, case.upper, samples)
+        evaluation = evaluate_trajectory(params, trajectory, samples)
         print(format_summary(title, evaluation, args.energy))
         document = {"case": case.number if case is not None else None, "energy_measure": args.energy,
                     "model": str(args.model or default_model_path())}
@@ -141,13 +147,86 @@ def cmd_validate(args) -> int:
 
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
-    cases = [load_case(spec) for spec in args.cases]
-    for case in cases:
+    specs = args.cases if args.cases is not None else ([] if args.trajectory else [str(n) for n in CASE_NUMBERS])
+    entries = [load_case(spec) for spec in specs]
+    for case in entries:
         check_trajectory(params, case.initial_trajectory())
-    document = run_validation(model, params, cases, args.out, convergence=not args.no_convergence,
+    for path in args.trajectory or []:
+        case, trajectory, _ = resolve_trajectory(path)
+        check_trajectory(params, trajectory)
+        if case is not None:
+            check_bounds(trajectory, case.lower, case.upper, 2001)
+        entries.append((Path(path).stem, Path(path).stem, trajectory))
+    document = run_validation(model, params, entries, args.out, convergence=not args.no_convergence,
                               log=lambda text: print(text, file=sys.stderr, flush=True))
     print(Path(args.out, "report.md").read_text())
     return 0 if document["all_passed"] else 1
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def cmd_optimize(args) -> int:
+    from optimize.methods import METHODS
+    from optimize.problem import check_weights
+    from optimize.report import comparison_lines
+    from optimize.sweep import run_sweep
+
+    methods = list(METHODS) if args.method == "all" else [args.method]
+    if args.method != "all" and args.method not in METHODS:
+        raise CapamanError(f"unknown method '{args.method}' (choose from {', '.join(METHODS)} or all)")
+    if args.weights is not None:
+        check_weights(args.weights)
+    if args.budget is not None and args.budget <= 0:
+        raise CapamanError(f"the budget must be a positive number of evaluations, got {args.budget}")
+    if args.workers is not None and args.workers < 1:
+        raise CapamanError(f"--workers must be at least 1, got {args.workers}")
+    cases = [load_case(spec) for spec in _cases_arg(args.case)]
+    params = RobotParameters.load(args.model)
+    for case in cases:  # refuse an infeasible case before any run
+        check_trajectory(params, case.initial_trajectory())
+    jobs = [{"case": case.source, "method": method, "weights": args.weights, "seed": args.seed,
+             "budget": args.budget, "measure": args.energy, "model": args.model, "out": args.out}
+            for case in cases for method in methods]
+
+    def finished(done, total, job, result):
+        _say(f"[{done}/{total}] case {result['case']} {result['method']}: f = {result['objective']:.6f} "
+             f"in {result['wall_time']:.2f} s ({result['evaluations']} evaluations)")
+
+    results = run_sweep(jobs, workers=args.workers or 1, dask_address=args.dask, progress=finished, job_progress=_say)
+    print("\n".join(comparison_lines(results, cases)))
+    if args.out:
+        print(f"results in {args.out}/")
+    return 0
+
+
+def cmd_pareto(args) -> int:
+    from optimize.methods import run_slsqp
+    from optimize.pareto import front_marks, pareto_study, plot_front
+
+    params = RobotParameters.load(args.model)
+    case = load_case(args.case)
+    check_trajectory(params, case.initial_trajectory())
+    study = pareto_study(params, case, measure=args.energy, seed=args.seed, progress=_say)
+    ours = run_slsqp(params, case, measure=args.energy, seed=args.seed)
+    marks = front_marks(params, case, study, ours)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot_front(out / f"pareto_case{case.number}.png", study, case, marks)
+    study["marks"] = {k: list(v) for k, v in marks.items()}
+    study["our_optimum"] = ours.to_json()
+    _write_json(out / f"pareto_case{case.number}.json", study)
+    hv = study["hypervolume"]
+    print(f"{case.name}: hypervolume on (E/E0, T/T0) up to the reference point {tuple(study['reference_point'])}:")
+    print(f"  epsilon-constraint {hv['epsilon_constraint']:.4f}   NSGA-II {hv['nsga2']:.4f}   "
+          f"initial shape time-scaled {hv['time_scaling']:.4f}")
+    eps = study["epsilon_constraint"]
+    print("  T (s)   min E (J)")
+    for T, E in zip(eps["T"], eps["E"]):
+        print(f"  {T:6.3f}  {E:9.4f}")
+    print(f"wrote {out / f'pareto_case{case.number}.png'}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -159,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--case", help="case number 1-5, 'all', or a case file (TOML, degrees)")
     ev.add_argument("--trajectory", help="trajectory JSON file (control_points in rad, T in s)")
     ev.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
-    ev.add_argument("--samples", type=_integer, default=DEFAULT_SAMPLES, help="time samples (default %(default)s)")
+    ev.add_argument("--samples", type=_integer, default=None,
+                    help=f"time samples (default {DEFAULT_SAMPLES}, or the grid a result file was computed on)")
     ev.add_argument("--points", type=_integer, default=DEFAULT_POINTS, help="N_p interpolation points per leg")
     ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
                     help="the energy measure to mark (all are printed; default %(default)s)")
@@ -174,11 +254,33 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(run=cmd_replay)
 
     va = sub.add_parser("validate", help="replay cases in MuJoCo, check every figure, write a report")
-    va.add_argument("--cases", type=_case_list, default=[str(n) for n in CASE_NUMBERS],
-                    help="comma-separated case numbers or case files (default 1,2,3,4,5)")
+    va.add_argument("--cases", type=_case_list, default=None,
+                    help="comma-separated case numbers or case files (default 1,2,3,4,5 unless --trajectory)")
+    va.add_argument("--trajectory", action="append", metavar="FILE",
+                    help="a trajectory or optimisation result JSON to validate (repeatable)")
     va.add_argument("--out", default="out/validation", help="output folder (default %(default)s)")
     va.add_argument("--no-convergence", action="store_true", help="skip the timestep convergence study")
     va.set_defaults(run=cmd_validate)
+
+    op = sub.add_parser("optimize", help="optimise a case's trajectory (eq. 13) by one or all methods")
+    op.add_argument("--case", required=True, help="case number 1-5, 'all', or a case file")
+    op.add_argument("--method", default="all", help="ga, slsqp, cmaes, timescale or all (default all)")
+    op.add_argument("--weights", type=float, nargs=2, metavar=("K1", "K2"), default=None,
+                    help="weights of E/E0 and T/T0 (default: the case's)")
+    op.add_argument("--seed", type=_integer, default=0)
+    op.add_argument("--budget", type=_integer, default=None, help="objective evaluations per run (default per method)")
+    op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
+    op.add_argument("--out", default="out/optimize", help="folder for the result JSON files (default %(default)s)")
+    op.add_argument("--workers", type=_integer, default=None, help="local worker processes (default 1: in this process)")
+    op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
+    op.set_defaults(run=cmd_optimize)
+
+    pa = sub.add_parser("pareto", help="the energy-time Pareto front of a case")
+    pa.add_argument("--case", required=True, help="case number 1-5 or a case file")
+    pa.add_argument("--seed", type=_integer, default=0)
+    pa.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE)
+    pa.add_argument("--out", default="out/pareto", help="output folder (default %(default)s)")
+    pa.set_defaults(run=cmd_pareto)
     return parser
 
 

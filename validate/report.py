@@ -125,9 +125,10 @@ def _plot_convergence(path, rows):
     plt.close(fig)
 
 
-def run_validation(model, params, cases, out_dir, convergence=True, log=print) -> dict:
-    """Replay ``cases`` (each with its initial trajectory, or ``(case, trajectory)`` pairs),
-    write the report into ``out_dir`` and return the whole document (``all_passed`` inside)."""
+def run_validation(model, params, entries, out_dir, convergence=True, log=print) -> dict:
+    """Replay ``entries`` -- cases (their initial trajectories) or ``(key, title, trajectory)``
+    triples, e.g. optimisation results -- write the report into ``out_dir`` and return the whole
+    document (``all_passed`` inside)."""
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -136,33 +137,33 @@ def run_validation(model, params, cases, out_dir, convergence=True, log=print) -
     document = {"cases": {}, "tolerances": dict(TOLERANCES), "convergence": {}}
     start = time.perf_counter()
     plotted_convergence = False
-    for entry in cases:
-        case, trajectory = entry if isinstance(entry, tuple) else (entry, entry.initial_trajectory())
-        log(f"validate {case.name}: replaying ({time.perf_counter() - start:.1f} s elapsed)")
+    for entry in entries:
+        key, title, trajectory = entry if isinstance(entry, tuple) else (
+            str(entry.number), entry.name, entry.initial_trajectory())
+        log(f"validate {title}: replaying ({time.perf_counter() - start:.1f} s elapsed)")
         comparison = replay_case(model, params, trajectory)
         summary = summarise(comparison)
-        figure_path = out / f"case{case.number}_torque.png"
-        _plot_case(figure_path, case.name, comparison)
-        summary["figure"] = figure_path.name
-        summary["T"] = float(trajectory.duration)
-        summary["settings"] = {"feedback": comparison.feedback.settings, "feedforward": comparison.feedforward.settings}
+        figure_path = out / f"case{key}_torque.png"
+        _plot_case(figure_path, title, comparison)
+        summary.update(figure=figure_path.name, title=title, T=float(trajectory.duration),
+                       settings={"feedback": comparison.feedback.settings,
+                                 "feedforward": comparison.feedforward.settings})
         if convergence:
-            log(f"validate {case.name}: convergence study")
+            log(f"validate {title}: convergence study")
             rows = convergence_study(model, params, trajectory)
-            orders = observed_orders(rows)
             finest = {r["loop_timeconst"]: r["rms_rel"] for r in rows
                       if r["mode"] == "feedforward" and r["timestep"] == min(TIMESTEPS) and "rms_rel" in r}
             coarse = {r["loop_timeconst"]: r["rms_rel"] for r in rows
                       if r["mode"] == "feedforward" and r["timestep"] == 0.001 and "rms_rel" in r}
-            shrinks = all(finest[tc] < coarse[tc] for tc in finest)
-            summary["passed"]["convergence_shrinks"] = bool(shrinks)
+            shrinks = bool(finest) and all(finest[tc] < coarse.get(tc, np.inf) for tc in finest)
+            summary["passed"]["convergence_shrinks"] = shrinks
             summary["all_passed"] = summary["all_passed"] and shrinks
-            document["convergence"][str(case.number)] = {"rows": rows, "observed_order_feedforward": {
-                str(k): v for k, v in orders.items()}}
+            document["convergence"][key] = {"rows": rows, "observed_order_feedforward": {
+                str(k): v for k, v in observed_orders(rows).items()}}
             if not plotted_convergence:
                 _plot_convergence(out / "convergence.png", rows)
                 plotted_convergence = True
-        document["cases"][str(case.number)] = summary
+        document["cases"][key] = summary
     document["all_passed"] = all(s["all_passed"] for s in document["cases"].values())
     (out / "validation.json").write_text(json.dumps(document, indent=1))
     (out / "report.md").write_text(markdown_report(document))
@@ -179,7 +180,8 @@ def markdown_report(document: dict) -> str:
              "input), feed-forward plus a soft PD, and open loop. Tolerances and their reasons are in",
              "`capaman_sim/comparison.py`.", ""]
     numbers = list(document["cases"])
-    header = "| figure | tolerance | " + " | ".join(f"case {n}" for n in numbers) + " |"
+    header = "| figure | tolerance | " + " | ".join(document["cases"][n].get("title", f"case {n}")
+                                                  for n in numbers) + " |"
     lines += [header, "|" + "---|" * (2 + len(numbers))]
     for key, run, label in FIGURE_LABELS:
         cells = []
@@ -196,7 +198,8 @@ def markdown_report(document: dict) -> str:
     energy = " | ".join(f"{document['cases'][n]['figures']['energy_analytic']['absolute']:.4g} / "
                         f"{document['cases'][n]['figures']['energy_feedback']['absolute']:.4g}" for n in numbers)
     lines.append(f"| absolute energy, analytic / simulated (J) | | {energy} |")
-    lines += ["", "Figures: " + ", ".join(f"[case {n}]({document['cases'][n]['figure']})" for n in numbers), ""]
+    lines += ["", "Figures: " + ", ".join(f"[{document['cases'][n].get('title', n)}]({document['cases'][n]['figure']})"
+                                          for n in numbers), ""]
     if document["convergence"]:
         lines += ["## Convergence study", "",
                   "Feed-forward runs isolate the numerical error; feedback-alone runs add the servo's own lag,",

@@ -1,0 +1,253 @@
+"""Optimisers for eq. 13, all on the same model and scored on the same grid.
+
+* ``timescale``: the baseline -- the initial trajectory's shape, only its duration T optimised;
+* ``ga``: the paper's method, GAOT's real-coded GA (``optimize.gaot``), 200 x 200, N_p = 80;
+* ``slsqp``: scipy's SLSQP on a reduced, well-conditioned parameterisation (N_p = 8: six free
+  control points per independent leg, and T / T0), with the angle bounds as linear constraints
+  on the time grid (alpha is linear in the control points and does not depend on T, so their
+  Jacobian is exact) and the objective's gradient by central differences, all 2n of them
+  evaluated as one batch; several starts (the initial trajectory at T0, at the time-scaled
+  optimum, and seeded perturbations of it);
+* ``cmaes``: CMA-ES (the ``cma`` package) on the same reduced parameterisation, whole
+  populations evaluated at once, the strong derivative-free reference.
+
+Reduced results are also re-expressed with N_p = 80 (the reduced spline sampled at the 80 knots
+and interpolated) and scored again, reported under ``extra["recovered_n_points_80"]``.
+Every method returns an :class:`~optimize.results.OptimizationResult`; the same seed gives the
+same result.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+from capaman_sim.errors import CapamanError
+from capaman_sim.trajectory import DEFAULT_POINTS, CubicBSplineTrajectory
+
+from .gaot import GaotGA
+from .problem import DEFAULT_SAMPLES, PymooProblem, TrajectoryProblem
+from .results import make_result
+
+METHODS = ("timescale", "ga", "slsqp", "cmaes")
+DEFAULT_BUDGETS = {"timescale": 400, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000}
+REDUCED_POINTS = 8
+GA_POPULATION = 200
+PENALTY = 100.0  # per radian of bound violation, for the methods that rank infeasible candidates
+FINITE_CAP = 1e3  # stands for +inf (outside the workspace) where an optimiser needs a number
+
+
+class Tracker:
+    """Counts evaluations and keeps the best feasible f with its history and progress output."""
+
+    def __init__(self, problem: TrajectoryProblem, budget: int, label: str, progress=None):
+        self.problem, self.budget, self.label, self.progress = problem, int(budget), label, progress
+        self.evaluations, self.best_f, self.best_x = 0, np.inf, None
+        self.history, self.start = [], time.perf_counter()
+        self._last_report = -1.0
+
+    @property
+    def exhausted(self) -> bool:
+        return self.evaluations >= self.budget
+
+    def wall(self) -> float:
+        return time.perf_counter() - self.start
+
+    def objective(self, x) -> np.ndarray:
+        """Penalised f of a batch (capped), recording the best feasible candidate."""
+        x = np.atleast_2d(x)
+        scores = self.problem.evaluate(x)
+        self.evaluations += len(x)
+        feasible = np.where(scores.feasible, scores.objective, np.inf)
+        i = int(np.argmin(feasible))
+        if feasible[i] < self.best_f:
+            self.best_f, self.best_x = float(feasible[i]), x[i].copy()
+        self.history.append([self.evaluations, self.best_f, round(self.wall(), 4)])
+        if self.progress is not None and self.wall() - self._last_report > 0.5:
+            self._last_report = self.wall()
+            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f}")
+        k1, k2 = self.problem.weights
+        penalised = (k1 * scores.energy / self.problem.E0 + k2 * scores.T / self.problem.T0
+                     + PENALTY * scores.violation)
+        return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
+
+
+def _check_budget(budget) -> int:
+    if budget is None:
+        return None
+    if int(budget) <= 0:
+        raise CapamanError(f"the budget must be a positive number of evaluations, got {budget}")
+    return int(budget)
+
+
+def _problem(params, case, n_points, weights, measure, samples, T_bounds):
+    kwargs = {} if T_bounds is None else {"T_bounds": T_bounds}
+    return TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
+                             weights=weights, **kwargs)
+
+
+def time_scaling(problem: TrajectoryProblem, tracker: Tracker) -> float:
+    """Best duration (s) for the initial shape: a batch scan over the duration bounds, refined by
+    bounded Brent iterations."""
+    lo, hi = problem.T_bounds
+    grid = np.geomspace(lo, hi, 64)
+    genes = np.stack([problem.initial_x(T) for T in grid])
+    f = tracker.objective(genes)
+    i = int(np.argmin(f))
+    bracket = (grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
+    remaining = max(tracker.budget - tracker.evaluations, 1)
+    found = minimize_scalar(lambda T: float(tracker.objective(problem.initial_x(T)[None])[0]),
+                            bounds=bracket, method="bounded", options={"maxiter": remaining, "xatol": 1e-6})
+    return float(found.x) if found.fun <= f[i] else float(grid[i])
+
+
+def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None,
+                  seed=None, progress=None, T_bounds=None):
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds)
+    tracker = Tracker(problem, _check_budget(budget) or DEFAULT_BUDGETS["timescale"], f"timescale {case.name}", progress)
+    T = time_scaling(problem, tracker)
+    return make_result(problem, "timescale", problem.initial_x(T), seed, tracker.evaluations, tracker.wall(),
+                       tracker.history, {"budget": tracker.budget})
+
+
+def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
+           progress=None, T_bounds=None, pop_size=GA_POPULATION):
+    from pymoo.core.callback import Callback
+    from pymoo.optimize import minimize as pymoo_minimize
+
+    budget = _check_budget(budget) or DEFAULT_BUDGETS["ga"]
+    generations = budget // pop_size
+    if generations < 1:
+        raise CapamanError(f"a GA budget of {budget} evaluations is less than one generation of {pop_size}")
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds)
+    tracker = Tracker(problem, budget, f"ga {case.name}", None)
+    start = time.perf_counter()
+
+    class Progress(Callback):
+        def notify(self, algorithm):
+            best = float(algorithm.best_f)
+            tracker.history.append([algorithm.evaluator.n_eval, best, round(time.perf_counter() - start, 4)])
+            if progress is not None and (algorithm.n_iter % 10 == 0 or algorithm.n_iter == generations):
+                progress(f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
+                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f}")
+
+    algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x())
+    result = pymoo_minimize(PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed,
+                            callback=Progress(), verbose=False)
+    algorithm = result.algorithm  # minimize() ran on a copy
+    x = algorithm.best_x if algorithm.best_x is not None else result.X
+    return make_result(problem, "ga", x, seed, algorithm.evaluator.n_eval, time.perf_counter() - start,
+                       tracker.history, {"population": pop_size, "generations": generations, "budget": budget,
+                                         "selection": "normalised geometric, q = 0.08",
+                                         "crossovers": "arithmetic 2, heuristic 2 (3 retries), simple 2",
+                                         "mutations": "boundary 4, multi-non-uniform 6, non-uniform 4, uniform 4 (b = 3)",
+                                         "penalty_per_rad": PENALTY})
+
+
+def _linear_bounds(problem: TrajectoryProblem):
+    """alpha on the grid is affine in the genes: lower <= A x + a <= upper as G x + g >= 0."""
+    n = problem.n_var
+    base = problem.angles_on_grid(np.zeros(n))[0]  # (3, S)
+    columns = problem.angles_on_grid(np.eye(n)) - base  # (n, 3, S)
+    inner = slice(1, -1)  # the end samples are fixed at the start and end angles
+    A = columns[:, :, inner].reshape(n, -1).T
+    a = base[:, inner].ravel()
+    lower = np.repeat(problem.case.lower, problem.samples - 2)
+    upper = np.repeat(problem.case.upper, problem.samples - 2)
+    G = np.vstack([A, -A])
+    g = np.concatenate([a - lower, upper - a])
+    return G, g
+
+
+def _gradient(tracker: Tracker, x, step=1e-6):
+    """f and its gradient by central differences, the 2n perturbed candidates in one batch."""
+    n = len(x)
+    batch = np.vstack([x, x + step * np.eye(n), x - step * np.eye(n)])
+    f = tracker.objective(batch)
+    return f[0], (f[1:n + 1] - f[n + 1:]) / (2 * step)
+
+
+def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, measure, samples, T_bounds):
+    """The reduced optimum with N_p = 80 (sampled at the 80 knots, interpolated) and its scores."""
+    trajectory = problem_reduced.decode(x)
+    T = float(trajectory.duration)
+    knots = np.linspace(0.0, T, DEFAULT_POINTS)
+    full = CubicBSplineTrajectory.from_points(trajectory(knots).T, T)
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds)
+    scores = problem.evaluate(problem.encode(full)[None])
+    return {"n_points": DEFAULT_POINTS, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
+            "T": T, "bound_violation_rad": float(scores.violation[0])}
+
+
+def _starts(problem: TrajectoryProblem, tracker: Tracker, rng, count: int):
+    T_best = time_scaling(problem, tracker)
+    base = problem.initial_x(T_best)
+    starts = [problem.initial_x(), base]
+    for _ in range(max(count - 2, 0)):
+        x = base.copy()
+        x[:-1] += rng.normal(0.0, 0.05, len(x) - 1)
+        x[-1] *= np.exp(rng.normal(0.0, 0.2))
+        starts.append(np.clip(x, problem.xl, problem.xu))
+    return starts
+
+
+def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
+              progress=None, T_bounds=None, n_points=REDUCED_POINTS, n_starts=4):
+    budget = _check_budget(budget) or DEFAULT_BUDGETS["slsqp"]
+    problem = _problem(params, case, n_points, weights, measure, samples, T_bounds)
+    tracker = Tracker(problem, budget, f"slsqp {case.name}", progress)
+    rng = np.random.default_rng(seed)
+    G, g = _linear_bounds(problem)
+    constraint = {"type": "ineq", "fun": lambda x: G @ x + g, "jac": lambda x: G}
+    runs = []
+    for x0 in _starts(problem, tracker, rng, n_starts):
+        if tracker.exhausted:
+            break
+        iterations = max(1, (tracker.budget - tracker.evaluations) // (2 * problem.n_var + 1))
+        found = minimize(lambda x: _gradient(tracker, x), x0, jac=True, method="SLSQP",
+                         bounds=list(zip(problem.xl, problem.xu)), constraints=[constraint],
+                         options={"maxiter": min(iterations, 300), "ftol": 1e-10})
+        runs.append({"start_T": float(x0[-1] * problem.T0), "f": float(found.fun), "iterations": int(found.nit),
+                     "message": str(found.message)})
+    if tracker.best_x is None:
+        raise CapamanError(f"slsqp found no feasible trajectory for {case.name}")
+    extra = {"starts": runs, "recovered_n_points_80": _recover_full(problem, tracker.best_x, params, case, weights,
+                                                                   measure, samples, T_bounds)}
+    return make_result(problem, "slsqp", tracker.best_x, seed, tracker.evaluations, tracker.wall(), tracker.history,
+                       {"budget": budget, "n_starts": n_starts, "gradient": "central differences, step 1e-6, one batch",
+                        "constraints": "angle bounds on the time grid, linear, exact Jacobian"}, extra)
+
+
+def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
+              progress=None, T_bounds=None, n_points=REDUCED_POINTS, sigma0=0.1):
+    import cma
+
+    budget = _check_budget(budget) or DEFAULT_BUDGETS["cmaes"]
+    problem = _problem(params, case, n_points, weights, measure, samples, T_bounds)
+    tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)
+    x0 = problem.initial_x(time_scaling(problem, tracker))
+    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": int(seed) + 1, "verbose": -9,
+               "maxfevals": budget, "tolfun": 1e-12, "tolx": 1e-10}
+    strategy = cma.CMAEvolutionStrategy(x0, sigma0, options)
+    while not strategy.stop() and not tracker.exhausted:
+        candidates = np.array(strategy.ask())
+        strategy.tell(list(candidates), tracker.objective(candidates).tolist())
+    if tracker.best_x is None:
+        raise CapamanError(f"cmaes found no feasible trajectory for {case.name}")
+    extra = {"stop": {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in strategy.stop().items()},
+             "recovered_n_points_80": _recover_full(problem, tracker.best_x, params, case, weights, measure,
+                                                    samples, T_bounds)}
+    return make_result(problem, "cmaes", tracker.best_x, seed, tracker.evaluations, tracker.wall(), tracker.history,
+                       {"budget": budget, "sigma0": sigma0, "popsize": int(strategy.popsize)}, extra)
+
+
+RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes": run_cmaes}
+
+
+def run_method(method: str, params, case, **kwargs):
+    """Run one optimiser by name (``METHODS``)."""
+    if method not in RUNNERS:
+        raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")
+    return RUNNERS[method](params, case, **kwargs)

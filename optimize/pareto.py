@@ -1,0 +1,174 @@
+"""The energy-time Pareto front that the paper only samples with two weight pairs.
+
+* epsilon-constraint: the minimum energy at fixed duration over a grid of durations, each a
+  shape optimisation (SLSQP on the reduced parameterisation, as in ``optimize.methods``) warm-
+  started from the previous duration's optimum;
+* NSGA-II (pymoo) on (E / E0, T / T0) with the angle bounds as a constraint, for comparison;
+* the hypervolume of each front on the normalised objectives (E / E0, T / T0) with the fixed
+  reference point ``REFERENCE_POINT`` = (2, 4): points beyond it do not count.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .methods import REDUCED_POINTS, Tracker, _linear_bounds
+from .problem import DEFAULT_SAMPLES, ParetoProblem, TrajectoryProblem
+
+REFERENCE_POINT = (2.0, 4.0)  # (E / E0, T / T0)
+DEFAULT_DURATIONS = tuple(np.round(np.geomspace(0.15, 1.5, 16), 4))  # s
+
+
+def non_dominated(points: np.ndarray) -> np.ndarray:
+    """Mask of the points (n, 2) not dominated by any other (both objectives minimised)."""
+    points = np.asarray(points, dtype=float)
+    keep = np.ones(len(points), dtype=bool)
+    for i, p in enumerate(points):
+        dominated = np.all(points <= p, axis=1) & np.any(points < p, axis=1)
+        keep[i] = not np.any(dominated)
+    return keep
+
+
+def hypervolume(points, reference=REFERENCE_POINT) -> float:
+    """Area dominated by ``points`` (n, 2) and bounded by ``reference`` (pymoo's HV)."""
+    from pymoo.indicators.hv import HV
+
+    points = np.asarray(points, dtype=float)
+    inside = np.all(points < np.asarray(reference), axis=1)
+    if not np.any(inside):
+        return 0.0
+    return float(HV(ref_point=np.asarray(reference, dtype=float))(points[inside]))
+
+
+def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absolute", samples=DEFAULT_SAMPLES,
+                       n_points=REDUCED_POINTS, progress=None) -> dict:
+    """Minimum energy at each fixed duration (s). Returns T, E (J), the genes and evaluations."""
+    durations = np.asarray(sorted(durations), dtype=float)
+    bounds = (min(durations.min(), case.T0) * 0.999, max(durations.max(), case.T0) * 1.001)
+    problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
+                                weights=(1.0, 0.0), T_bounds=bounds)
+    tracker = Tracker(problem, 10**9, f"pareto {case.name}", progress)
+    G, g = _linear_bounds(problem)
+    shape_bounds = list(zip(problem.xl[:-1], problem.xu[:-1]))
+    start = time.perf_counter()
+    shape = problem.initial_x()[:-1]
+    energies, genes = [], []
+    for T in durations:
+        tau = T / problem.T0
+
+        def objective(s):
+            n = len(s)
+            batch = np.vstack([s, s + 1e-6 * np.eye(n), s - 1e-6 * np.eye(n)])
+            f = tracker.objective(np.column_stack([batch, np.full(len(batch), tau)]))
+            return f[0], (f[1:n + 1] - f[n + 1:]) / 2e-6
+
+        constraint = {"type": "ineq", "fun": lambda s: G[:, :-1] @ s + G[:, -1] * tau + g, "jac": lambda s: G[:, :-1]}
+        found = minimize(objective, shape, jac=True, method="SLSQP", bounds=shape_bounds,
+                         constraints=[constraint], options={"maxiter": 200, "ftol": 1e-10})
+        candidate = np.append(found.x, tau)
+        scores = problem.evaluate(candidate[None])
+        if not scores.feasible[0]:  # keep the warm start rather than an infeasible point
+            candidate = np.append(shape, tau)
+            scores = problem.evaluate(candidate[None])
+        shape = candidate[:-1]
+        energies.append(float(scores.energy[0]))
+        genes.append(candidate.tolist())
+    return {"T": durations.tolist(), "E": energies, "genes": genes, "evaluations": tracker.evaluations,
+            "wall_time": time.perf_counter() - start, "E0": problem.E0, "T0": problem.T0, "n_points": n_points}
+
+
+def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=REDUCED_POINTS, pop_size=100,
+          generations=100, seed=0, T_bounds=(0.1, 3.0)) -> dict:
+    """NSGA-II front on (E / E0, T / T0); the initial population holds the time-scaled initial
+    trajectory over the duration range besides random candidates."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.optimize import minimize as pymoo_minimize
+
+    problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
+                                weights=(1.0, 1.0), T_bounds=T_bounds)
+    rng = np.random.default_rng(seed)
+    seeded = np.stack([problem.initial_x(T) for T in np.geomspace(*T_bounds, pop_size // 2)])
+    random = problem.xl + rng.random((pop_size - len(seeded), problem.n_var)) * (problem.xu - problem.xl)
+    start = time.perf_counter()
+    result = pymoo_minimize(ParetoProblem(problem), NSGA2(pop_size=pop_size, sampling=np.vstack([seeded, random])),
+                            ("n_gen", generations), seed=seed, verbose=False)
+    F = np.atleast_2d(result.F)
+    order = np.argsort(F[:, 1])
+    return {"E": (F[order, 0] * problem.E0).tolist(), "T": (F[order, 1] * problem.T0).tolist(),
+            "evaluations": int(result.algorithm.evaluator.n_eval), "wall_time": time.perf_counter() - start,
+            "E0": problem.E0, "T0": problem.T0, "seed": seed, "pop_size": pop_size, "generations": generations}
+
+
+def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed=0, durations=DEFAULT_DURATIONS,
+                 progress=None, nsga_generations=100) -> dict:
+    """Both fronts, their hypervolumes and the time-scaling curve of the initial trajectory."""
+    eps = epsilon_constraint(params, case, durations, measure, samples, progress=progress)
+    if progress is not None:
+        progress(f"pareto {case.name}: NSGA-II")
+    front = nsga2(params, case, measure, samples, seed=seed, generations=nsga_generations)
+    scaling_problem = TrajectoryProblem(params, case, samples=samples, measure=measure, weights=(1.0, 0.0),
+                                        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001))
+    scaled = scaling_problem.evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
+    E0, T0 = eps["E0"], eps["T0"]
+    normalise = lambda T, E: np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])  # noqa: E731
+    return {
+        "case": case.number, "measure": measure, "E0": E0, "T0": T0, "reference_point": list(REFERENCE_POINT),
+        "epsilon_constraint": eps, "nsga2": front,
+        "time_scaling": {"T": list(map(float, durations)), "E": scaled.energy.tolist()},
+        "hypervolume": {"epsilon_constraint": hypervolume(normalise(eps["T"], eps["E"])),
+                        "nsga2": hypervolume(normalise(front["T"], front["E"])),
+                        "time_scaling": hypervolume(normalise(durations, scaled.energy))},
+    }
+
+
+def plot_front(path, study: dict, case, marks: dict):
+    """E against T: both fronts, the time-scaling curve, and ``marks`` {label: (T, E)}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    eps, front, scaled = study["epsilon_constraint"], study["nsga2"], study["time_scaling"]
+    ax.plot(scaled["T"], scaled["E"], "-", color="0.6", label="initial shape, time-scaled")
+    ax.plot(eps["T"], eps["E"], "o-", color="tab:blue", label="epsilon-constraint (min E at fixed T)")
+    ax.plot(front["T"], front["E"], "x", color="tab:orange", label="NSGA-II")
+    styles = iter(["ks", "r^", "mv", "g*", "cD", "yP"])
+    for label, (T, E) in marks.items():
+        ax.plot([T], [E], next(styles), markersize=9, label=label)
+    ax.set_xlabel("duration T (s)")
+    ax.set_ylabel(f"{study['measure']} energy E (J)")
+    ax.set_yscale("log")
+    ax.set_title(f"{case.name}: energy-time trade-off")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+
+PARTNER_CASES = {1: 4, 4: 1, 2: 5, 5: 2}  # the same motion with the other weight pair
+
+
+def front_marks(params, case, study: dict, ours) -> dict:
+    """Points to mark on the front plot, {label: (T s, E J)}: the initial trajectory, our optimum
+    for the case's weights, and the paper's optimum of this case and of its partner case (the same
+    motion, other weights), placed at the paper's T_opt and at the paper's E_opt / E0 times our
+    E0 of that case: the paper's joules are not ours (SPEC.md section 4)."""
+    measure = study["measure"]
+    marks = {f"initial trajectory (T0 = {case.T0:g} s)": (case.T0, study["E0"]),
+             f"our optimum, K1/K2 = {case.weights[0]:g}/{case.weights[1]:g} (slsqp)": (ours.T, ours.energy[measure])}
+    numbers = [case.number] + ([PARTNER_CASES[case.number]] if case.number in PARTNER_CASES else [])
+    from capaman_sim.cases import load_case
+
+    for number in numbers:
+        other = load_case(number) if number != case.number else case
+        if not other.paper:
+            continue
+        E0 = study["E0"] if other is case else TrajectoryProblem(params, other, measure=measure).E0
+        marks[f"paper, case {number} (K1/K2 = {other.weights[0]:g}/{other.weights[1]:g}): T_opt, E_opt/E0 x our E0"] = \
+            (other.paper["T_opt"], other.paper["E_opt"] / other.paper["E0"] * E0)
+    return marks

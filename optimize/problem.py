@@ -1,0 +1,195 @@
+"""The optimisation problem of the paper (eq. 12-13), evaluated for a whole population at once.
+
+    min f = K1 E / E0 + K2 T / T0   subject to   alpha_k^l <= alpha_k(t) <= alpha_k^u
+
+over the B-spline control points of the three legs and the duration T. Start and end angles are
+fixed and the end velocities zero, so of each leg's N_p + 2 control points the first two and the
+last two follow from the others (p_0 = p_2 and (p_0 + 4 p_1 + p_2)/6 = alpha_start, likewise at
+the end): the free genes are p_2 .. p_{N_p - 1} of each *independent* leg (legs a case declares
+equal share one set, so they stay equal), and T / T0 (scaled so that every gene is O(1)).
+
+E is one of :mod:`capaman_sim.energy`'s measures (absolute work unless asked otherwise); E0 and
+T0 belong to the case's initial trajectory, always evaluated with N_p = 80 on the same time grid,
+so that every parameterisation is scored on the same scale. The angle bounds are checked on the
+time grid (``samples`` points), not only at the control points; a candidate that leaves them, or
+the workspace, is infeasible.
+
+Time scaling makes the parameterisation cheap: all evaluations use the normalised grid
+s = t / T, whose basis matrices are computed once (``capaman_sim.trajectory.basis_matrix``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pymoo.core.problem import Problem
+
+from capaman_sim.cases import Case
+from capaman_sim.energy import check_measure
+from capaman_sim.errors import CapamanError
+from capaman_sim.evaluation import trajectory_energy
+from capaman_sim.trajectory import DEFAULT_POINTS, CubicBSplineTrajectory, basis_matrix
+
+DEFAULT_SAMPLES = 201
+DEFAULT_T_BOUNDS = (0.1, 3.0)  # s
+VIOLATION_TOL = 1e-12  # rad: round-off allowed where the trajectory starts and ends on a bound
+
+
+def check_weights(weights) -> tuple:
+    """(K1, K2) if both are finite, non-negative and not both zero; else a one-line error."""
+    try:
+        k1, k2 = (float(w) for w in weights)
+    except (TypeError, ValueError):
+        raise CapamanError(f"weights must be two numbers K1 K2, got {weights!r}") from None
+    if not (np.isfinite(k1) and np.isfinite(k2)) or k1 < 0 or k2 < 0 or k1 + k2 == 0:
+        raise CapamanError(f"weights K1 K2 must be non-negative and not both zero, got {k1:g} {k2:g}")
+    return k1, k2
+
+
+def leg_groups(case: Case) -> list[list[int]]:
+    """Independent leg groups (0-based): the case's equal legs, then every other leg alone."""
+    groups = [[k - 1 for k in group] for group in case.equal_legs]
+    taken = {k for g in groups for k in g}
+    return groups + [[k] for k in range(3) if k not in taken]
+
+
+@dataclass
+class Evaluation:
+    """Scores of a population (each of shape (B,))."""
+
+    objective: np.ndarray  # f of eq. 13 (inf where infeasible)
+    energy: np.ndarray  # E in the problem's measure (inf where outside the workspace)
+    T: np.ndarray  # s
+    violation: np.ndarray  # rad beyond the angle bounds on the grid (0 when within)
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL)
+
+
+class TrajectoryProblem:
+    """Eq. 13 for one case with N_p interpolation points per leg; vectorised over candidates.
+
+    ``x`` has shape (B, n_var): the free control points of each leg group (rad) then T / T0.
+    """
+
+    def __init__(self, params, case: Case, n_points: int = DEFAULT_POINTS, samples: int = DEFAULT_SAMPLES,
+                 measure: str = "absolute", weights=None, T_bounds=DEFAULT_T_BOUNDS):
+        self.params, self.case = params, case
+        self.n_points, self.samples = int(n_points), int(samples)
+        if self.n_points < 4:
+            raise CapamanError(f"N_p must be at least 4 interpolation points, got {n_points}")
+        self.measure = check_measure(measure)
+        self.weights = check_weights(case.weights if weights is None else weights)
+        lo, hi = (float(x) for x in T_bounds)
+        if not 0 < lo < hi:
+            raise CapamanError(f"duration bounds must satisfy 0 < T_min < T_max, got {lo:g} {hi:g}")
+        self.T0 = case.T0
+        if not lo <= self.T0 <= hi:
+            raise CapamanError(f"T0 = {self.T0:g} s lies outside the duration bounds [{lo:g}, {hi:g}] s")
+        self.T_bounds = (lo, hi)
+        self.groups = leg_groups(case)
+        self.n_free = self.n_points - 2
+        self.n_var = len(self.groups) * self.n_free + 1
+        lower, upper = case.lower, case.upper
+        self.xl = np.concatenate([np.full(self.n_free, lower[g[0]]) for g in self.groups] + [[lo / self.T0]])
+        self.xu = np.concatenate([np.full(self.n_free, upper[g[0]]) for g in self.groups] + [[hi / self.T0]])
+        initial = case.initial_trajectory(n_points=DEFAULT_POINTS)
+        self.E0 = float(trajectory_energy(params, initial, self.samples, self.measure))
+        if not np.isfinite(self.E0) or self.E0 <= 0:
+            raise CapamanError(f"{case.name}: the initial trajectory's energy E0 = {self.E0} cannot normalise eq. 13")
+        self._basis = basis_matrix(self.n_points, self.samples, 0)
+
+    # -- parameterisation -----------------------------------------------------------------
+    def decode(self, x) -> CubicBSplineTrajectory:
+        """Trajectories (batch shape x.shape[:-1]) of genes ``x``."""
+        x = np.asarray(x, dtype=float)
+        return CubicBSplineTrajectory(self.control_points(x), x[..., -1] * self.T0)
+
+    def control_points(self, x) -> np.ndarray:
+        """B-spline control points (..., 3, N_p + 2) (rad) of genes ``x``; affine in x."""
+        x = np.asarray(x, dtype=float)
+        lead = x.shape[:-1]
+        N = self.n_points
+        control = np.empty(lead + (3, N + 2))
+        start, end = self.case.start, self.case.end
+        for i, group in enumerate(self.groups):
+            free = x[..., i * self.n_free:(i + 1) * self.n_free]
+            for k in group:
+                control[..., k, 2:N] = free
+                control[..., k, 0] = free[..., 0]
+                control[..., k, 1] = 1.5 * start[k] - 0.5 * free[..., 0]
+                control[..., k, N] = 1.5 * end[k] - 0.5 * free[..., -1]
+                control[..., k, N + 1] = free[..., -1]
+        return control
+
+    def encode(self, trajectory: CubicBSplineTrajectory) -> np.ndarray:
+        """Genes of a trajectory with this problem's N_p (its first leg of each group)."""
+        if trajectory.n_points != self.n_points:
+            raise CapamanError(f"trajectory has N_p = {trajectory.n_points}, the problem {self.n_points}")
+        p = trajectory.control_points
+        free = [p[..., g[0], 2:self.n_points] for g in self.groups]
+        return np.concatenate(free + [np.asarray(trajectory.duration / self.T0)[..., None]], axis=-1)
+
+    def initial_x(self, duration: float | None = None) -> np.ndarray:
+        """Genes of the case's initial trajectory (duration T0 unless given)."""
+        return self.encode(self.case.initial_trajectory(n_points=self.n_points, duration=duration))
+
+    # -- evaluation -----------------------------------------------------------------------
+    def angles_on_grid(self, x) -> np.ndarray:
+        """alpha (B, 3, S) on the normalised time grid; T does not enter."""
+        return self.control_points(np.atleast_2d(x)) @ self._basis.T
+
+    def bound_violation(self, x) -> np.ndarray:
+        """Largest excursion beyond [alpha^l, alpha^u] on the grid (rad, >= 0), shape (B,)."""
+        alpha = self.angles_on_grid(x)
+        lower, upper = self.case.lower[:, None], self.case.upper[:, None]
+        beyond = np.maximum(alpha - upper, lower - alpha)
+        return np.maximum(np.max(beyond, axis=(-2, -1)), 0.0)
+
+    def evaluate(self, x) -> Evaluation:
+        """Objective, energy, duration and bound violation of every candidate in ``x`` (B, n_var)."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        trajectories = self.decode(x)
+        energy = trajectory_energy(self.params, trajectories, self.samples, self.measure, check=False)
+        violation = self.bound_violation(x)
+        T = trajectories.duration
+        k1, k2 = self.weights
+        objective = k1 * energy / self.E0 + k2 * T / self.T0
+        scores = Evaluation(objective=objective, energy=energy, T=T, violation=violation)
+        scores.objective = np.where(scores.feasible, objective, np.inf)
+        return scores
+
+    def penalised(self, x, penalty: float = 100.0) -> np.ndarray:
+        """f plus ``penalty`` per radian of bound violation: finite for any candidate inside the
+        workspace, so that a genetic algorithm can rank infeasible ones (inf outside it)."""
+        e = self.evaluate(x)
+        k1, k2 = self.weights
+        f = k1 * e.energy / self.E0 + k2 * e.T / self.T0 + penalty * e.violation
+        return np.where(np.isfinite(e.energy), f, np.inf)
+
+
+class PymooProblem(Problem):
+    """The single-objective problem for pymoo algorithms: F = penalised f."""
+
+    def __init__(self, problem: TrajectoryProblem, penalty: float = 100.0):
+        super().__init__(n_var=problem.n_var, n_obj=1, xl=problem.xl, xu=problem.xu)
+        self.inner, self.penalty = problem, penalty
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        out["F"] = self.inner.penalised(x, self.penalty)[:, None]
+
+
+class ParetoProblem(Problem):
+    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0)."""
+
+    def __init__(self, problem: TrajectoryProblem):
+        super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
+        self.inner = problem
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        e = self.inner.evaluate(x)
+        energy = np.where(np.isfinite(e.energy), e.energy, 1e6 * self.inner.E0)
+        out["F"] = np.column_stack([energy / self.inner.E0, e.T / self.inner.T0])
+        out["G"] = np.where(np.isfinite(e.energy), e.violation, 1.0)[:, None]

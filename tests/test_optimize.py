@@ -1,0 +1,197 @@
+"""Trajectory optimisation: the problem, GAOT's operators, the optimisers, fronts and sweeps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from capaman.cli import main
+from capaman_sim.errors import CapamanError
+from capaman_sim.trajectory import check_bounds
+from optimize import gaot
+from optimize.methods import _gradient, Tracker, run_cmaes, run_ga, run_method, run_slsqp, run_timescale
+from optimize.pareto import epsilon_constraint, hypervolume, non_dominated
+from optimize.problem import TrajectoryProblem, check_weights
+
+
+@pytest.fixture(scope="module")
+def problem(params, cases):
+    return TrajectoryProblem(params, cases[1], n_points=8)  # case 2: legs 1 and 3 equal
+
+
+def test_genes_fix_start_end_and_rest_and_keep_equal_legs_equal(problem, rng):
+    x = problem.xl + rng.random((20, problem.n_var)) * (problem.xu - problem.xl)
+    trajectory = problem.decode(x)
+    T = trajectory.duration
+    case = problem.case
+    np.testing.assert_allclose(trajectory(np.zeros((20, 1)))[:, 0], np.broadcast_to(case.start, (20, 3)), atol=1e-13)
+    np.testing.assert_allclose(trajectory(T[:, None])[:, 0], np.broadcast_to(case.end, (20, 3)), atol=1e-13)
+    np.testing.assert_allclose(trajectory(np.zeros((20, 1)), 1), 0, atol=1e-12)
+    np.testing.assert_allclose(trajectory(T[:, None], 1), 0, atol=1e-12)
+    np.testing.assert_array_equal(trajectory.control_points[:, 0], trajectory.control_points[:, 2])
+    np.testing.assert_allclose(problem.encode(trajectory), x, atol=1e-15)
+    assert problem.n_var == 2 * 6 + 1
+
+
+def test_initial_trajectory_scores_one(problem):
+    scores = problem.evaluate(problem.initial_x())
+    assert scores.objective[0] == pytest.approx(1.0, abs=1e-12)  # K1 E0/E0 + K2 T0/T0
+    assert scores.violation[0] <= 1e-12
+
+
+def test_bound_violation_is_measured_on_the_grid(problem):
+    x = problem.initial_x()
+    x[3] = problem.case.upper[0] + 0.3  # a control point beyond alpha_1^u
+    violation = problem.bound_violation(x)[0]
+    with pytest.raises(Exception, match="leaves its range"):
+        check_bounds(problem.decode(x), problem.case.lower, problem.case.upper, problem.samples)
+    assert violation > 0.05 and np.isinf(problem.evaluate(x).objective[0])
+
+
+@pytest.mark.parametrize("weights,message", [((-0.1, 1.0), "non-negative"), ((0, 0), "not both zero"),
+                                             (("a", 1), "two numbers")])
+def test_bad_weights(weights, message):
+    with pytest.raises(CapamanError, match=message):
+        check_weights(weights)
+
+
+def test_normalised_geometric_selection_follows_its_distribution():
+    rng = np.random.default_rng(1)
+    fitness = np.arange(10.0)[::-1]  # index 9 is the best
+    picks = gaot.normalised_geometric_selection(fitness, 200_000, 0.08, rng)
+    share = np.bincount(picks, minlength=10)[::-1] / len(picks)  # by rank
+    q = 0.08
+    expected = q / (1 - (1 - q) ** 10) * (1 - q) ** np.arange(10)
+    np.testing.assert_allclose(share, expected, atol=3e-3)
+
+
+def test_gaot_operators_stay_in_bounds(rng):
+    xl, xu = np.zeros(6), np.ones(6)
+    a, b = rng.random(6), rng.random(6)
+    c1, c2 = gaot.arithmetic_crossover(a, b, rng)
+    np.testing.assert_allclose(c1 + c2, a + b)
+    h1, h2 = gaot.heuristic_crossover(a, b, rng, fa=0.0, fb=1.0, xl=xl, xu=xu)
+    assert np.all((h1 >= 0) & (h1 <= 1)) and np.array_equal(h2, a)
+    s1, s2 = gaot.simple_crossover(a, b, rng)
+    assert sorted(np.concatenate([s1, s2])) == sorted(np.concatenate([a, b]))
+    x = gaot.mutate("boundary", a, xl, xu, rng, 0.5)
+    assert np.sum(x != a) == 1 and set(x[x != a]) <= {0.0, 1.0}
+    early = [np.abs(gaot.mutate("nonuniform", a, xl, xu, rng, 0.0) - a).sum() for _ in range(300)]
+    late = [np.abs(gaot.mutate("nonuniform", a, xl, xu, rng, 0.95) - a).sum() for _ in range(300)]
+    assert np.mean(late) < 0.01 * np.mean(early)  # the steps shrink as (1 - G/Gmax)^b
+    m = gaot.mutate("multi_nonuniform", a, xl, xu, rng, 0.3)
+    assert np.all((m >= 0) & (m <= 1)) and np.sum(m != a) == 6
+
+
+def test_ga_is_reproducible_and_elitist(params, cases):
+    first = run_ga(params, cases[0], budget=2000, seed=7)
+    again = run_ga(params, cases[0], budget=2000, seed=7)
+    assert first.objective == again.objective
+    np.testing.assert_array_equal(first.control_points, again.control_points)
+    best = [row[1] for row in first.history]
+    assert all(b2 <= b1 for b1, b2 in zip(best, best[1:])) and best[-1] <= 1.0
+    assert first.evaluations == 2000
+
+
+def test_gradient_agrees_with_a_fourth_order_difference(params, cases):
+    # the batch central difference (step 1e-6) against a 4th-order difference (step 1e-4) on a
+    # smooth measure: both approximate the same derivative to ~1e-6 relative
+    problem = TrajectoryProblem(params, cases[2], n_points=8, measure="copper")
+    tracker = Tracker(problem, 10**6, "test")
+    x = problem.initial_x(0.5)
+    _, grad = _gradient(tracker, x)
+    h = 1e-4
+    n = len(x)
+    f = lambda y: tracker.objective(y)  # noqa: E731
+    ref = (-f(x + 2 * h * np.eye(n)) + 8 * f(x + h * np.eye(n)) - 8 * f(x - h * np.eye(n)) + f(x - 2 * h * np.eye(n))) / (12 * h)
+    np.testing.assert_allclose(grad, ref, rtol=1e-5, atol=1e-7 * np.abs(ref).max())
+
+
+def test_better_optimisers_beat_the_ga_and_the_time_scaling_baseline(params, cases):
+    case = cases[0]
+    ga = run_ga(params, case, budget=4000, seed=0)
+    scaling = run_timescale(params, case)
+    slsqp = run_slsqp(params, case, budget=4000, seed=0)
+    cmaes = run_cmaes(params, case, budget=3000, seed=0)
+    best = min(slsqp.objective, cmaes.objective)
+    assert best < ga.objective and best < scaling.objective
+    assert scaling.objective < 1.0  # stretching the initial trajectory already helps
+    for result in (ga, scaling, slsqp, cmaes):
+        assert result.feasible
+        # the bounds hold on a grid ten times finer than the optimiser's
+        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["samples"])
+    recovered = slsqp.extra["recovered_n_points_80"]
+    assert recovered["objective"] == pytest.approx(slsqp.objective, rel=1e-3)
+
+
+def test_same_seed_same_result(params, cases):
+    a = run_cmaes(params, cases[3], budget=600, seed=3)
+    b = run_cmaes(params, cases[3], budget=600, seed=3)
+    assert a.objective == b.objective and a.T == b.T
+
+
+def test_unknown_method_and_zero_budget(params, cases):
+    with pytest.raises(CapamanError, match="unknown method 'annealing'"):
+        run_method("annealing", params, cases[0])
+    with pytest.raises(CapamanError, match="budget must be a positive"):
+        run_method("slsqp", params, cases[0], budget=0)
+
+
+def test_epsilon_constraint_front_lies_below_time_scaling(params, cases):
+    case = cases[0]
+    front = epsilon_constraint(params, case, durations=(0.25, 0.4, 0.7))
+    scaling = TrajectoryProblem(params, case, T_bounds=(0.2, 1.0), weights=(1, 0))
+    baseline = scaling.evaluate(np.stack([scaling.initial_x(T) for T in front["T"]])).energy
+    assert np.all(np.array(front["E"]) <= baseline + 1e-9)
+    assert np.all(np.diff(front["E"]) < 0)  # more time, less energy
+
+
+def test_hypervolume_and_dominance():
+    assert hypervolume([[1.0, 1.0]], (2.0, 4.0)) == pytest.approx(3.0)
+    # [1, 2] x [3, 4] plus [1.5, 2] x [1, 4], minus their overlap [1.5, 2] x [3, 4]
+    assert hypervolume([[1.0, 3.0], [1.5, 1.0]], (2.0, 4.0)) == pytest.approx(1.0 + 1.5 - 0.5)
+    assert hypervolume([[3.0, 1.0]], (2.0, 4.0)) == 0.0
+    assert non_dominated(np.array([[1, 2], [2, 1], [2, 2]])).tolist() == [True, True, False]
+
+
+def test_sweep_on_a_local_dask_cluster_and_on_processes_matches_inline():
+    from distributed import LocalCluster
+
+    from optimize.sweep import run_sweep
+
+    jobs = [{"case": n, "method": "timescale"} for n in (1, 5)]
+    inline = [r["objective"] for r in run_sweep(jobs, workers=1)]
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        on_dask = [r["objective"] for r in run_sweep(jobs, dask_address=cluster.scheduler_address)]
+    on_processes = [r["objective"] for r in run_sweep(jobs, workers=2)]
+    assert inline == on_dask == on_processes
+
+
+def test_optimize_command_writes_results_that_evaluate_reproduces(capsys, tmp_path):
+    assert main(["optimize", "--case", "4", "--method", "slsqp", "--budget", "1500", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "slsqp" in out and "Beside the paper" in out
+    path = tmp_path / "case4_slsqp_seed0.json"
+    document = json.loads(path.read_text())
+    for key in ("case", "method", "seed", "weights", "T", "objective", "energy", "E0", "T0", "control_points",
+                "settings", "versions", "history"):
+        assert key in document
+    evaluated = tmp_path / "evaluated.json"
+    assert main(["evaluate", "--trajectory", str(path), "--json", str(evaluated)]) == 0
+    again = json.loads(evaluated.read_text())
+    assert again["T"] == document["T"]
+    assert again["energy"]["absolute"] == pytest.approx(document["energy"]["absolute"], rel=1e-12)
+
+
+def test_optimize_command_bad_input(capsys, tmp_path):
+    for argv, message in [
+        (["--weights", "-1", "1"], "non-negative"), (["--weights", "0", "0"], "not both zero"),
+        (["--method", "annealing"], "unknown method"), (["--budget", "0"], "budget must be a positive"),
+    ]:
+        assert main(["optimize", "--case", "1", *argv, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    infeasible = tmp_path / "low.toml"
+    infeasible.write_text("start_deg = [5.0, 90.0, 90.0]\nend_deg = [90.0, 90.0, 90.0]\nT0 = 1.0\n")
+    assert main(["optimize", "--case", str(infeasible), "--out", str(tmp_path)]) == 2
+    assert "crank range" in capsys.readouterr().err
