@@ -85,10 +85,14 @@
 
   <visual>
     <global offwidth="640" offheight="480"/>
-    <quality shadowsize="1024" offsamples="0"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.55 0.55 0.55" specular="0.1 0.1 0.1"/>
+    <!-- offscreen speed: 512 px shadow map, no multisampling (capaman_sim/rendering.py) -->
+    <quality shadowsize="512" offsamples="0"/>
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.78" rgb2="0.12 0.14 0.18"
+             width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" width="256" height="256"
              rgb1="0.82 0.84 0.86" rgb2="0.74 0.76 0.78"/>
     <material name="floor" texture="grid" texrepeat="8 8"/>
@@ -180,8 +184,9 @@
     <!-- Moving platform: P at height b + h = 130 mm at home; ball joints on radius r_p = 100 mm. -->
     <body name="platform" pos="0 0 0.13">
       <freejoint name="platform"/>
-      <!-- Aluminium disc, radius 120 mm, 10 mm thick, centred on P (so its centre of mass is P). -->
-      <geom name="platform" type="cylinder" size="0.12 0.005" rgba="0.20 0.45 0.75 1"/>
+      <!-- Aluminium disc, radius 120 mm, 10 mm thick, centred on P (so its centre of mass is P);
+           drawn translucent so that the legs and the path of P show through. -->
+      <geom name="platform" type="cylinder" size="0.12 0.005" rgba="0.20 0.45 0.75 0.55"/>
       <site name="platform_H_1" pos="0.1 0 0"/>
       <site name="platform_H_2" pos="-0.05 0.08660254037844388 0"/>
       <site name="platform_H_3" pos="-0.05 -0.08660254037844388 0"/>
