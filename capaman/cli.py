@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -18,6 +20,7 @@ from capaman_sim.energy import DEFAULT_MEASURE, MEASURES
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import DEFAULT_SAMPLES, evaluate_trajectory, format_summary
 from capaman_sim.model import RobotParameters, default_model_path, load_model
+from capaman_sim.rendering import RenderingUnavailable
 from capaman_sim.replay import SimulationDiverged, check_trajectory
 from capaman_sim.trajectory import DEFAULT_POINTS, check_bounds, load_trajectory
 
@@ -105,6 +108,35 @@ def _stderr_progress(label):
     return report
 
 
+def _model_path(args) -> Path:
+    return Path(args.model) if args.model else default_model_path()
+
+
+def _replay_log(args, model, trajectory, case, document):
+    """The ReplayLog for ``--log``, with the trajectory document and the settings as metadata."""
+    from capaman_sim.logs import ReplayLog
+    from capaman_sim.replay import DEFAULT_GAINS, DEFAULT_SETTLE, DEFAULT_TRANSIENT
+    from optimize.results import versions
+
+    gains = DEFAULT_GAINS["feedback"]
+    dt = float(args.dt or model.opt.timestep)
+    metadata = {"case": case.number if case is not None else "", "method": document.get("method", "initial"),
+                "mode": "feedback", "timestep": dt, "integrator": "Euler" if model.opt.integrator == 0 else
+                int(model.opt.integrator), "loop_solref": model.eq_solref[0].tolist(),
+                "loop_solimp": model.eq_solimp[0].tolist(), "kp": gains.kp, "kv": gains.kv,
+                "settle": DEFAULT_SETTLE, "transient": DEFAULT_TRANSIENT, "source": args.target}
+    metadata.update({f"version_{k}": v for k, v in versions().items()})
+    for package in ("foxglove-sdk", "mcap"):
+        from importlib import metadata as md
+        try:
+            metadata[f"version_{package}"] = md.version(package)
+        except md.PackageNotFoundError:
+            pass
+    trajectory_document = {"case": metadata["case"] or None, "T": float(trajectory.duration),
+                           "n_points": trajectory.n_points, "control_points": trajectory.control_points.tolist()}
+    return ReplayLog(args.log, model, _model_path(args).read_text(), trajectory_document, metadata)
+
+
 def cmd_replay(args) -> int:
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
@@ -114,9 +146,11 @@ def cmd_replay(args) -> int:
         check_bounds(trajectory, case.lower, case.upper, 2001)
     if args.dt is not None and not args.dt > 0:
         raise CapamanError(f"--dt must be a positive timestep in seconds, got {args.dt}")
+    document = load_trajectory(args.target)[1] if str(args.target).lower().endswith(".json") else {}
+    log = _replay_log(args, model, trajectory, case, document) if args.log else None
     progress = _stderr_progress(title.split(":")[0]) if sys.stderr.isatty() else None
     try:
-        comparison = replay_case(model, params, trajectory, timestep=args.dt, progress=progress)
+        comparison = replay_case(model, params, trajectory, timestep=args.dt, progress=progress, log=log)
     except SimulationDiverged as exc:
         if args.json is not None:
             _write_json(args.json, partial_json(exc.replay, str(exc)))
@@ -132,6 +166,62 @@ def cmd_replay(args) -> int:
         document = comparison_json(comparison, summary)
         document["case"] = case.number if case is not None else None
         _write_json(args.json, document)
+    if args.log:
+        print(f"wrote {args.log} ({len(comparison.t)} steps)")
+    if args.video:
+        _render(model, comparison.feedback.t, comparison.feedback.qpos, args.video, args.fps)
+    return 0
+
+
+def _render(model, t, qpos, path, fps):
+    from capaman_sim.rendering import render_states
+
+    info = render_states(model, t, qpos, path, fps=fps)
+    print(f"wrote {info['path']} ({info['frames']} frames at {fps:g} frames/s)")
+
+
+def cmd_render(args) -> int:
+    from capaman_sim.replay import dynamic_replay
+
+    model = load_model(args.model)
+    params = RobotParameters.from_model(model)
+    case, trajectory, _ = resolve_trajectory(args.target, duration=args.T)
+    check_trajectory(params, trajectory)
+    run = dynamic_replay(model, params, trajectory, "feedback")
+    _render(model, run.t, run.qpos, args.video, args.fps)
+    return 0
+
+
+def cmd_play(args) -> int:
+    from capaman_sim.playback import open_replay_log, model_from_log, recorded_states, resimulate, summarise_log
+
+    log = open_replay_log(args.log)
+    summary = summarise_log(log)
+    state_count = summary["topics"]["/capaman/state"]["messages"]
+    print(f"{log.path}: {summary['duration']:.4f} s recorded, {state_count} steps"
+          + (f"; TRUNCATED, read up to the last complete chunk ({log.problem})" if log.truncated else ""))
+    for topic, info in summary["topics"].items():
+        print(f"  {topic:<18} {info['messages']:7d} messages  {info['schema']}")
+    print(f"  attachments: {', '.join(summary['attachments'])}")
+    meta = summary["metadata"]
+    if meta:
+        print(f"  case {meta.get('case') or '-'}, method {meta.get('method', '?')}, timestep {meta.get('timestep')} s, "
+              f"integrator {meta.get('integrator')}, kp {meta.get('kp')}, kv {meta.get('kv')}")
+    if "torque" in summary:
+        torque = summary["torque"]
+        after = torque["rms_rel_sim_vs_analytic"]
+        print(f"  torque agreement: RMS(tau_sim - tau_analytic)/RMS(tau_analytic) = "
+              f"{after:.2e} after the start-up transient" if after is not None else "  torque agreement: -",
+              f"({torque['rms_rel_sim_vs_analytic_whole']:.2e} whole run); inverse vs analytic "
+              f"{torque['max_rel_inverse_vs_analytic']:.1e}; max loop violation {torque['max_loop_violation']:.1e} m")
+    if args.video:
+        t, qpos, _ = recorded_states(log)
+        _render(model_from_log(log), t, qpos, args.video, args.fps)
+    if args.resimulate:
+        difference = resimulate(log)
+        print(f"  re-simulated {difference['steps_compared']} steps from the log alone: max |qpos difference| = "
+              f"{difference['max_abs_qpos_difference']:.3e}, max |qvel difference| = "
+              f"{difference['max_abs_qvel_difference']:.3e}")
     return 0
 
 
@@ -251,7 +341,24 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--dt", type=_seconds, default=None, help="simulation timestep in seconds (default: the model's)")
     rp.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
     rp.add_argument("--json", help="write per-step results and the summary to this JSON file")
+    rp.add_argument("--log", help="write an MCAP log of the feedback-alone run (Foxglove)")
+    rp.add_argument("--video", help="render the feedback-alone run to this .mp4, .gif or .png")
+    rp.add_argument("--fps", type=_seconds, default=30.0, help="video frames per second (default 30)")
     rp.set_defaults(run=cmd_replay)
+
+    rn = sub.add_parser("render", help="render a trajectory's MuJoCo replay offscreen")
+    rn.add_argument("target", metavar="CASE_OR_TRAJECTORY")
+    rn.add_argument("--video", required=True, help="output .mp4, .gif or .png")
+    rn.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
+    rn.add_argument("--fps", type=_seconds, default=30.0)
+    rn.set_defaults(run=cmd_render)
+
+    pl = sub.add_parser("play", help="summarise, render or re-simulate a recorded MCAP log")
+    pl.add_argument("log", metavar="RUN.mcap")
+    pl.add_argument("--video", help="render the recorded states to this .mp4, .gif or .png")
+    pl.add_argument("--fps", type=_seconds, default=30.0)
+    pl.add_argument("--resimulate", action="store_true", help="re-run the simulation from the log and compare")
+    pl.set_defaults(run=cmd_play)
 
     va = sub.add_parser("validate", help="replay cases in MuJoCo, check every figure, write a report")
     va.add_argument("--cases", type=_case_list, default=None,
@@ -293,6 +400,15 @@ def main(argv=None) -> int:
     try:
         with np.errstate(all="raise"):
             return args.run(args)
+    except RenderingUnavailable as exc:
+        if os.environ.get("MUJOCO_GL") == "egl" and not os.environ.get("CAPAMAN_GL_FALLBACK"):
+            # EGL could not start: run the same command again on OSMesa (software) instead
+            print(f"capaman: {exc}; retrying with MUJOCO_GL=osmesa", file=sys.stderr)
+            env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa", CAPAMAN_GL_FALLBACK="1")
+            return subprocess.call([sys.executable, "-m", "capaman", *(argv if argv is not None else sys.argv[1:])],
+                                   env=env)
+        print(f"capaman: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except CapamanError as exc:
         print(f"capaman: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -58,21 +58,71 @@ class ReplayComparison:
 
 
 def replay_case(model, params, trajectory, timestep=None, transient=DEFAULT_TRANSIENT, open_loop=True,
-                loop_timeconst=None, progress=None) -> ReplayComparison:
-    """Inverse replay, feedback, feed-forward and (optionally) open-loop runs of ``trajectory``."""
-    runs = {}
-    modes = ("feedback", "feedforward", "open_loop") if open_loop else ("feedback", "feedforward")
-    for i, mode in enumerate(modes):
-        report = None if progress is None else (lambda f, i=i, mode=mode: progress(mode, (i + f) / len(modes)))
-        runs[mode] = dynamic_replay(model, params, trajectory, mode=mode, timestep=timestep,
-                                    loop_timeconst=loop_timeconst, progress=report)
-    t = runs["feedback"].t
+                loop_timeconst=None, progress=None, log=None) -> ReplayComparison:
+    """Inverse replay, feedback, feed-forward and (optionally) open-loop runs of ``trajectory``.
+
+    ``log``, optional: a :class:`~capaman_sim.logs.ReplayLog` (not yet entered) that receives the
+    feedback-alone run step by step, with the plan, the analytic and the inverse torques.
+    """
+    dt = float(model.opt.timestep if timestep is None else timestep)
+    if not dt > 0:
+        from .errors import CapamanError
+        raise CapamanError(f"timestep must be positive, got {dt}")
+    t = np.arange(int(round(float(trajectory.duration) / dt)) + 1) * dt  # the simulation's grid
     plan = [trajectory(t, d) for d in range(3)]
     tau = rnea(params, *plan).tau
+    inverse = inverse_replay(model, params, trajectory, t)
+    modes = ("feedback", "feedforward", "open_loop") if open_loop else ("feedback", "feedforward")
+    runs = {}
+    for i, mode in enumerate(modes):
+        report = None if progress is None else (lambda f, i=i, mode=mode: progress(mode, (i + f) / len(modes)))
+        kwargs = {}
+        if mode == "feedback" and log is not None:
+            kwargs["on_block"] = _log_writer(log, model, params, t, plan, tau, inverse.tau)
+        try:
+            runs[mode] = dynamic_replay(model, params, trajectory, mode=mode, timestep=dt,
+                                        loop_timeconst=loop_timeconst, progress=report, **kwargs)
+        finally:
+            if mode == "feedback" and log is not None:
+                log.__exit__(None, None, None)
     return ReplayComparison(t=t, tau_analytic=tau, alpha_plan=plan[0], alpha_dot_plan=plan[1],
-                            alpha_ddot_plan=plan[2], inverse=inverse_replay(model, params, trajectory, t),
-                            feedback=runs["feedback"], feedforward=runs["feedforward"],
-                            open_loop=runs.get("open_loop"), transient=transient)
+                            alpha_ddot_plan=plan[2], inverse=inverse, feedback=runs["feedback"],
+                            feedforward=runs["feedforward"], open_loop=runs.get("open_loop"), transient=transient)
+
+
+def _log_writer(log, model, params, t, plan, tau, tau_inverse):
+    """Enter ``log`` and return the ``on_block`` callback that writes each block of steps."""
+    from .assembly import mechanical_energy, mjcf_state
+    from .kinematics import platform_motion
+
+    qpos, qvel = mjcf_state(params, plan[0], plan[1], platform_motion(params, *plan))
+    potential, kinetic = mechanical_energy(model, qpos, qvel)
+    mechanical_plan = potential + kinetic
+    power_plan = np.sum(tau * plan[1], axis=1)
+    work_plan = np.concatenate([[0.0], np.cumsum(0.5 * (power_plan[1:] + power_plan[:-1]) * np.diff(t))])
+    state = {"work": 0.0, "power": None, "t": None}
+    log.__enter__()
+
+    def write(tb, qpos_b, qvel_b, tau_b, energy_b, violation_b):
+        n = len(tb)
+        index = np.searchsorted(t, tb[0])
+        rows = slice(index, index + n)
+        alpha, alpha_dot = qpos_b[:, params.layout.crank_qpos], qvel_b[:, params.layout.crank_dof]
+        power = np.sum(tau_b * alpha_dot, axis=1)
+        previous_t = tb[0] if state["t"] is None else state["t"]
+        previous_p = power[0] if state["power"] is None else state["power"]
+        times, powers = np.concatenate([[previous_t], tb]), np.concatenate([[previous_p], power])
+        work = state["work"] + np.cumsum(0.5 * (powers[1:] + powers[:-1]) * np.diff(times))
+        state.update(work=float(work[-1]), power=float(power[-1]), t=float(tb[-1]))
+        joints = {"alpha_plan": plan[0][rows], "alpha_dot_plan": plan[1][rows], "alpha_ddot_plan": plan[2][rows],
+                  "alpha_sim": alpha, "alpha_dot_sim": alpha_dot, "tau_analytic": tau[rows],
+                  "tau_inverse": tau_inverse[rows], "tau_sim": tau_b}
+        energy = {"mechanical_plan": mechanical_plan[rows], "mechanical_sim": energy_b,
+                  "power_analytic": power_plan[rows], "power_sim": power, "work_analytic": work_plan[rows],
+                  "work_sim": work}
+        log.write_steps(tb, qpos_b, qvel_b, joints, energy, violation_b)
+
+    return write
 
 
 def _rms(x):

@@ -244,11 +244,13 @@ def _controls(mode: str, gains: ServoGains, alpha, alpha_dot, tau_ff):
 def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: CubicBSplineTrajectory,
                    mode: str = "feedback", timestep: float | None = None, gains: ServoGains | None = None,
                    settle: float = DEFAULT_SETTLE, loop_timeconst: float | None = None,
-                   divergence: float = DIVERGENCE_VIOLATION, progress=None) -> DynamicReplay:
+                   divergence: float = DIVERGENCE_VIOLATION, progress=None, on_block=None) -> DynamicReplay:
     """Simulate the closed chain following ``trajectory`` in ``mode`` (see module docstring).
 
     ``timestep`` (s) defaults to the model's; ``loop_timeconst`` (s) overrides the loops' solref
-    time constant. ``progress``, if given, is called with the fraction done. Raises
+    time constant. ``progress``, if given, is called with the fraction done; ``on_block``, if
+    given, with ``(t, qpos, qvel, tau, energy, loop_violation)`` of each block of steps as soon
+    as it is checked (every 50 steps), so that a log can be written while the run goes on. Raises
     :class:`SimulationDiverged` (holding the steps recorded so far) on NaN or a loop opened by
     more than ``divergence`` metres.
     """
@@ -282,7 +284,7 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     qpos_log, qvel_log = np.full((steps, sim.nq), np.nan), np.full((steps, sim.nv), np.nan)
     force_log, energy_log = np.full((steps, sim.nv), np.nan), np.full((steps, 2), np.nan)
     loop_log = np.full((steps, ne), np.nan)
-    failure, recorded = None, 0
+    failure, recorded, written = None, 0, 0
     check_every = 50  # steps between vectorised divergence checks (warnings are checked every step)
     with _captured_mujoco_warnings() as warnings:
         for _ in range(int(round(settle / timestep))):
@@ -302,14 +304,21 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
             force_log[n], energy_log[n], loop_log[n] = qfrc, energy, data.efc_pos[:ne]
             recorded = n + 1
             if warnings or n % check_every == check_every - 1 or n == steps - 1:
-                violation = _violation(loop_log[recorded - check_every:recorded] if n >= check_every
-                                       else loop_log[:recorded])
+                block = slice(written, recorded)
+                violation = _violation(loop_log[block])
                 bad = ~np.isfinite(violation) | (violation > divergence)
                 if warnings or np.any(bad):
-                    first = recorded - len(violation) + (int(np.argmax(bad)) if np.any(bad) else len(violation) - 1)
-                    failure = _failure_text(warnings, float(violation[first - recorded + len(violation)]),
-                                            divergence, f"at step {first} (t = {t[first]:.4f} s)")
+                    first = written + (int(np.argmax(bad)) if np.any(bad) else len(violation) - 1)
+                    failure = _failure_text(warnings, float(violation[first - written]), divergence,
+                                            f"at step {first} (t = {t[first]:.4f} s)")
                     recorded = first
+                    block = slice(written, recorded)
+                    violation = violation[:recorded - written]
+                if on_block is not None and recorded > written:
+                    on_block(t[block], qpos_log[block], qvel_log[block], force_log[block][:, layout.crank_dof],
+                             energy_log[block].sum(axis=1), violation)
+                written = recorded
+                if failure:
                     break
                 if progress is not None:
                     progress(n / steps)

@@ -1,8 +1,26 @@
 #!/usr/bin/env bash
-# Sets up a fresh machine for capaman-sim: installs the package (editable, so that it finds
-# models/capaman.xml in this checkout) with its test dependencies, and puts `capaman` on PATH.
+# Sets up a fresh machine for capaman-sim:
+# - Debian packages for headless offscreen rendering (EGL through Mesa, OSMesa as the fallback),
+#   installed only where missing (needs root, as on the project's machines and CI);
+# - the package itself, editable (so that it finds models/capaman.xml in this checkout), with its
+#   test dependencies, and the `capaman` command on PATH.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+debs="libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libosmesa6"
+missing=""
+for deb in $debs; do
+  dpkg-query -W -f='${Status}' "$deb" 2>/dev/null | grep -q "install ok installed" || missing="$missing $deb"
+done
+if [ -n "$missing" ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing$missing" >&2
+    apt-get update -qq >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null 2>&1 \
+      || { echo "setup: apt-get install$missing failed" >&2; exit 1; }
+  else
+    echo "setup: missing Debian packages for offscreen rendering:$missing (install them as root)" >&2
+  fi
+fi
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -e ".[test]"
 # pyenv installs console scripts behind shims that must be regenerated
 if command -v pyenv >/dev/null 2>&1; then pyenv rehash; fi

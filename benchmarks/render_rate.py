@@ -1,0 +1,55 @@
+"""Offscreen rendering speed: frames per second at 640 x 480 (MUJOCO_GL, default egl), with the
+project's visual settings and with MuJoCo's defaults for comparison.
+
+    python3 benchmarks/render_rate.py [--frames 60]
+
+Prints the figures; asserts nothing.
+"""
+
+import argparse
+import os
+import time
+
+import capaman_sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import mujoco
+
+from capaman_sim.assembly import home_qpos
+from capaman_sim.model import load_model
+from capaman_sim.rendering import FrameRenderer
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=60)
+    args = parser.parse_args()
+    model = load_model()
+    qpos = home_qpos(model)
+    trace = [[0.0, 0.0, 0.13], [0.0, 0.01, 0.135], [0.01, 0.02, 0.14]]
+    renderer = FrameRenderer(model)
+    renderer.render(qpos, trace)
+    start = time.perf_counter()
+    for _ in range(args.frames):
+        renderer.render(qpos, trace)
+    tuned = args.frames / (time.perf_counter() - start)
+    renderer.close()
+
+    plain = mujoco.MjModel.from_xml_path(str(capaman_sim.model.default_model_path()))
+    plain.vis.quality.shadowsize, plain.vis.quality.offsamples = 4096, 4  # MuJoCo's defaults
+    data = mujoco.MjData(plain)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(plain, data)
+    with mujoco.Renderer(plain, 480, 640) as default:
+        default.update_scene(data)
+        default.render()
+        start = time.perf_counter()
+        for _ in range(args.frames // 4 or 1):
+            default.update_scene(data)
+            default.render()
+        slow = (args.frames // 4 or 1) / (time.perf_counter() - start)
+    print(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}, 640 x 480")
+    print(f"  project settings (512 px shadows, no reflection, no multisampling): {tuned:6.1f} frames/s")
+    print(f"  MuJoCo defaults (4096 px shadows, 4x multisampling, reflections)  : {slow:6.1f} frames/s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,296 @@
+"""MCAP logs of replays, for Foxglove, and reading them back.
+
+Written with ``foxglove-sdk`` (chunked, zstd-compressed, indexed, with chunk CRCs), read back
+with the independent ``mcap`` package. ``log_time`` is simulation time in nanoseconds.
+
+Topics, one message per recorded simulation step:
+
+* ``/tf`` -- ``foxglove.FrameTransforms``: the pose of every body (frame = body name) in ``world``;
+* ``/scene`` -- ``foxglove.SceneUpdate``: the robot's geoms as primitives, locked to those frames;
+* ``/capaman/joints`` -- JSON (schema ``capaman.Joints``): ``alpha_plan``, ``alpha_dot_plan``,
+  ``alpha_ddot_plan``, ``alpha_sim``, ``alpha_dot_sim`` (rad, rad/s, rad/s^2), ``tau_analytic``,
+  ``tau_inverse``, ``tau_sim`` (N m), each a list of three, and ``loop_violation`` (m);
+* ``/capaman/energy`` -- JSON (``capaman.Energy``): ``mechanical_plan``, ``mechanical_sim`` (J,
+  MuJoCo's kinetic + potential energy of the planned and of the simulated state),
+  ``power_analytic``, ``power_sim`` (W, sum tau alpha_dot), ``work_analytic``, ``work_sim`` (J,
+  running integrals of those powers);
+* ``/capaman/state`` -- JSON (``capaman.State``): ``t`` (s), full ``qpos`` and ``qvel``, the source
+  that ``capaman play`` renders and re-simulates from.
+
+Attachments: ``capaman.xml`` (the exact MJCF used) and ``trajectory.json`` (control points, T,
+case). Metadata record ``capaman``: versions, case, method, timestep, integrator, loop
+constraint settings, servo gains. Attachments and metadata are written first, so that a
+truncated log keeps them; messages follow in blocks while the simulation runs, and the file is
+finalised whatever ends the run (completion, divergence, Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .errors import CapamanError
+
+MODEL_ATTACHMENT = "capaman.xml"
+TRAJECTORY_ATTACHMENT = "trajectory.json"
+METADATA_NAME = "capaman"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+JOINT_FIELDS = ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", "alpha_dot_sim",
+                "tau_analytic", "tau_inverse", "tau_sim")
+ENERGY_FIELDS = ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")
+TOPICS = ("/tf", "/scene", "/capaman/joints", "/capaman/energy", "/capaman/state")
+
+
+class LogError(CapamanError):
+    """A file that is not a readable capaman MCAP log."""
+
+
+def _vector_schema(description: str) -> dict:
+    return {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": description}
+
+
+SCHEMAS = {
+    "capaman.Joints": {
+        "title": "capaman.Joints", "type": "object",
+        "properties": {
+            "alpha_plan": _vector_schema("planned crank angles (rad)"),
+            "alpha_dot_plan": _vector_schema("planned crank rates (rad/s)"),
+            "alpha_ddot_plan": _vector_schema("planned crank accelerations (rad/s^2)"),
+            "alpha_sim": _vector_schema("simulated crank angles (rad)"),
+            "alpha_dot_sim": _vector_schema("simulated crank rates (rad/s)"),
+            "tau_analytic": _vector_schema("Newton-Euler crank torques of the plan (N m)"),
+            "tau_inverse": _vector_schema("crank torques from MuJoCo's inverse dynamics of the plan (N m)"),
+            "tau_sim": _vector_schema("crank torques the simulated servo applied (N m)"),
+            "loop_violation": {"type": "number", "description": "largest loop-constraint error (m)"},
+        },
+    },
+    "capaman.Energy": {
+        "title": "capaman.Energy", "type": "object",
+        "properties": {name: {"type": "number", "description": text} for name, text in (
+            ("mechanical_plan", "kinetic + potential energy of the planned state, MuJoCo (J)"),
+            ("mechanical_sim", "kinetic + potential energy of the simulated state, MuJoCo (J)"),
+            ("power_analytic", "sum of tau_analytic alpha_dot_plan (W)"),
+            ("power_sim", "sum of tau_sim alpha_dot_sim (W)"),
+            ("work_analytic", "running integral of power_analytic (J)"),
+            ("work_sim", "running integral of power_sim (J)"))},
+    },
+    "capaman.State": {
+        "title": "capaman.State", "type": "object",
+        "properties": {"t": {"type": "number", "description": "simulation time (s)"},
+                       "qpos": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qpos"},
+                       "qvel": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qvel"}},
+    },
+}
+
+
+def _nanoseconds(t: float) -> int:
+    return int(round(float(t) * 1e9))
+
+
+def _timestamp(t: float):
+    from foxglove.messages import Timestamp
+
+    ns = _nanoseconds(t)
+    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _scene_entities(model: mujoco.MjModel, timestamp):
+    """One SceneEntity per body holding its geoms as Foxglove primitives (in the body frame)."""
+    from foxglove.messages import (Color, CubePrimitive, CylinderPrimitive, Pose, Quaternion, SceneEntity,
+                                   SpherePrimitive, Vector3)
+
+    def pose(pos, quat):
+        return Pose(position=Vector3(x=pos[0], y=pos[1], z=pos[2]),
+                    orientation=Quaternion(x=quat[1], y=quat[2], z=quat[3], w=quat[0]))
+
+    entities = []
+    for body in range(model.nbody):
+        cubes, cylinders, spheres = [], [], []
+        for g in np.flatnonzero(model.geom_bodyid == body):
+            rgba = model.mat_rgba[model.geom_matid[g]] if model.geom_matid[g] >= 0 else model.geom_rgba[g]
+            color = Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
+            pos, quat, size = model.geom_pos[g], model.geom_quat[g], model.geom_size[g]
+            kind = model.geom_type[g]
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:
+                cubes.append(CubePrimitive(pose=pose(pos, quat), size=Vector3(x=2 * size[0], y=2 * size[1], z=2 * size[2]),
+                                           color=color))
+            elif kind == mujoco.mjtGeom.mjGEOM_PLANE:
+                sx, sy = (size[0] or 1.0), (size[1] or 1.0)
+                cubes.append(CubePrimitive(pose=pose(pos - [0, 0, 0.0005], quat), size=Vector3(x=2 * sx, y=2 * sy, z=0.001),
+                                           color=color))
+            elif kind in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
+                cylinders.append(CylinderPrimitive(pose=pose(pos, quat), size=Vector3(x=2 * size[0], y=2 * size[0], z=2 * size[1]),
+                                                   bottom_scale=1.0, top_scale=1.0, color=color))
+                if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                    R = np.zeros(9)
+                    mujoco.mju_quat2Mat(R, quat)
+                    axis = R.reshape(3, 3)[:, 2] * size[1]
+                    for end in (pos + axis, pos - axis):
+                        spheres.append(SpherePrimitive(pose=pose(end, quat), size=Vector3(x=2 * size[0], y=2 * size[0], z=2 * size[0]),
+                                                       color=color))
+            elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                spheres.append(SpherePrimitive(pose=pose(pos, quat), size=Vector3(x=2 * size[0], y=2 * size[0], z=2 * size[0]),
+                                               color=color))
+        if cubes or cylinders or spheres:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body_{body}"
+            entities.append(SceneEntity(timestamp=timestamp, frame_id=name, id=name, frame_locked=True,
+                                        cubes=cubes, cylinders=cylinders, spheres=spheres))
+    return entities
+
+
+class ReplayLog:
+    """Writes one replay's MCAP log; use as a context manager (the file is finalised on exit).
+
+    ``model`` is the compiled model the run used, ``model_xml`` its exact MJCF text,
+    ``trajectory`` the trajectory document (control_points, T, case), ``metadata`` flat
+    key-value settings (written as strings).
+    """
+
+    def __init__(self, path, model: mujoco.MjModel, model_xml: str, trajectory: dict, metadata: dict):
+        self.path, self.model = Path(path), model
+        self.model_xml, self.trajectory, self.metadata = model_xml, trajectory, metadata
+        self.data = mujoco.MjData(model)
+        self.names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body_{b}" for b in range(model.nbody)]
+        self.steps = 0
+        self._writer = None
+
+    def __enter__(self) -> "ReplayLog":
+        import foxglove
+        from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.context = foxglove.Context()
+            options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024)
+            self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self.context,
+                                              writer_options=options)
+        except Exception as exc:
+            raise LogError(f"cannot write the log {self.path}: {exc}") from None
+        self._writer.attach(log_time=0, create_time=0, name=MODEL_ATTACHMENT, media_type="application/xml",
+                            data=self.model_xml.encode())
+        self._writer.attach(log_time=0, create_time=0, name=TRAJECTORY_ATTACHMENT, media_type="application/json",
+                            data=json.dumps(self.trajectory).encode())
+        self._writer.write_metadata(METADATA_NAME, {k: str(v) for k, v in self.metadata.items()})
+        self.tf = FrameTransformsChannel("/tf", context=self.context)
+        self.scene = SceneUpdateChannel("/scene", context=self.context)
+        self.json_channels = {
+            topic: foxglove.Channel(topic, message_encoding="json", context=self.context,
+                                    schema=foxglove.Schema(name=name, encoding="jsonschema",
+                                                           data=json.dumps(SCHEMAS[name]).encode()))
+            for topic, name in (("/capaman/joints", "capaman.Joints"), ("/capaman/energy", "capaman.Energy"),
+                                ("/capaman/state", "capaman.State"))}
+        return self
+
+    def write_steps(self, t, qpos, qvel, joints: dict, energy: dict, loop_violation) -> None:
+        """Messages of a block of steps: t (n,), qpos (n, nq), qvel (n, nv); ``joints`` maps
+        :data:`JOINT_FIELDS` to (n, 3) arrays, ``energy`` :data:`ENERGY_FIELDS` to (n,) arrays."""
+        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, SceneUpdate, Vector3
+
+        for i in range(len(t)):
+            ns, stamp = _nanoseconds(t[i]), _timestamp(t[i])
+            self.data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(self.model, self.data)
+            transforms = [FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=self.names[b],
+                                         translation=Vector3(x=p[0], y=p[1], z=p[2]),
+                                         rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]))
+                          for b, p, q in zip(range(1, self.model.nbody), self.data.xpos[1:].tolist(),
+                                             self.data.xquat[1:].tolist())]
+            self.tf.log(FrameTransforms(transforms=transforms), log_time=ns)
+            self.scene.log(SceneUpdate(entities=_scene_entities(self.model, stamp)), log_time=ns)
+            message = {name: [float(v) for v in joints[name][i]] for name in JOINT_FIELDS}
+            message["loop_violation"] = float(loop_violation[i])
+            self.json_channels["/capaman/joints"].log(message, log_time=ns)
+            self.json_channels["/capaman/energy"].log({name: float(energy[name][i]) for name in ENERGY_FIELDS},
+                                                      log_time=ns)
+            self.json_channels["/capaman/state"].log({"t": float(t[i]), "qpos": qpos[i].tolist(),
+                                                      "qvel": qvel[i].tolist()}, log_time=ns)
+            self.steps += 1
+
+    def __exit__(self, *exc) -> bool:
+        if self._writer is not None:
+            self._writer.close()
+        return False
+
+
+@dataclass
+class RecordedLog:
+    """What a log holds, as read back by the ``mcap`` package."""
+
+    path: Path
+    attachments: dict = field(default_factory=dict)  # name -> bytes
+    metadata: dict = field(default_factory=dict)  # name -> {key: value}
+    counts: dict = field(default_factory=dict)  # topic -> messages
+    schemas: dict = field(default_factory=dict)  # topic -> schema name
+    messages: dict = field(default_factory=dict)  # JSON topic -> list of (log_time ns, decoded dict)
+    log_times: dict = field(default_factory=dict)  # topic -> list of ns
+    truncated: bool = False
+    problem: str = ""
+
+    def series(self, topic: str, name: str) -> np.ndarray:
+        """One field of a JSON topic over its messages, as an array."""
+        return np.array([m[name] for _, m in self.messages.get(topic, [])], dtype=float)
+
+    @property
+    def duration(self) -> float:
+        times = [t for ts in self.log_times.values() for t in ts]
+        return (max(times) - min(times)) / 1e9 if times else 0.0
+
+
+def read_log(path) -> RecordedLog:
+    """Read every record of an MCAP log in one pass, checking chunk CRCs. A truncated file is
+    read up to its last complete chunk (``truncated`` is then True); a file that is not MCAP
+    raises :class:`LogError`."""
+    from mcap import records
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    try:
+        stream = path.open("rb")
+    except OSError as exc:
+        raise LogError(f"cannot open {path}: {exc.strerror}") from None
+    with stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise LogError(f"{path} is not an MCAP file")
+        stream.seek(0)
+        log = RecordedLog(path=path)
+        channels, schemas = {}, {}
+        reader = StreamReader(stream, skip_magic=False, validate_crcs=True)
+        try:
+            for record in reader.records:
+                if isinstance(record, records.Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, records.Channel):
+                    channels[record.id] = record
+                    log.schemas[record.topic] = schemas.get(record.schema_id, "")
+                    log.counts.setdefault(record.topic, 0)
+                elif isinstance(record, records.Message):
+                    channel = channels[record.channel_id]
+                    log.counts[channel.topic] = log.counts.get(channel.topic, 0) + 1
+                    log.log_times.setdefault(channel.topic, []).append(record.log_time)
+                    if channel.message_encoding == "json":
+                        log.messages.setdefault(channel.topic, []).append((record.log_time, json.loads(record.data)))
+                elif isinstance(record, records.Attachment):
+                    log.attachments[record.name] = record.data
+                elif isinstance(record, records.Metadata):
+                    log.metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, records.Footer):
+                    break
+        except Exception as exc:  # the truncated tail of a file: keep what was read before it
+            log.truncated = True
+            log.problem = " ".join(str(exc).split()) or type(exc).__name__
+    return log
+
+
+def require_replay_log(log: RecordedLog) -> None:
+    """Raise :class:`LogError` unless ``log`` has what playback needs."""
+    for name in (MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT):
+        if name not in log.attachments:
+            raise LogError(f"{log.path} lacks the attachment '{name}' (not a capaman replay log?)")
+    if not log.counts.get("/capaman/state"):
+        detail = " (the file is truncated before its first message)" if log.truncated else ""
+        raise LogError(f"{log.path} has no /capaman/state messages{detail}")

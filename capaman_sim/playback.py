@@ -1,0 +1,91 @@
+"""Playback of recorded MCAP logs: summary, rendering, and re-simulation from the log alone.
+
+Everything comes from the log itself -- the model from its ``capaman.xml`` attachment, the
+trajectory from ``trajectory.json``, the settings from the ``capaman`` metadata record -- so a
+log can be replayed without the project files.
+"""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+
+from .errors import ModelError
+from .logs import MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT, METADATA_NAME, LogError, read_log, require_replay_log
+from .model import RobotParameters, _one_line
+from .replay import DEFAULT_TRANSIENT, ServoGains, dynamic_replay
+from .trajectory import CubicBSplineTrajectory
+
+
+def model_from_log(log) -> mujoco.MjModel:
+    """The model compiled from the log's own MJCF attachment (MuJoCo's message on failure)."""
+    try:
+        return mujoco.MjModel.from_xml_string(log.attachments[MODEL_ATTACHMENT].decode())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ModelError(f"the model attached to {log.path} does not compile: {_one_line(exc)}") from None
+
+
+def trajectory_from_log(log) -> CubicBSplineTrajectory:
+    try:
+        document = json.loads(log.attachments[TRAJECTORY_ATTACHMENT])
+        return CubicBSplineTrajectory(np.array(document["control_points"], dtype=float), float(document["T"]))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise LogError(f"the trajectory attached to {log.path} is unreadable: {exc}") from None
+
+
+def recorded_states(log):
+    """t (n,), qpos (n, nq), qvel (n, nv) from ``/capaman/state``."""
+    messages = [m for _, m in log.messages["/capaman/state"]]
+    return (np.array([m["t"] for m in messages]), np.array([m["qpos"] for m in messages]),
+            np.array([m["qvel"] for m in messages]))
+
+
+def summarise_log(log) -> dict:
+    """Duration, topics with message counts and schemas, and the torque agreement recorded."""
+    summary = {"path": str(log.path), "duration": log.duration, "truncated": log.truncated,
+               "topics": {topic: {"messages": count, "schema": log.schemas.get(topic, "")}
+                          for topic, count in sorted(log.counts.items())},
+               "attachments": sorted(log.attachments), "metadata": log.metadata.get(METADATA_NAME, {})}
+    joints = [m for _, m in log.messages.get("/capaman/joints", [])]
+    if joints:
+        t = np.array([ns for ns, _ in log.messages["/capaman/joints"]]) / 1e9
+        tau_sim = np.array([m["tau_sim"] for m in joints])
+        tau = np.array([m["tau_analytic"] for m in joints])
+        tau_inverse = np.array([m["tau_inverse"] for m in joints])
+        rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+        after = t >= float(summary["metadata"].get("transient", DEFAULT_TRANSIENT))
+        summary["torque"] = {
+            "rms_rel_sim_vs_analytic": rms(tau_sim[after] - tau[after]) / rms(tau[after]) if np.any(after) else None,
+            "rms_rel_sim_vs_analytic_whole": rms(tau_sim - tau) / rms(tau),
+            "max_rel_inverse_vs_analytic": float(np.max(np.abs(tau_inverse - tau)) / np.max(np.abs(tau))),
+            "max_loop_violation": float(max(m["loop_violation"] for m in joints)),
+        }
+    return summary
+
+
+def resimulate(log) -> dict:
+    """Re-run the logged simulation from the attached model, trajectory and settings and compare
+    its states with the recorded ones (identical on the same versions)."""
+    model = model_from_log(log)
+    params = RobotParameters.from_model(model)
+    meta = log.metadata.get(METADATA_NAME, {})
+    try:
+        run = dynamic_replay(model, params, trajectory_from_log(log), mode=meta.get("mode", "feedback"),
+                             timestep=float(meta["timestep"]), gains=ServoGains(float(meta["kp"]), float(meta["kv"])),
+                             settle=float(meta["settle"]))
+    except KeyError as exc:
+        raise LogError(f"{log.path}: the metadata record lacks {exc}") from None
+    t, qpos, qvel = recorded_states(log)
+    n = min(len(t), len(run.t))
+    return {"steps_compared": int(n), "max_abs_qpos_difference": float(np.max(np.abs(run.qpos[:n] - qpos[:n]))),
+            "max_abs_qvel_difference": float(np.max(np.abs(run.qvel[:n] - qvel[:n]))),
+            "max_abs_time_difference": float(np.max(np.abs(run.t[:n] - t[:n])))}
+
+
+def open_replay_log(path):
+    """Read a log and check that it can be played."""
+    log = read_log(path)
+    require_replay_log(log)
+    return log
