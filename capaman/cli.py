@@ -112,31 +112,6 @@ def _model_path(args) -> Path:
     return Path(args.model) if args.model else default_model_path()
 
 
-def _replay_log(args, model, trajectory, case, document):
-    """The ReplayLog for ``--log``, with the trajectory document and the settings as metadata."""
-    from capaman_sim.logs import ReplayLog
-    from capaman_sim.replay import DEFAULT_GAINS, DEFAULT_SETTLE, DEFAULT_TRANSIENT
-    from optimize.results import versions
-
-    gains = DEFAULT_GAINS["feedback"]
-    dt = float(args.dt or model.opt.timestep)
-    metadata = {"case": case.number if case is not None else "", "method": document.get("method", "initial"),
-                "mode": "feedback", "timestep": dt, "integrator": "Euler" if model.opt.integrator == 0 else
-                int(model.opt.integrator), "loop_solref": model.eq_solref[0].tolist(),
-                "loop_solimp": model.eq_solimp[0].tolist(), "kp": gains.kp, "kv": gains.kv,
-                "settle": DEFAULT_SETTLE, "transient": DEFAULT_TRANSIENT, "source": args.target}
-    metadata.update({f"version_{k}": v for k, v in versions().items()})
-    for package in ("foxglove-sdk", "mcap"):
-        from importlib import metadata as md
-        try:
-            metadata[f"version_{package}"] = md.version(package)
-        except md.PackageNotFoundError:
-            pass
-    trajectory_document = {"case": metadata["case"] or None, "T": float(trajectory.duration),
-                           "n_points": trajectory.n_points, "control_points": trajectory.control_points.tolist()}
-    return ReplayLog(args.log, model, _model_path(args).read_text(), trajectory_document, metadata)
-
-
 def cmd_replay(args) -> int:
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
@@ -147,7 +122,13 @@ def cmd_replay(args) -> int:
     if args.dt is not None and not args.dt > 0:
         raise CapamanError(f"--dt must be a positive timestep in seconds, got {args.dt}")
     document = load_trajectory(args.target)[1] if str(args.target).lower().endswith(".json") else {}
-    log = _replay_log(args, model, trajectory, case, document) if args.log else None
+    log = None
+    if args.log:
+        from capaman_sim.logs import replay_log
+
+        log = replay_log(args.log, model, _model_path(args).read_text(), trajectory,
+                         case.number if case is not None else None, document.get("method", "initial"),
+                         args.target, args.dt)
     progress = _stderr_progress(title.split(":")[0]) if sys.stderr.isatty() else None
     try:
         comparison = replay_case(model, params, trajectory, timestep=args.dt, progress=progress, log=log)
@@ -319,6 +300,16 @@ def cmd_pareto(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    from validate.reproduce import reproduce
+
+    data = reproduce(args.out, quick=args.quick, model_path=args.model, log=_say)
+    print("\n".join(data["comparison"]))
+    print(f"\nreport: {Path(args.out) / 'report.md'}"
+          + ("" if data["all_passed"] else "  (SOME VALIDATION FIGURES EXCEED THEIR TOLERANCE)"))
+    return 0 if data["all_passed"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="capaman", description="CaPaMan trajectory planning and MuJoCo cross-validation.")
     parser.add_argument("--model", default=None, help=f"MJCF model (default {default_model_path()})")
@@ -388,6 +379,11 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE)
     pa.add_argument("--out", default="out/pareto", help="output folder (default %(default)s)")
     pa.set_defaults(run=cmd_pareto)
+
+    rq = sub.add_parser("reproduce", help="the main job: optimise, replay, validate, log, render, plot, report")
+    rq.add_argument("--out", default="out/reproduce", help="output folder (default %(default)s)")
+    rq.add_argument("--quick", action="store_true", help="small budgets, same pipeline (under two minutes)")
+    rq.set_defaults(run=cmd_reproduce)
     return parser
 
 

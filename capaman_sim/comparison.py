@@ -27,7 +27,8 @@ import numpy as np
 
 from .dynamics import rnea
 from .energy import energies
-from .replay import DEFAULT_TRANSIENT, DynamicReplay, InverseReplay, dynamic_replay, inverse_replay
+from .replay import (DEFAULT_TRANSIENT, DynamicReplay, InverseReplay, dynamic_replay, inverse_replay,
+                     simulation_times)
 
 TOLERANCES = {
     "inverse_max_rel": 1e-6,
@@ -68,7 +69,7 @@ def replay_case(model, params, trajectory, timestep=None, transient=DEFAULT_TRAN
     if not dt > 0:
         from .errors import CapamanError
         raise CapamanError(f"timestep must be positive, got {dt}")
-    t = np.arange(int(round(float(trajectory.duration) / dt)) + 1) * dt  # the simulation's grid
+    t = simulation_times(float(trajectory.duration), dt)
     plan = [trajectory(t, d) for d in range(3)]
     tau = rnea(params, *plan).tau
     inverse = inverse_replay(model, params, trajectory, t)
@@ -131,6 +132,38 @@ def _rms(x):
 
 def _relative(a, b):
     return float(abs(a - b) / abs(b)) if b != 0 else float(abs(a - b))
+
+
+NUMERICAL_FIGURES = ("feedforward_rms_rel", "feedback_power_balance_rel")  # first order in the timestep
+
+
+def refine_numerical(model, params, trajectory, summary: dict, halvings: int = 3) -> dict:
+    """Recompute the figures that only the integrator's error limits -- the feed-forward torque
+    difference and the simulation's power balance, both first order in the timestep with Euler
+    -- at half, a quarter, ... of the timestep while they exceed their tolerance.
+
+    The feedback-alone figures are not refined: they stay at the default timestep (their errors
+    are the servo's own lag, not numerical). Adds ``refined`` (rows per timestep) to ``summary``
+    and counts a figure as passed when it is within tolerance at some refined timestep; the
+    figure itself keeps its default-timestep value.
+    """
+    failing = [key for key in NUMERICAL_FIGURES if not summary["passed"][key]]
+    rows = []
+    dt = summary["figures"]["timestep"]
+    for k in range(1, halvings + 1):
+        if not failing:
+            break
+        h = dt / 2**k
+        figures = summarise(replay_case(model, params, trajectory, timestep=h, open_loop=False))["figures"]
+        rows.append({"timestep": h, **{key: figures[key] for key in NUMERICAL_FIGURES}})
+        for key in list(failing):
+            if figures[key] <= TOLERANCES[key]:
+                summary["passed"][key] = True
+                failing.remove(key)
+    if rows:
+        summary["refined"] = rows
+        summary["all_passed"] = all(summary["passed"].values())
+    return summary
 
 
 def summarise(c: ReplayComparison) -> dict:

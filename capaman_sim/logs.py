@@ -294,3 +294,23 @@ def require_replay_log(log: RecordedLog) -> None:
     if not log.counts.get("/capaman/state"):
         detail = " (the file is truncated before its first message)" if log.truncated else ""
         raise LogError(f"{log.path} has no /capaman/state messages{detail}")
+
+
+def replay_log(path, model: mujoco.MjModel, model_xml: str, trajectory, case_number=None, method: str = "initial",
+               source: str = "", timestep: float | None = None) -> ReplayLog:
+    """The :class:`ReplayLog` of a feedback-alone replay of ``trajectory``, with the trajectory
+    document and every setting of the run as metadata."""
+    from .replay import DEFAULT_GAINS, DEFAULT_SETTLE, DEFAULT_TRANSIENT
+    from .versions import versions
+
+    gains = DEFAULT_GAINS["feedback"]
+    metadata = {"case": case_number if case_number is not None else "", "method": method, "mode": "feedback",
+                "timestep": float(timestep or model.opt.timestep),
+                "integrator": mujoco.mjtIntegrator(model.opt.integrator).name,
+                "loop_solref": model.eq_solref[0].tolist(), "loop_solimp": model.eq_solimp[0].tolist(),
+                "kp": gains.kp, "kv": gains.kv, "settle": DEFAULT_SETTLE, "transient": DEFAULT_TRANSIENT,
+                "source": source}
+    metadata.update({f"version_{k}": v for k, v in versions().items()})
+    document = {"case": case_number, "method": method, "T": float(trajectory.duration),
+                "n_points": trajectory.n_points, "control_points": trajectory.control_points.tolist()}
+    return ReplayLog(path, model, model_xml, document, metadata)

@@ -27,12 +27,14 @@ Before the motion the servo holds the start pose for ``settle`` seconds (default
 the loops and the servo reach equilibrium; that settling is not recorded.
 
 Gains, with the reduced crank inertia of this model between 0.0042 and 0.0087 kg m^2 (MuJoCo's
-mass matrix projected on the crank coordinates): kp = 2000 N m/rad gives a tracking error of
-tau/kp, below 1e-3 rad for torques up to 2 N m, and a natural frequency of 480-690 rad/s;
-kv = 7 N m s/rad damps it critically. The servo is explicit (Euler integrator, see the model
-file), stable while kv h / J < 2 and omega h < 2: up to h = 1 ms. A step in the planned
-acceleration (a rest-to-rest spline starts with alpha_ddot != 0) cannot be followed by feedback
-alone: the servo lags for ~10/omega = 20 ms, the start-up transient that the summary keeps apart.
+mass matrix projected on the crank coordinates): kp = 5000 N m/rad gives a tracking error of
+tau/kp, below 1e-3 rad for torques up to 5 N m (the optimised trajectories need up to 3 N m),
+and a natural frequency of 760-1090 rad/s; kv = 11 N m s/rad damps it with zeta = 0.8-1.2. The
+servo is explicit (Euler integrator, see the model file), stable while kv h / J < 2 and
+omega h < 2: up to h = 0.75 ms (a softer servo, kp = 2000, lagged by 1 % of the torque on the
+most abrupt optima). A step in the planned acceleration (a rest-to-rest spline starts with
+alpha_ddot != 0) cannot be followed by feedback alone: the servo lags for ~15/omega, well inside
+the 20 ms start-up transient that the summary keeps apart.
 (With feed-forward the same window holds a smaller numerical transient: symplectic Euler puts
 the first position step h^2 alpha_ddot ahead of the plan's h^2 alpha_ddot / 2, which rings the
 PD; it halves with the timestep.)
@@ -74,8 +76,15 @@ class ServoGains:
     kv: float  # N m s / rad
 
 
-DEFAULT_GAINS = {"feedback": ServoGains(2000.0, 7.0), "feedforward": ServoGains(500.0, 3.5),
+DEFAULT_GAINS = {"feedback": ServoGains(5000.0, 11.0), "feedforward": ServoGains(500.0, 3.5),
                  "open_loop": ServoGains(0.0, 0.0)}
+
+
+def simulation_times(duration: float, timestep: float) -> np.ndarray:
+    """The recorded step times n h, n = 0, 1, ..., up to and including ``duration`` but never
+    beyond it: past T the plan is at rest, and a step there would compare the servo against a
+    plan that has already stopped (a jump in acceleration, not a torque error)."""
+    return np.arange(int(np.floor(duration / timestep + 1e-9)) + 1) * timestep
 
 
 def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = 2001) -> None:
@@ -266,8 +275,8 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     data = mujoco.MjData(sim)
 
     T = float(trajectory.duration)
-    steps = int(round(T / timestep)) + 1
-    t = np.arange(steps) * timestep
+    t = simulation_times(T, timestep)
+    steps = len(t)
     alpha_plan, rate_plan, accel_plan = (trajectory(t, d) for d in range(3))
     tau_ff = np.zeros_like(alpha_plan) if mode == "feedback" else rnea(params, alpha_plan, rate_plan, accel_plan).tau
     ctrl = _controls(mode, gains, alpha_plan, rate_plan, tau_ff)

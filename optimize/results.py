@@ -11,9 +11,7 @@ Keys (README "Result files"): ``case``, ``method``, ``seed``, ``weights`` [K1, K
 from __future__ import annotations
 
 import json
-import platform
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -21,17 +19,7 @@ import numpy as np
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import evaluate_trajectory
 from capaman_sim.trajectory import CubicBSplineTrajectory
-
-
-def versions() -> dict:
-    """Versions of Python and of the packages that decide a result."""
-    out = {"python": platform.python_version()}
-    for name in ("capaman-sim", "mujoco", "numpy", "scipy", "pymoo", "cma"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+from capaman_sim.versions import versions
 
 
 @dataclass

@@ -36,12 +36,10 @@ def test_replay_figures_within_tolerance(summary, figure):
     assert summary["figures"][figure] <= TOLERANCES[figure], summary["figures"][figure]
 
 
-def test_feedback_alone_uses_no_analytic_input(comparison):
+def test_feedback_alone_uses_no_analytic_input(comparison, summary):
     assert np.all(comparison.feedback.tau_feedforward == 0)
-    # and yet it needs the analytic torques: the feed-forward correction is far smaller
-    fb_gap = np.abs(comparison.feedback.alpha - comparison.alpha_plan).max()
-    ff_gap = np.abs(comparison.feedforward.alpha - comparison.alpha_plan).max()
-    assert ff_gap < fb_gap
+    # with the analytic torques fed forward, the servo has little left to correct
+    assert summary["figures"]["feedforward_correction_rms_rel"] < 0.01
 
 
 def test_open_loop_run_reports_its_drift(summary):
@@ -62,12 +60,17 @@ def test_mjcf_acceleration_is_the_derivative_of_the_mjcf_velocity(params, cases)
 
 
 def test_a_diverging_simulation_stops_and_keeps_its_record(model, params, cases):
-    # 1.2 ms is beyond the explicit servo's stability limit (about 1 ms, see capaman_sim.replay)
-    with pytest.raises(SimulationDiverged, match=r"diverged at step \d+ \(t = ") as info:
-        dynamic_replay(model, params, cases[0].initial_trajectory(), timestep=0.0012)
+    # a divergence bound below the loop error of the fastest part of the motion (5e-6 m): the run
+    # must stop at the first step beyond it and keep everything recorded before
+    with pytest.raises(SimulationDiverged, match=r"diverged at step \d+ \(t = 0\.\d+ s\): a loop opened") as info:
+        dynamic_replay(model, params, cases[0].initial_trajectory(), divergence=2e-6)
     partial = info.value.replay
-    assert not partial.complete and 0 < len(partial.t) < 251
+    assert not partial.complete and 0 < len(partial.t) < 601
+    assert np.all(partial.loop_violation <= 2e-6)
     assert np.all(np.isfinite(partial.tau)) and np.all(np.isfinite(partial.alpha))
+    # beyond the explicit servo's stability limit (about 0.75 ms) MuJoCo's state blows up at once
+    with pytest.raises(SimulationDiverged, match="diverged while settling before the motion"):
+        dynamic_replay(model, params, cases[0].initial_trajectory(), timestep=0.0012)
 
 
 def test_a_trajectory_outside_the_joint_ranges_is_refused_before_simulation(params):
@@ -90,8 +93,8 @@ def test_replay_command_json_and_errors(capsys, tmp_path):
     partial = tmp_path / "partial.json"
     assert main(["replay", "1", "--dt", "0.0012", "--json", str(partial)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("capaman: error: simulation diverged at step") and err.count("\n") == 1
-    assert json.loads(partial.read_text())["samples"]
+    assert err.startswith("capaman: error: simulation diverged") and err.count("\n") == 1
+    assert "error" in json.loads(partial.read_text())
 
     assert main(["replay", "1", "--dt", "0"]) == 2
     assert "--dt must be a positive" in capsys.readouterr().err

@@ -11,7 +11,7 @@ The convergence study replays each case at timesteps of 2, 1, 0.5 and 0.25 ms an
 time constants (the model's and twice it). It measures the feed-forward run, whose remaining
 torque difference is numerical: it should shrink in proportion to the timestep (Euler is first
 order), and so should the loop violation. The feedback-alone servo is explicit and stable up to
-about 1 ms; at 2 ms its divergence is reported as such, not hidden.
+about 0.75 ms; at 1 and 2 ms its divergence is reported as such, not hidden.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from capaman_sim.comparison import FIGURE_LABELS, TOLERANCES, replay_case, summarise
+from capaman_sim.comparison import FIGURE_LABELS, TOLERANCES, refine_numerical, replay_case, summarise
 from capaman_sim.dynamics import rnea
 from capaman_sim.errors import CapamanError
 from capaman_sim.replay import SimulationDiverged, dynamic_replay
@@ -142,7 +142,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, log=print)
             str(entry.number), entry.name, entry.initial_trajectory())
         log(f"validate {title}: replaying ({time.perf_counter() - start:.1f} s elapsed)")
         comparison = replay_case(model, params, trajectory)
-        summary = summarise(comparison)
+        summary = refine_numerical(model, params, trajectory, summarise(comparison))
         figure_path = out / f"case{key}_torque.png"
         _plot_case(figure_path, title, comparison)
         summary.update(figure=figure_path.name, title=title, T=float(trajectory.duration),
@@ -172,6 +172,31 @@ def run_validation(model, params, entries, out_dir, convergence=True, log=print)
     return document
 
 
+def _cell(summary: dict, key: str) -> str:
+    if key not in summary["figures"]:
+        return ""
+    text = f"{summary['figures'][key]:.2e}"
+    refined = [r for r in summary.get("refined", []) if key in r]
+    if key in summary["passed"]:
+        if summary["passed"][key] and refined and summary["figures"][key] > TOLERANCES[key]:
+            first = next(r for r in refined if r[key] <= TOLERANCES[key])
+            return f"{text}; {first[key]:.2e} ✓ at {1e3 * first['timestep']:g} ms"
+        text += " ✓" if summary["passed"][key] else " **✗**"
+    return text
+
+
+def figure_table(summaries: dict, titles: dict) -> list[str]:
+    """The Markdown table of every comparison figure (rows) per replayed trajectory (columns).
+    A numerical figure that meets its tolerance only at a refined timestep shows both values."""
+    keys = list(summaries)
+    lines = ["| figure | tolerance | " + " | ".join(titles[k] for k in keys) + " |", "|" + "---|" * (2 + len(keys))]
+    for key, run, label in FIGURE_LABELS:
+        limit = f"{TOLERANCES[key]:.0e}" if key in TOLERANCES else ""
+        escaped = label.replace("|", "\\|")  # a bare | would split the Markdown table
+        lines.append(f"| {run}: {escaped} | {limit} | " + " | ".join(_cell(summaries[k], key) for k in keys) + " |")
+    return lines
+
+
 def markdown_report(document: dict) -> str:
     """The Markdown summary of a validation document."""
     lines = ["# capaman-sim: analytic torques against MuJoCo", "",
@@ -180,21 +205,8 @@ def markdown_report(document: dict) -> str:
              "input), feed-forward plus a soft PD, and open loop. Tolerances and their reasons are in",
              "`capaman_sim/comparison.py`.", ""]
     numbers = list(document["cases"])
-    header = "| figure | tolerance | " + " | ".join(document["cases"][n].get("title", f"case {n}")
-                                                  for n in numbers) + " |"
-    lines += [header, "|" + "---|" * (2 + len(numbers))]
-    for key, run, label in FIGURE_LABELS:
-        cells = []
-        for n in numbers:
-            s = document["cases"][n]
-            if key not in s["figures"]:
-                cells.append("")
-                continue
-            mark = "" if key not in s["passed"] else (" ✓" if s["passed"][key] else " **✗**")
-            cells.append(f"{s['figures'][key]:.2e}{mark}")
-        limit = f"{document['tolerances'][key]:.0e}" if key in document["tolerances"] else ""
-        escaped = label.replace("|", "\\|")  # a bare | would split the Markdown table
-        lines.append(f"| {run}: {escaped} | {limit} | " + " | ".join(cells) + " |")
+    lines += figure_table({n: document["cases"][n] for n in numbers},
+                          {n: document["cases"][n].get("title", f"case {n}") for n in numbers})
     energy = " | ".join(f"{document['cases'][n]['figures']['energy_analytic']['absolute']:.4g} / "
                         f"{document['cases'][n]['figures']['energy_feedback']['absolute']:.4g}" for n in numbers)
     lines.append(f"| absolute energy, analytic / simulated (J) | | {energy} |")

@@ -1,0 +1,16 @@
+"""Versions of Python and of the packages that decide a result, for result files and logs."""
+
+import platform
+from importlib import metadata
+
+PACKAGES = ("capaman-sim", "mujoco", "numpy", "scipy", "pymoo", "cma", "foxglove-sdk", "mcap")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out

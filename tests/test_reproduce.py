@@ -1,0 +1,63 @@
+"""End to end: ``capaman reproduce --quick`` and everything it writes."""
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from capaman.cli import main
+from capaman_sim.logs import TOPICS
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    return out, json.loads((out / "reproduce.json").read_text())
+
+
+def test_report_compares_with_the_paper_and_links_every_file(reproduced):
+    out, data = reproduced
+    report = (out / "report.md").read_text()
+    assert "Beside the paper" in report and "684.65" in report  # the paper's case 1 E0
+    assert "All validation figures within tolerance" in report and data["all_passed"]
+    for n in "12345":
+        case = data["cases"][n]
+        for link in [case["log"], case["video"], *case["figures"].values(), *case["results"].values()]:
+            assert f"]({link})" in report and (out / link).is_file(), link
+    assert "pareto_case1.png" in report and (out / "figures" / "pareto_case1.png").is_file()
+    assert '"mujoco"' in report  # settings and versions
+
+
+def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reproduced):
+    _, data = reproduced
+    for case in data["cases"].values():
+        f = case["objective"]
+        assert min(f["slsqp"], f["cmaes"]) < min(f["ga"], f["timescale"])
+
+
+def test_logs_have_every_topic_per_step_and_both_attachments(reproduced):
+    out, data = reproduced
+    for n, case in data["cases"].items():
+        with (out / case["log"]).open("rb") as stream:
+            reader = make_reader(stream, validate_crcs=True)
+            summary = reader.get_summary()
+            counts = {summary.channels[i].topic: c for i, c in summary.statistics.channel_message_counts.items()}
+            assert set(counts) == set(TOPICS) and len(set(counts.values())) == 1
+            steps = counts["/capaman/state"]
+            assert steps == int(np.floor(case["T"] / 0.0005 + 1e-9)) + 1
+            assert {a.name for a in reader.iter_attachments()} == {"capaman.xml", "trajectory.json"}
+
+
+def test_videos_have_the_expected_frames(reproduced):
+    import imageio.v3 as iio
+
+    out, data = reproduced
+    for case in data["cases"].values():
+        frames = np.stack(list(iio.imiter(out / case["video"])))
+        steps_time = (int(np.floor(case["T"] / 0.0005 + 1e-9))) * 0.0005
+        assert len(frames) == case["video_frames"] == int(np.floor(steps_time * 30 + 1e-9)) + 1
+        assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.1

@@ -1,0 +1,154 @@
+"""``capaman reproduce``: the paper's section 6 end to end, and a report a researcher would read.
+
+For each of the five cases: optimise (the time-scaling baseline, the faithful GA, SLSQP and
+CMA-ES), replay the best optimum in MuJoCo and cross-validate it against the analytic torques,
+log that replay to MCAP, render it to MP4, and plot the crank angles, the platform path and the
+torques. Then trace the energy-time fronts of the three distinct motions (cases 1/4, 2/5, 3)
+and write ``report.md`` with the comparison with the paper's table, the validation figures,
+links to every log, video and figure, and the settings and versions used.
+
+``quick`` keeps the pipeline and shrinks the budgets (GA 200 x 5, a few hundred evaluations for
+the others, a five-point front) so that the whole run takes well under two minutes.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from capaman_sim.cases import all_cases
+from capaman_sim.comparison import refine_numerical, replay_case, summarise
+from capaman_sim.errors import CapamanError
+from capaman_sim.logs import replay_log
+from capaman_sim.model import RobotParameters, default_model_path, load_model
+from capaman_sim.rendering import render_states
+from capaman_sim.versions import versions
+from optimize.methods import run_method
+from optimize.pareto import front_marks, pareto_study, plot_front
+from optimize.report import comparison_lines
+
+from .figures import plot_crank_angles, plot_platform_path
+from .report import _plot_case, figure_table
+
+FULL = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000},
+        "pareto_durations": tuple(np.round(np.geomspace(0.15, 1.5, 16), 4)), "nsga_generations": 100}
+QUICK = {"budgets": {"timescale": None, "ga": 1_000, "slsqp": 1_500, "cmaes": 800},
+         "pareto_durations": (0.2, 0.3, 0.45, 0.7, 1.0), "nsga_generations": 5}
+FRONT_CASES = (1, 2, 3)  # one per distinct motion: cases 4 and 5 repeat 1 and 2 with other weights
+
+
+def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
+    """Run the whole pipeline into ``out_dir``; returns the report's data (``all_passed`` inside)."""
+    settings = QUICK if quick else FULL
+    out = Path(out_dir)
+    folders = {name: out / name for name in ("results", "logs", "videos", "figures")}
+    try:
+        for folder in folders.values():
+            folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CapamanError(f"cannot create {out}: {exc.strerror}") from None
+    model_path = Path(model_path) if model_path else default_model_path()
+    model = load_model(model_path)
+    params = RobotParameters.from_model(model)
+    model_xml = model_path.read_text()
+    start = time.perf_counter()
+    cases = all_cases()
+    data = {"quick": quick, "cases": {}, "fronts": {}, "versions": versions(), "settings": {
+        "budgets": settings["budgets"], "model": str(model_path), "timestep": float(model.opt.timestep),
+        "energy_measure": "absolute", "seed": 0}}
+    results = []
+    for case in cases:
+        n = case.number
+        runs = {}
+        for method, budget in settings["budgets"].items():
+            log(f"reproduce: case {n} {method} ({time.perf_counter() - start:.0f} s elapsed)")
+            result = run_method(method, params, case, seed=0, budget=budget)
+            result.save(folders["results"] / f"case{n}_{method}_seed0.json")
+            runs[method] = result
+            results.append(result.to_json())
+        best = min((runs["slsqp"], runs["cmaes"]), key=lambda r: r.objective)
+        log(f"reproduce: case {n} replay of the {best.method} optimum in MuJoCo, MCAP log, video, figures")
+        log_path = folders["logs"] / f"case{n}.mcap"
+        comparison = replay_case(model, params, best.trajectory,
+                                 log=replay_log(log_path, model, model_xml, best.trajectory, n, best.method,
+                                                f"results/case{n}_{best.method}_seed0.json"))
+        summary = refine_numerical(model, params, best.trajectory, summarise(comparison))
+        video = render_states(model, comparison.feedback.t, comparison.feedback.qpos, folders["videos"] / f"case{n}.mp4")
+        figures = {"angles": folders["figures"] / f"case{n}_angles.png", "path": folders["figures"] / f"case{n}_path.png",
+                   "torque": folders["figures"] / f"case{n}_torque.png"}
+        shown = {"initial": case.initial_trajectory(), f"optimum ({best.method})": best.trajectory,
+                 "paper's GA (faithful)": runs["ga"].trajectory}
+        plot_crank_angles(figures["angles"], case, shown)
+        plot_platform_path(figures["path"], params, case, shown)
+        _plot_case(figures["torque"], f"case {n} ({best.method} optimum)", comparison)
+        data["cases"][str(n)] = {
+            "best_method": best.method, "objective": {m: r.objective for m, r in runs.items()},
+            "T": best.T, "energy": best.energy, "E0": best.E0, "T0": best.T0, "validation": summary,
+            "log": str(log_path.relative_to(out)), "video": str(Path(video["path"]).relative_to(out)),
+            "video_frames": video["frames"], "figures": {k: str(v.relative_to(out)) for k, v in figures.items()},
+            "results": {m: f"results/case{n}_{m}_seed0.json" for m in runs}}
+    for n in FRONT_CASES:
+        case = cases[n - 1]
+        log(f"reproduce: energy-time front of case {n} ({time.perf_counter() - start:.0f} s elapsed)")
+        study = pareto_study(params, case, durations=settings["pareto_durations"],
+                             nsga_generations=settings["nsga_generations"])
+        ours = run_method("slsqp", params, case, seed=0, budget=settings["budgets"]["slsqp"])
+        figure = folders["figures"] / f"pareto_case{n}.png"
+        plot_front(figure, study, case, front_marks(params, case, study, ours))
+        data["fronts"][str(n)] = {"hypervolume": study["hypervolume"], "reference_point": study["reference_point"],
+                                  "figure": str(figure.relative_to(out)),
+                                  "epsilon_constraint": {"T": study["epsilon_constraint"]["T"],
+                                                         "E": study["epsilon_constraint"]["E"]}}
+    data["comparison"] = comparison_lines(results, cases)
+    data["all_passed"] = all(c["validation"]["all_passed"] for c in data["cases"].values())
+    data["wall_time"] = time.perf_counter() - start
+    (out / "reproduce.json").write_text(json.dumps(data, indent=1))
+    (out / "report.md").write_text(report_markdown(data))
+    log(f"reproduce: wrote {out / 'report.md'} in {data['wall_time']:.0f} s")
+    return data
+
+
+def report_markdown(data: dict) -> str:
+    numbers = list(data["cases"])
+    lines = ["# CaPaMan: optimal trajectories reproduced and cross-validated in MuJoCo", "",
+             "Saramago, Rosa and Oliveira, *Optimal trajectory of a parallel structure for different combinations",
+             "of the input angles*, section 6, rerun on the model in `models/capaman.xml`"
+             + (" (**quick run: small budgets**)." if data["quick"] else "."), "",
+             "## Optimisation: the paper's table beside ours", "",
+             "The objective is eq. 13, f = K1 E/E0 + K2 T/T0, with E the absolute actuator work. Our joules are",
+             "not the paper's: its dimensions, masses and units are unknown (SPEC.md section 4), so compare the",
+             "optimal times, the relative energy change and f.", "", "```"]
+    lines += data["comparison"] + ["```", ""]
+    lines += ["## Cross-validation of each optimum in MuJoCo", "",
+              "Each case's best optimum is replayed in the closed-chain MJCF model: inverse replay, a",
+              "feedback-alone servo with no analytic input, feed-forward plus a soft servo, and open loop",
+              "(`capaman_sim/comparison.py` gives each tolerance and its reason). The feed-forward difference",
+              "and the power balance are limited by the Euler integrator's first-order error, which grows with",
+              "how abruptly an optimum accelerates; where they exceed their tolerance at the model's 0.5 ms",
+              "they are recomputed at half, a quarter, an eighth of it, and the cell shows where they pass.", ""]
+    lines += figure_table({n: data["cases"][n]["validation"] for n in numbers}, {n: f"case {n}" for n in numbers})
+    lines += ["", "**All validation figures within tolerance.**" if data["all_passed"]
+              else "**Some validation figures exceed their tolerance.**", ""]
+    lines += ["## Files", "", "| case | best | T (s) | E (J) | log (Foxglove) | video | figures | results |",
+              "|---|---|---|---|---|---|---|---|"]
+    for n in numbers:
+        c = data["cases"][n]
+        figs = ", ".join(f"[{k}]({v})" for k, v in c["figures"].items())
+        res = ", ".join(f"[{m}]({p})" for m, p in c["results"].items())
+        lines.append(f"| {n} | {c['best_method']} | {c['T']:.4f} | {c['energy']['absolute']:.4f} | [{c['log']}]({c['log']}) | "
+                     f"[{c['video']}]({c['video']}) ({c['video_frames']} frames) | {figs} | {res} |")
+    lines += ["", "## Energy-time fronts", "",
+              "Minimum energy at fixed duration (epsilon-constraint) and NSGA-II; hypervolume on (E/E0, T/T0)",
+              "up to the reference point (2, 4).", "", "| case | epsilon-constraint | NSGA-II | initial shape, time-scaled | figure |",
+              "|---|---|---|---|---|"]
+    for n, front in data["fronts"].items():
+        hv = front["hypervolume"]
+        lines.append(f"| {n} | {hv['epsilon_constraint']:.4f} | {hv['nsga2']:.4f} | {hv['time_scaling']:.4f} | "
+                     f"[pareto_case{n}]({front['figure']}) |")
+    lines += ["", "![front of case 1](figures/pareto_case1.png)", "", "## Settings and versions", "", "```",
+              json.dumps({"settings": data["settings"], "versions": data["versions"]}, indent=1), "```",
+              "", f"Wall time: {data['wall_time']:.0f} s.", ""]
+    return "\n".join(lines)
