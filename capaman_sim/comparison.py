@@ -21,6 +21,7 @@ Tolerances and why:
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,22 +78,19 @@ def replay_case(model, params, trajectory, timestep=None, transient=DEFAULT_TRAN
     runs = {}
     for i, mode in enumerate(modes):
         report = None if progress is None else (lambda f, i=i, mode=mode: progress(mode, (i + f) / len(modes)))
-        kwargs = {}
-        if mode == "feedback" and log is not None:
-            kwargs["on_block"] = _log_writer(log, model, params, t, plan, tau, inverse.tau)
-        try:
+        with contextlib.ExitStack() as stack:  # the log is finalised as soon as its run ends, however
+            kwargs = {}
+            if mode == "feedback" and log is not None:
+                kwargs["on_block"] = _log_writer(stack.enter_context(log), model, params, t, plan, tau, inverse.tau)
             runs[mode] = dynamic_replay(model, params, trajectory, mode=mode, timestep=dt,
                                         loop_timeconst=loop_timeconst, progress=report, **kwargs)
-        finally:
-            if mode == "feedback" and log is not None:
-                log.__exit__(None, None, None)
     return ReplayComparison(t=t, tau_analytic=tau, alpha_plan=plan[0], alpha_dot_plan=plan[1],
                             alpha_ddot_plan=plan[2], inverse=inverse, feedback=runs["feedback"],
                             feedforward=runs["feedforward"], open_loop=runs.get("open_loop"), transient=transient)
 
 
 def _log_writer(log, model, params, t, plan, tau, tau_inverse):
-    """Enter ``log`` and return the ``on_block`` callback that writes each block of steps."""
+    """The ``on_block`` callback that writes each block of steps to the (open) ``log``."""
     from .assembly import mechanical_energy, mjcf_state
     from .kinematics import platform_motion
 
@@ -102,7 +100,6 @@ def _log_writer(log, model, params, t, plan, tau, tau_inverse):
     power_plan = np.sum(tau * plan[1], axis=1)
     work_plan = np.concatenate([[0.0], np.cumsum(0.5 * (power_plan[1:] + power_plan[:-1]) * np.diff(t))])
     state = {"work": 0.0, "power": None, "t": None}
-    log.__enter__()
 
     def write(tb, qpos_b, qvel_b, tau_b, energy_b, violation_b):
         n = len(tb)
