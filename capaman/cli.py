@@ -50,7 +50,10 @@ def _seconds(text: str) -> float:
 
 
 def _cases_arg(text: str) -> list[str]:
-    return [str(n) for n in CASE_NUMBERS] if text.strip().lower() == "all" else [text]
+    """'all', one case, or a comma-separated list of cases."""
+    if text.strip().lower() == "all":
+        return [str(n) for n in CASE_NUMBERS]
+    return [part.strip() for part in text.split(",") if part.strip()] or [text]
 
 
 def cmd_evaluate(args) -> int:
@@ -316,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     ev = sub.add_parser("evaluate", help="torques and energies of a case's initial trajectory or a trajectory file")
-    ev.add_argument("--case", help="case number 1-5, 'all', or a case file (TOML, degrees)")
+    ev.add_argument("--case", help="case number 1-5, a comma-separated list, 'all', or a case file (TOML, degrees)")
     ev.add_argument("--trajectory", help="trajectory JSON file (control_points in rad, T in s)")
     ev.add_argument("--T", type=_seconds, default=None, help="duration in seconds (time-scales the trajectory)")
     ev.add_argument("--samples", type=_integer, default=None,
@@ -361,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     va.set_defaults(run=cmd_validate)
 
     op = sub.add_parser("optimize", help="optimise a case's trajectory (eq. 13) by one or all methods")
-    op.add_argument("--case", required=True, help="case number 1-5, 'all', or a case file")
+    op.add_argument("--case", required=True, help="case number 1-5, a comma-separated list, 'all', or a case file")
     op.add_argument("--method", default="all", help="ga, slsqp, cmaes, timescale or all (default all)")
     op.add_argument("--weights", type=float, nargs=2, metavar=("K1", "K2"), default=None,
                     help="weights of E/E0 and T/T0 (default: the case's)")
