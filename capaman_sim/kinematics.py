@@ -340,10 +340,21 @@ class _Motion:
             slider_acceleration=out(self.slider_acceleration))
 
 
+def _cos_sin(params: RobotParameters, alpha):
+    """cos and sin of crank angles. Where the model's crank range lies inside (0, pi), as the
+    CaPaMan's does (the crank stays above its base), sin = sqrt(1 - cos^2) is exact to round-off
+    and costs half of a second transcendental call; angles outside the range are invalid anyway."""
+    cos_a = np.cos(alpha)
+    lo, hi = params.crank_range[:, 0], params.crank_range[:, 1]
+    if np.all(lo > 0.1) and np.all(hi < np.pi - 0.1):
+        return cos_a, np.sqrt(np.maximum(1.0 - cos_a * cos_a, 0.0))
+    return cos_a, np.sin(alpha)
+
+
 def _motion(params: RobotParameters, alpha, alpha_dot, alpha_ddot, check: bool) -> _Motion:
     """Platform motion for leg-first crank arrays (3, ...); see :func:`platform_motion`."""
     n = alpha.ndim
-    cos_a, sin_a = np.cos(alpha), np.sin(alpha)
+    cos_a, sin_a = _cos_sin(params, alpha)
     position, rotation, valid = _forward(params, alpha, check, cos_a, sin_a)
     b = _legs(params.crank_length, n)
     y_dot, z_dot = -b * sin_a * alpha_dot, b * cos_a * alpha_dot
