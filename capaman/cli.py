@@ -232,6 +232,7 @@ def cmd_validate(args) -> int:
             check_bounds(trajectory, case.lower, case.upper, 2001)
         entries.append((Path(path).stem, Path(path).stem, trajectory))
     document = run_validation(model, params, entries, args.out, convergence=not args.no_convergence,
+                              model_path=_model_path(args),
                               log=lambda text: print(text, file=sys.stderr, flush=True))
     print(Path(args.out, "report.md").read_text())
     return 0 if document["all_passed"] else 1

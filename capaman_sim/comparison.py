@@ -204,6 +204,7 @@ def summarise(c: ReplayComparison) -> dict:
 FIGURE_LABELS = [
     ("inverse_max_rel", "inverse replay", "max |d tau| / max |tau|"),
     ("inverse_loop_violation", "inverse replay", "loop residual of assembled states (m)"),
+    ("pinocchio_max_rel", "Pinocchio", "max |d tau| / max |tau| (third opinion)"),
     ("feedback_rms_rel", "feedback alone", "RMS d tau / RMS tau (after transient)"),
     ("feedback_rms_rel_whole_motion", "feedback alone", "RMS d tau / RMS tau (whole motion)"),
     ("feedback_energy_rel", "feedback alone", "absolute energy difference (relative)"),

@@ -125,7 +125,27 @@ def _plot_convergence(path, rows):
     plt.close(fig)
 
 
-def run_validation(model, params, entries, out_dir, convergence=True, log=print) -> dict:
+PINOCCHIO_TOLERANCE = 1e-6  # same parameters, independent recursion: only round-off may differ
+
+
+def add_pinocchio_figure(summary: dict, model_path, params, trajectory, comparison) -> dict:
+    """Add Pinocchio's third opinion (``validate.pinocchio_check``) to ``summary`` when the ``pin``
+    package is installed: max |tau_pinocchio - tau_analytic| / max |tau_analytic| on the
+    simulation grid, held to :data:`PINOCCHIO_TOLERANCE`."""
+    from .pinocchio_check import available, pinocchio_torques
+
+    if model_path is None or not available():
+        return summary
+    tau = pinocchio_torques(model_path, params, trajectory, comparison.t)
+    value = float(np.max(np.abs(tau - comparison.tau_analytic)) / np.max(np.abs(comparison.tau_analytic)))
+    summary["figures"]["pinocchio_max_rel"] = value
+    summary["tolerances"]["pinocchio_max_rel"] = PINOCCHIO_TOLERANCE
+    summary["passed"]["pinocchio_max_rel"] = value <= PINOCCHIO_TOLERANCE
+    summary["all_passed"] = all(summary["passed"].values())
+    return summary
+
+
+def run_validation(model, params, entries, out_dir, convergence=True, log=print, model_path=None) -> dict:
     """Replay ``entries`` -- cases (their initial trajectories) or ``(key, title, trajectory)``
     triples, e.g. optimisation results -- write the report into ``out_dir`` and return the whole
     document (``all_passed`` inside)."""
@@ -143,6 +163,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, log=print)
         log(f"validate {title}: replaying ({time.perf_counter() - start:.1f} s elapsed)")
         comparison = replay_case(model, params, trajectory)
         summary = refine_numerical(model, params, trajectory, summarise(comparison))
+        add_pinocchio_figure(summary, model_path, params, trajectory, comparison)
         figure_path = out / f"case{key}_torque.png"
         _plot_case(figure_path, title, comparison)
         summary.update(figure=figure_path.name, title=title, T=float(trajectory.duration),
@@ -178,8 +199,9 @@ def _cell(summary: dict, key: str) -> str:
     text = f"{summary['figures'][key]:.2e}"
     refined = [r for r in summary.get("refined", []) if key in r]
     if key in summary["passed"]:
-        if summary["passed"][key] and refined and summary["figures"][key] > TOLERANCES[key]:
-            first = next(r for r in refined if r[key] <= TOLERANCES[key])
+        limit = summary["tolerances"].get(key, np.inf)
+        if summary["passed"][key] and refined and summary["figures"][key] > limit:
+            first = next(r for r in refined if r[key] <= limit)
             return f"{text}; {first[key]:.2e} ✓ at {1e3 * first['timestep']:g} ms"
         text += " ✓" if summary["passed"][key] else " **✗**"
     return text
@@ -191,7 +213,10 @@ def figure_table(summaries: dict, titles: dict) -> list[str]:
     keys = list(summaries)
     lines = ["| figure | tolerance | " + " | ".join(titles[k] for k in keys) + " |", "|" + "---|" * (2 + len(keys))]
     for key, run, label in FIGURE_LABELS:
-        limit = f"{TOLERANCES[key]:.0e}" if key in TOLERANCES else ""
+        if not any(key in summaries[k]["figures"] for k in keys):
+            continue
+        tolerances = next((summaries[k]["tolerances"] for k in keys if key in summaries[k]["tolerances"]), TOLERANCES)
+        limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
         escaped = label.replace("|", "\\|")  # a bare | would split the Markdown table
         lines.append(f"| {run}: {escaped} | {limit} | " + " | ".join(_cell(summaries[k], key) for k in keys) + " |")
     return lines

@@ -31,7 +31,7 @@ from optimize.pareto import front_marks, pareto_study, plot_front
 from optimize.report import comparison_lines
 
 from .figures import plot_crank_angles, plot_platform_path
-from .report import _plot_case, figure_table
+from .report import _plot_case, add_pinocchio_figure, figure_table
 
 FULL = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000},
         "pareto_durations": tuple(np.round(np.geomspace(0.15, 1.5, 16), 4)), "nsga_generations": 100}
@@ -76,6 +76,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
                                  log=replay_log(log_path, model, model_xml, best.trajectory, n, best.method,
                                                 f"results/case{n}_{best.method}_seed0.json"))
         summary = refine_numerical(model, params, best.trajectory, summarise(comparison))
+        add_pinocchio_figure(summary, model_path, params, best.trajectory, comparison)
         video = render_states(model, comparison.feedback.t, comparison.feedback.qpos, folders["videos"] / f"case{n}.mp4")
         figures = {"angles": folders["figures"] / f"case{n}_angles.png", "path": folders["figures"] / f"case{n}_path.png",
                    "torque": folders["figures"] / f"case{n}_torque.png"}

@@ -1,0 +1,112 @@
+"""A third opinion on the crank torques: Pinocchio's dynamics of the same MJCF.
+
+Pinocchio (``pin`` on PyPI) builds its own model from ``models/capaman.xml`` and computes, with
+its own recursive Newton-Euler, the generalised forces f = M(q) a + b(q, v) that the open tree
+needs for the planned motion. The loop forces do no work on a motion that keeps the loops closed,
+so the crank torques follow by virtual power alone: tau = N^T f, where the columns of N are the
+joint velocities of the closed chain per unit crank rate (from the closed-form kinematics). No
+MuJoCo dynamics and no Newton-Euler code of ours enter.
+
+Three adaptations of the file, none touching the dynamics: Pinocchio's MJCF reader parses one
+tree, so the four top-level bodies are wrapped in a massless root body welded to the world; it
+refuses keyframes whose size it computes differently, so the keyframe is dropped; and it does not
+derive inertia from geoms and densities, so each body gets an explicit ``<inertial>`` with the
+mass, centre of mass and principal inertia MuJoCo compiled (the same parameters, then; the
+recursion that turns them into torques is Pinocchio's). Pinocchio's free flyer uses body-frame
+linear velocity and (x, y, z, w) quaternions; the conversion is below.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from capaman_sim.assembly import mjcf_state
+from capaman_sim.kinematics import platform_motion
+from capaman_sim.replay import mjcf_acceleration
+
+
+def available() -> bool:
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _with_inertials(mjcf: str, model) -> str:
+    """Each named body's compiled inertia written out as an explicit <inertial> element."""
+    import mujoco
+
+    def add(match):
+        name = match.group(1)
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if b < 0 or model.body_mass[b] == 0:
+            return match.group(0)
+        values = lambda a: " ".join(repr(float(x)) for x in a)  # noqa: E731
+        return (match.group(0) + f'\n<inertial pos="{values(model.body_ipos[b])}" quat="{values(model.body_iquat[b])}" '
+                f'mass="{float(model.body_mass[b])!r}" diaginertia="{values(model.body_inertia[b])}"/>')
+    text = re.sub(r'<body name="([^"]+)"[^>]*>', add, mjcf)
+    return text.replace('inertiafromgeom="true"', 'inertiafromgeom="auto"')
+
+
+def _single_tree(mjcf: str) -> str:
+    text = re.sub(r"<keyframe>.*?</keyframe>", "", mjcf, flags=re.S)
+    open_at = text.index("<worldbody>") + len("<worldbody>")
+    close_at = text.rindex("</worldbody>")
+    body = text[open_at:close_at]
+    first = re.search(r"\n\s*<body\b", body)
+    if first is None:
+        return text
+    cut = open_at + first.start()
+    return text[:cut] + '\n    <body name="pinocchio_root">' + text[cut:close_at] + "    </body>\n" + text[close_at:]
+
+
+def pinocchio_model(model_path):
+    """Pinocchio's model of the MJCF at ``model_path`` (one tree, explicit inertials, no keyframe)."""
+    import pinocchio as pin
+
+    from capaman_sim.model import load_model
+
+    compiled = load_model(model_path)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "capaman_for_pinocchio.xml"
+        path.write_text(_single_tree(_with_inertials(Path(model_path).read_text(), compiled)))
+        return pin.buildModelFromMJCF(str(path))
+
+
+def pinocchio_torques(model_path, params, trajectory, t) -> np.ndarray:
+    """Crank torques (S, 3) at times ``t`` by Pinocchio's RNEA and virtual power."""
+    import pinocchio as pin
+
+    model = pinocchio_model(model_path)
+    data = model.createData()
+    layout = params.layout
+    t = np.asarray(t, dtype=float)
+    alpha, rate, accel = (trajectory(t, d) for d in range(3))
+    motion = platform_motion(params, alpha, rate, accel)
+    qpos, qvel = mjcf_state(params, alpha, rate, motion)
+    qacc = mjcf_acceleration(params, alpha, accel, motion)
+    p, d = layout.platform_qpos, layout.platform_dof
+    zero = np.zeros_like(alpha)
+    # N: MuJoCo joint velocities per unit crank rate, one column per crank
+    columns = [mjcf_state(params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), platform_motion(
+        params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), zero))[1] for k in range(3)]
+    null = np.stack(columns, axis=-1)  # (S, nv, 3)
+    tau = np.empty((len(t), 3))
+    for i in range(len(t)):
+        q = qpos[i].copy()
+        w, x, y, z = qpos[i, p + 3:p + 7]
+        q[p + 3:p + 7] = [x, y, z, w]
+        R = motion.pose.rotation[i]
+        to_pin = np.eye(len(qvel[i]))
+        to_pin[d:d + 3, d:d + 3] = R.T  # world linear velocity to the body frame
+        v = to_pin @ qvel[i]
+        a = to_pin @ qacc[i]
+        a[d:d + 3] -= np.cross(v[d + 3:d + 6], v[d:d + 3])  # d/dt (R^T p_dot) = R^T p_ddot - w_b x v_b
+        f = pin.rnea(model, data, q, v, a)
+        tau[i] = (to_pin @ null[i]).T @ f
+    return tau
