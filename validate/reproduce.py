@@ -25,6 +25,7 @@ from capaman_sim.errors import CapamanError
 from capaman_sim.logs import replay_log
 from capaman_sim.model import RobotParameters, default_model_path, load_model
 from capaman_sim.rendering import render_states
+from capaman_sim.trajectory import check_bounds
 from capaman_sim.versions import versions
 from optimize.methods import run_method
 from optimize.pareto import front_marks, pareto_study, plot_front
@@ -60,6 +61,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
         "budgets": settings["budgets"], "model": str(model_path), "timestep": float(model.opt.timestep),
         "energy_measure": "absolute", "seed": 0}}
     results = []
+    fine_grid = {}
     for case in cases:
         n = case.number
         runs = {}
@@ -68,6 +70,12 @@ def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
             result = run_method(method, params, case, seed=0, budget=budget)
             result.save(folders["results"] / f"case{n}_{method}_seed0.json")
             runs[method] = result
+            try:  # the bounds must hold on a grid ten times finer than the optimiser's
+                check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["samples"])
+                fine_grid[f"{n}/{method}"] = True
+            except CapamanError as exc:
+                log(f"reproduce: case {n} {method}: {exc}")
+                fine_grid[f"{n}/{method}"] = False
             results.append(result.to_json())
         best = min((runs["slsqp"], runs["cmaes"]), key=lambda r: r.objective)
         log(f"reproduce: case {n} replay of the {best.method} optimum in MuJoCo, MCAP log, video, figures")
@@ -104,7 +112,9 @@ def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
                                   "epsilon_constraint": {"T": study["epsilon_constraint"]["T"],
                                                          "E": study["epsilon_constraint"]["E"]}}
     data["comparison"] = comparison_lines(results, cases)
-    data["all_passed"] = all(c["validation"]["all_passed"] for c in data["cases"].values())
+    data["bounds_on_finer_grid"] = fine_grid
+    data["all_passed"] = (all(c["validation"]["all_passed"] for c in data["cases"].values())
+                          and all(fine_grid.values()))
     data["wall_time"] = time.perf_counter() - start
     (out / "reproduce.json").write_text(json.dumps(data, indent=1))
     (out / "report.md").write_text(report_markdown(data))
@@ -123,6 +133,9 @@ def report_markdown(data: dict) -> str:
              "not the paper's: its dimensions, masses and units are unknown (SPEC.md section 4), so compare the",
              "optimal times, the relative energy change and f.", "", "```"]
     lines += data["comparison"] + ["```", ""]
+    failed = [k for k, ok in data["bounds_on_finer_grid"].items() if not ok]
+    lines += [("Every optimum keeps alpha_k within [alpha_k^l, alpha_k^u] on a grid ten times finer than the "
+               "optimiser's." if not failed else f"**Angle bounds broken on the finer grid by: {', '.join(failed)}.**"), ""]
     lines += ["## Cross-validation of each optimum in MuJoCo", "",
               "Each case's best optimum is replayed in the closed-chain MJCF model: inverse replay, a",
               "feedback-alone servo with no analytic input, feed-forward plus a soft servo, and open loop",
