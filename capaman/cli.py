@@ -61,15 +61,11 @@ def cmd_evaluate(args) -> int:
     if args.trajectory is not None and args.case is not None:
         raise CapamanError("give either --case or --trajectory, not both")
     specs = [args.trajectory] if args.trajectory is not None else _cases_arg(args.case or "all")
-    samples = args.samples
-    if samples is None and args.trajectory is not None:
-        # a result file says which grid its energies were computed on: use the same by default
-        _, document = load_trajectory(args.trajectory)
-        samples = (document.get("settings") or {}).get("samples")
-    samples = int(samples or DEFAULT_SAMPLES)
     documents = []
     for spec in specs:
-        case, trajectory, title = resolve_trajectory(spec, n_points=args.points, duration=args.T)
+        case, trajectory, title, source = resolve_trajectory(spec, n_points=args.points, duration=args.T)
+        # a result file says which grid its energies were computed on: use the same by default
+        samples = int(args.samples or (source.get("settings") or {}).get("samples") or DEFAULT_SAMPLES)
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, samples)
         evaluation = evaluate_trajectory(params, trajectory, samples)
@@ -93,16 +89,16 @@ def _write_json(path, document) -> None:
 
 def resolve_trajectory(spec: str, n_points: int = DEFAULT_POINTS, duration=None):
     """A case (number, name or TOML file: its initial trajectory) or a trajectory JSON file.
-    Returns (case or None, trajectory, title)."""
+    Returns (case or None, trajectory, title, the trajectory file's document or {})."""
     if str(spec).lower().endswith(".json"):
         trajectory, document = load_trajectory(spec)
         case = load_case(document["case"]) if document.get("case") is not None else None
         if duration is not None:
             trajectory = trajectory.with_duration(duration)
-        return case, trajectory, f"trajectory {spec}"
+        return case, trajectory, f"trajectory {spec}", document
     case = load_case(spec)
     return case, case.initial_trajectory(n_points=n_points, duration=duration), \
-        f"{case.name}: {case.title}, initial trajectory"
+        f"{case.name}: {case.title}, initial trajectory", {}
 
 
 def _stderr_progress(label):
@@ -118,13 +114,12 @@ def _model_path(args) -> Path:
 def cmd_replay(args) -> int:
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
-    case, trajectory, title = resolve_trajectory(args.target, duration=args.T)
+    case, trajectory, title, document = resolve_trajectory(args.target, duration=args.T)
     check_trajectory(params, trajectory)
     if case is not None:
         check_bounds(trajectory, case.lower, case.upper, 2001)
     if args.dt is not None and not args.dt > 0:
         raise CapamanError(f"--dt must be a positive timestep in seconds, got {args.dt}")
-    document = load_trajectory(args.target)[1] if str(args.target).lower().endswith(".json") else {}
     log = None
     if args.log:
         from capaman_sim.logs import replay_log
@@ -169,7 +164,7 @@ def cmd_render(args) -> int:
 
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
-    case, trajectory, _ = resolve_trajectory(args.target, duration=args.T)
+    _, trajectory, _, _ = resolve_trajectory(args.target, duration=args.T)
     check_trajectory(params, trajectory)
     run = dynamic_replay(model, params, trajectory, "feedback")
     _render(model, run.t, run.qpos, args.video, args.fps)
@@ -194,9 +189,9 @@ def cmd_play(args) -> int:
     if "torque" in summary:
         torque = summary["torque"]
         after = torque["rms_rel_sim_vs_analytic"]
-        print(f"  torque agreement: RMS(tau_sim - tau_analytic)/RMS(tau_analytic) = "
-              f"{after:.2e} after the start-up transient" if after is not None else "  torque agreement: -",
-              f"({torque['rms_rel_sim_vs_analytic_whole']:.2e} whole run); inverse vs analytic "
+        after = "-" if after is None else f"{after:.2e}"
+        print(f"  torque agreement: RMS(tau_sim - tau_analytic)/RMS(tau_analytic) = {after} after the start-up "
+              f"transient ({torque['rms_rel_sim_vs_analytic_whole']:.2e} whole run); inverse vs analytic "
               f"{torque['max_rel_inverse_vs_analytic']:.1e}; max loop violation {torque['max_loop_violation']:.1e} m")
     if args.video:
         t, qpos, _ = recorded_states(log)
@@ -209,24 +204,17 @@ def cmd_play(args) -> int:
     return 0
 
 
-def _case_list(text: str) -> list[str]:
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError("expected a comma-separated list of case numbers, e.g. 1,2,3")
-    return items
-
-
 def cmd_validate(args) -> int:
     from validate.report import run_validation
 
     model = load_model(args.model)
     params = RobotParameters.from_model(model)
-    specs = args.cases if args.cases is not None else ([] if args.trajectory else [str(n) for n in CASE_NUMBERS])
+    specs = _cases_arg(args.cases) if args.cases is not None else ([] if args.trajectory else _cases_arg("all"))
     entries = [load_case(spec) for spec in specs]
     for case in entries:
         check_trajectory(params, case.initial_trajectory())
     for path in args.trajectory or []:
-        case, trajectory, _ = resolve_trajectory(path)
+        case, trajectory, _, _ = resolve_trajectory(path)
         check_trajectory(params, trajectory)
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, 2001)
@@ -356,8 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(run=cmd_play)
 
     va = sub.add_parser("validate", help="replay cases in MuJoCo, check every figure, write a report")
-    va.add_argument("--cases", type=_case_list, default=None,
-                    help="comma-separated case numbers or case files (default 1,2,3,4,5 unless --trajectory)")
+    va.add_argument("--cases", default=None,
+                    help="comma-separated case numbers or case files, or 'all' (the default unless --trajectory)")
     va.add_argument("--trajectory", action="append", metavar="FILE",
                     help="a trajectory or optimisation result JSON to validate (repeatable)")
     va.add_argument("--out", default="out/validation", help="output folder (default %(default)s)")
