@@ -123,7 +123,8 @@ def _log_writer(log, model, params, t, plan, tau, tau_inverse):
     return write
 
 
-def _rms(x):
+def rms(x) -> float:
+    """Root mean square of all entries."""
     return float(np.sqrt(np.mean(np.square(x))))
 
 
@@ -174,22 +175,22 @@ def summarise(c: ReplayComparison) -> dict:
     figures = {
         "inverse_max_rel": float(np.max(np.abs(c.inverse.tau - tau)) / np.max(np.abs(tau))),
         "inverse_loop_violation": float(np.max(c.inverse.loop_violation)),
-        "feedback_rms_rel": _rms(fb.tau[after] - tau[after]) / _rms(tau[after]),
-        "feedback_rms_rel_whole_motion": _rms(fb.tau - tau) / _rms(tau),
+        "feedback_rms_rel": rms(fb.tau[after] - tau[after]) / rms(tau[after]),
+        "feedback_rms_rel_whole_motion": rms(fb.tau - tau) / rms(tau),
         "feedback_energy_rel": _relative(fb_energy["absolute"], analytic_energy["absolute"]),
         "feedback_tracking": float(np.max(np.abs(fb.alpha[after] - c.alpha_plan[after]))),
         "feedback_tracking_whole_motion": float(np.max(np.abs(fb.alpha - c.alpha_plan))),
         "feedback_loop_violation": float(np.max(fb.loop_violation)),
         "feedback_power_balance_rel": float(abs(work - (fb.energy[-1] - fb.energy[0])) / fb_energy["absolute"]),
-        "feedforward_rms_rel": _rms(ff.tau[after] - tau[after]) / _rms(tau[after]),
-        "feedforward_rms_rel_whole_motion": _rms(ff.tau - tau) / _rms(tau),
-        "feedforward_correction_rms_rel": _rms(ff.tau - ff.tau_feedforward) / _rms(tau),
+        "feedforward_rms_rel": rms(ff.tau[after] - tau[after]) / rms(tau[after]),
+        "feedforward_rms_rel_whole_motion": rms(ff.tau - tau) / rms(tau),
+        "feedforward_correction_rms_rel": rms(ff.tau - ff.tau_feedforward) / rms(tau),
         "feedforward_energy_rel": _relative(ff_energy["absolute"], analytic_energy["absolute"]),
         "feedforward_tracking": float(np.max(np.abs(ff.alpha - c.alpha_plan))),
         "energy_analytic": {k: float(v) for k, v in analytic_energy.items()},
         "energy_feedback": {k: float(v) for k, v in fb_energy.items()},
         "energy_feedforward": {k: float(v) for k, v in ff_energy.items()},
-        "rms_tau_analytic": _rms(tau),
+        "rms_tau_analytic": rms(tau),
         "timestep": fb.timestep,
         "transient": c.transient,
     }

@@ -12,6 +12,7 @@ import json
 import mujoco
 import numpy as np
 
+from .comparison import rms
 from .errors import ModelError
 from .logs import MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT, METADATA_NAME, LogError, read_log, require_replay_log
 from .model import RobotParameters, _one_line
@@ -54,7 +55,6 @@ def summarise_log(log) -> dict:
         tau_sim = np.array([m["tau_sim"] for m in joints])
         tau = np.array([m["tau_analytic"] for m in joints])
         tau_inverse = np.array([m["tau_inverse"] for m in joints])
-        rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
         after = t >= float(summary["metadata"].get("transient", DEFAULT_TRANSIENT))
         summary["torque"] = {
             "rms_rel_sim_vs_analytic": rms(tau_sim[after] - tau[after]) / rms(tau[after]) if np.any(after) else None,

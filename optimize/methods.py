@@ -28,14 +28,13 @@ from capaman_sim.errors import CapamanError
 from capaman_sim.trajectory import DEFAULT_POINTS, CubicBSplineTrajectory
 
 from .gaot import GaotGA
-from .problem import DEFAULT_SAMPLES, PymooProblem, TrajectoryProblem
+from .problem import DEFAULT_SAMPLES, PENALTY, PymooProblem, TrajectoryProblem
 from .results import make_result
 
 METHODS = ("timescale", "ga", "slsqp", "cmaes")
 DEFAULT_BUDGETS = {"timescale": 400, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000}
 REDUCED_POINTS = 8
 GA_POPULATION = 200
-PENALTY = 100.0  # per radian of bound violation, for the methods that rank infeasible candidates
 FINITE_CAP = 1e3  # stands for +inf (outside the workspace) where an optimiser needs a number
 
 
@@ -68,9 +67,7 @@ class Tracker:
         if self.progress is not None and self.wall() - self._last_report > 0.5:
             self._last_report = self.wall()
             self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f}")
-        k1, k2 = self.problem.weights
-        penalised = (k1 * scores.energy / self.problem.E0 + k2 * scores.T / self.problem.T0
-                     + PENALTY * scores.violation)
+        penalised = scores.penalised(PENALTY)
         return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
 
 

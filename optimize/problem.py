@@ -34,6 +34,7 @@ from capaman_sim.trajectory import DEFAULT_POINTS, CubicBSplineTrajectory, basis
 DEFAULT_SAMPLES = 201
 DEFAULT_T_BOUNDS = (0.1, 3.0)  # s
 VIOLATION_TOL = 1e-12  # rad: round-off allowed where the trajectory starts and ends on a bound
+PENALTY = 100.0  # per radian of bound violation, for the optimisers that rank infeasible candidates
 
 
 def check_weights(weights) -> tuple:
@@ -58,7 +59,7 @@ def leg_groups(case: Case) -> list[list[int]]:
 class Evaluation:
     """Scores of a population (each of shape (B,))."""
 
-    objective: np.ndarray  # f of eq. 13 (inf where infeasible)
+    f: np.ndarray  # f of eq. 13 whether or not the angle bounds hold (inf outside the workspace)
     energy: np.ndarray  # E in the problem's measure (inf where outside the workspace)
     T: np.ndarray  # s
     violation: np.ndarray  # rad beyond the angle bounds on the grid (0 when within)
@@ -66,6 +67,16 @@ class Evaluation:
     @property
     def feasible(self) -> np.ndarray:
         return np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL)
+
+    @property
+    def objective(self) -> np.ndarray:
+        """f of eq. 13 where the candidate is feasible, inf elsewhere."""
+        return np.where(self.feasible, self.f, np.inf)
+
+    def penalised(self, penalty: float = PENALTY) -> np.ndarray:
+        """f plus ``penalty`` per radian of bound violation: finite for any candidate inside the
+        workspace, so that an optimiser can rank infeasible ones (inf outside it)."""
+        return np.where(np.isfinite(self.energy), self.f + penalty * self.violation, np.inf)
 
 
 class TrajectoryProblem:
@@ -156,24 +167,17 @@ class TrajectoryProblem:
         violation = self.bound_violation(x)
         T = trajectories.duration
         k1, k2 = self.weights
-        objective = k1 * energy / self.E0 + k2 * T / self.T0
-        scores = Evaluation(objective=objective, energy=energy, T=T, violation=violation)
-        scores.objective = np.where(scores.feasible, objective, np.inf)
-        return scores
+        return Evaluation(f=k1 * energy / self.E0 + k2 * T / self.T0, energy=energy, T=T, violation=violation)
 
-    def penalised(self, x, penalty: float = 100.0) -> np.ndarray:
-        """f plus ``penalty`` per radian of bound violation: finite for any candidate inside the
-        workspace, so that a genetic algorithm can rank infeasible ones (inf outside it)."""
-        e = self.evaluate(x)
-        k1, k2 = self.weights
-        f = k1 * e.energy / self.E0 + k2 * e.T / self.T0 + penalty * e.violation
-        return np.where(np.isfinite(e.energy), f, np.inf)
+    def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
+        """:meth:`Evaluation.penalised` of the candidates ``x``."""
+        return self.evaluate(x).penalised(penalty)
 
 
 class PymooProblem(Problem):
     """The single-objective problem for pymoo algorithms: F = penalised f."""
 
-    def __init__(self, problem: TrajectoryProblem, penalty: float = 100.0):
+    def __init__(self, problem: TrajectoryProblem, penalty: float = PENALTY):
         super().__init__(n_var=problem.n_var, n_obj=1, xl=problem.xl, xu=problem.xu)
         self.inner, self.penalty = problem, penalty
 

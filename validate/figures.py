@@ -8,7 +8,8 @@ import numpy as np
 from capaman_sim.kinematics import forward_kinematics
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,7 +20,7 @@ def _pyplot():
 
 def plot_crank_angles(path, case, trajectories: dict, samples: int = 301) -> None:
     """alpha_k(t) in degrees for each labelled trajectory ({label: CubicBSplineTrajectory})."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharey=False)
     for label, trajectory in trajectories.items():
         grid = trajectory.sample(samples)
@@ -39,7 +40,7 @@ def plot_crank_angles(path, case, trajectories: dict, samples: int = 301) -> Non
 
 def plot_platform_path(path, params, case, trajectories: dict, samples: int = 301) -> None:
     """The platform centre P in 3D (mm) along each labelled trajectory."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     for label, trajectory in trajectories.items():

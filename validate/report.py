@@ -22,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from capaman_sim.comparison import FIGURE_LABELS, TOLERANCES, refine_numerical, replay_case, summarise
+from capaman_sim.comparison import FIGURE_LABELS, TOLERANCES, refine_numerical, replay_case, rms, summarise
 from capaman_sim.dynamics import rnea
 from capaman_sim.errors import CapamanError
-from capaman_sim.replay import SimulationDiverged, dynamic_replay
+from capaman_sim.replay import DEFAULT_TRANSIENT, SimulationDiverged, dynamic_replay
+
+from .figures import pyplot
 
 TIMESTEPS = (0.002, 0.001, 0.0005, 0.00025)
 
@@ -47,8 +49,7 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                     continue
                 plan = [trajectory(run.t, d) for d in range(3)]
                 tau = rnea(params, *plan).tau
-                after = run.t >= 0.02
-                rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+                after = run.t >= DEFAULT_TRANSIENT
                 row.update(rms_rel=rms(run.tau[after] - tau[after]) / rms(tau[after]),
                            loop_violation=float(np.max(run.loop_violation)),
                            tracking=float(np.max(np.abs(run.alpha - plan[0]))))
@@ -66,11 +67,9 @@ def observed_orders(rows, mode="feedforward", key="rms_rel"):
     return orders
 
 
-def _plot_case(path, name, comparison):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def plot_torques(path, name, comparison):
+    """Analytic, inverse-replay and simulated torque per leg, and their differences (PNG)."""
+    plt = pyplot()
 
     t = comparison.t
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
@@ -99,10 +98,7 @@ def _plot_case(path, name, comparison):
 
 
 def _plot_convergence(path, rows):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for tc in sorted({r["loop_timeconst"] for r in rows}):
@@ -165,7 +161,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, log=print,
         summary = refine_numerical(model, params, trajectory, summarise(comparison))
         add_pinocchio_figure(summary, model_path, params, trajectory, comparison)
         figure_path = out / f"case{key}_torque.png"
-        _plot_case(figure_path, title, comparison)
+        plot_torques(figure_path, title, comparison)
         summary.update(figure=figure_path.name, title=title, T=float(trajectory.duration),
                        settings={"feedback": comparison.feedback.settings,
                                  "feedforward": comparison.feedforward.settings})

@@ -32,7 +32,7 @@ from optimize.pareto import front_marks, pareto_study, plot_front
 from optimize.report import comparison_lines
 
 from .figures import plot_crank_angles, plot_platform_path
-from .report import _plot_case, add_pinocchio_figure, figure_table
+from .report import add_pinocchio_figure, figure_table, plot_torques
 
 FULL = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000},
         "pareto_durations": tuple(np.round(np.geomspace(0.15, 1.5, 16), 4)), "nsga_generations": 100}
@@ -92,7 +92,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, log=print) -> dict:
                  "paper's GA (faithful)": runs["ga"].trajectory}
         plot_crank_angles(figures["angles"], case, shown)
         plot_platform_path(figures["path"], params, case, shown)
-        _plot_case(figures["torque"], f"case {n} ({best.method} optimum)", comparison)
+        plot_torques(figures["torque"], f"case {n} ({best.method} optimum)", comparison)
         data["cases"][str(n)] = {
             "best_method": best.method, "objective": {m: r.objective for m, r in runs.items()},
             "T": best.T, "energy": best.energy, "E0": best.E0, "T0": best.T0, "validation": summary,
