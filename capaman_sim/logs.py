@@ -98,10 +98,10 @@ def _timestamp(t: float):
     return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
-def _scene_entities(model: mujoco.MjModel, timestamp):
-    """One SceneEntity per body holding its geoms as Foxglove primitives (in the body frame)."""
-    from foxglove.messages import (Color, CubePrimitive, CylinderPrimitive, Pose, Quaternion, SceneEntity,
-                                   SpherePrimitive, Vector3)
+def _scene_primitives(model: mujoco.MjModel) -> list:
+    """Per body that has geoms: (frame name, cubes, cylinders, spheres) as Foxglove primitives in
+    the body frame. The geometry never changes, so a log builds this once."""
+    from foxglove.messages import Color, CubePrimitive, CylinderPrimitive, Pose, Quaternion, SpherePrimitive, Vector3
 
     def pose(pos, quat):
         return Pose(position=Vector3(x=pos[0], y=pos[1], z=pos[2]),
@@ -137,8 +137,7 @@ def _scene_entities(model: mujoco.MjModel, timestamp):
                                                color=color))
         if cubes or cylinders or spheres:
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body_{body}"
-            entities.append(SceneEntity(timestamp=timestamp, frame_id=name, id=name, frame_locked=True,
-                                        cubes=cubes, cylinders=cylinders, spheres=spheres))
+            entities.append((name, cubes, cylinders, spheres))
     return entities
 
 
@@ -176,6 +175,7 @@ class ReplayLog:
         self._writer.attach(log_time=0, create_time=0, name=TRAJECTORY_ATTACHMENT, media_type="application/json",
                             data=json.dumps(self.trajectory).encode())
         self._writer.write_metadata(METADATA_NAME, {k: str(v) for k, v in self.metadata.items()})
+        self.primitives = _scene_primitives(self.model)
         self.tf = FrameTransformsChannel("/tf", context=self.context)
         self.scene = SceneUpdateChannel("/scene", context=self.context)
         self.json_channels = {
@@ -189,7 +189,7 @@ class ReplayLog:
     def write_steps(self, t, qpos, qvel, joints: dict, energy: dict, loop_violation) -> None:
         """Messages of a block of steps: t (n,), qpos (n, nq), qvel (n, nv); ``joints`` maps
         :data:`JOINT_FIELDS` to (n, 3) arrays, ``energy`` :data:`ENERGY_FIELDS` to (n,) arrays."""
-        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, SceneUpdate, Vector3
+        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, SceneEntity, SceneUpdate, Vector3
 
         for i in range(len(t)):
             ns, stamp = _nanoseconds(t[i]), _timestamp(t[i])
@@ -201,7 +201,10 @@ class ReplayLog:
                           for b, p, q in zip(range(1, self.model.nbody), self.data.xpos[1:].tolist(),
                                              self.data.xquat[1:].tolist())]
             self.tf.log(FrameTransforms(transforms=transforms), log_time=ns)
-            self.scene.log(SceneUpdate(entities=_scene_entities(self.model, stamp)), log_time=ns)
+            entities = [SceneEntity(timestamp=stamp, frame_id=name, id=name, frame_locked=True, cubes=cubes,
+                                    cylinders=cylinders, spheres=spheres)
+                        for name, cubes, cylinders, spheres in self.primitives]
+            self.scene.log(SceneUpdate(entities=entities), log_time=ns)
             message = {name: [float(v) for v in joints[name][i]] for name in JOINT_FIELDS}
             message["loop_violation"] = float(loop_violation[i])
             self.json_channels["/capaman/joints"].log(message, log_time=ns)
