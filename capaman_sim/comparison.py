@@ -128,6 +128,17 @@ def rms(x) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
+def _power_balance(run: DynamicReplay) -> float:
+    """Actuator work minus the change of MuJoCo's mechanical energy, over the absolute work."""
+    power = np.sum(run.tau * run.alpha_dot, axis=1)
+    return float(abs(np.trapezoid(power, run.t) - (run.energy[-1] - run.energy[0]))
+                 / np.trapezoid(np.abs(run.tau * run.alpha_dot).sum(axis=1), run.t))
+
+
+def _rms_rel(tau_sim, tau, mask=slice(None)) -> float:
+    return rms(tau_sim[mask] - tau[mask]) / rms(tau[mask])
+
+
 def _relative(a, b):
     return float(abs(a - b) / abs(b)) if b != 0 else float(abs(a - b))
 
@@ -152,7 +163,12 @@ def refine_numerical(model, params, trajectory, summary: dict, halvings: int = 3
         if not failing:
             break
         h = dt / 2**k
-        figures = summarise(replay_case(model, params, trajectory, timestep=h, open_loop=False))["figures"]
+        feedforward = dynamic_replay(model, params, trajectory, mode="feedforward", timestep=h)
+        after = feedforward.t >= summary["figures"]["transient"]
+        tau = rnea(params, *(trajectory(feedforward.t, d) for d in range(3))).tau
+        figures = {"feedforward_rms_rel": _rms_rel(feedforward.tau, tau, after),
+                   "feedback_power_balance_rel": _power_balance(
+                       dynamic_replay(model, params, trajectory, mode="feedback", timestep=h))}
         rows.append({"timestep": h, **{key: figures[key] for key in NUMERICAL_FIGURES}})
         for key in list(failing):
             if figures[key] <= TOLERANCES[key]:
@@ -171,19 +187,18 @@ def summarise(c: ReplayComparison) -> dict:
     analytic_energy = energies(c.t, tau, c.alpha_dot_plan)
     fb_energy = energies(fb.t, fb.tau, fb.alpha_dot)
     ff_energy = energies(ff.t, ff.tau, ff.alpha_dot)
-    work = np.trapezoid(np.sum(fb.tau * fb.alpha_dot, axis=1), fb.t)
     figures = {
         "inverse_max_rel": float(np.max(np.abs(c.inverse.tau - tau)) / np.max(np.abs(tau))),
         "inverse_loop_violation": float(np.max(c.inverse.loop_violation)),
-        "feedback_rms_rel": rms(fb.tau[after] - tau[after]) / rms(tau[after]),
-        "feedback_rms_rel_whole_motion": rms(fb.tau - tau) / rms(tau),
+        "feedback_rms_rel": _rms_rel(fb.tau, tau, after),
+        "feedback_rms_rel_whole_motion": _rms_rel(fb.tau, tau),
         "feedback_energy_rel": _relative(fb_energy["absolute"], analytic_energy["absolute"]),
         "feedback_tracking": float(np.max(np.abs(fb.alpha[after] - c.alpha_plan[after]))),
         "feedback_tracking_whole_motion": float(np.max(np.abs(fb.alpha - c.alpha_plan))),
         "feedback_loop_violation": float(np.max(fb.loop_violation)),
-        "feedback_power_balance_rel": float(abs(work - (fb.energy[-1] - fb.energy[0])) / fb_energy["absolute"]),
-        "feedforward_rms_rel": rms(ff.tau[after] - tau[after]) / rms(tau[after]),
-        "feedforward_rms_rel_whole_motion": rms(ff.tau - tau) / rms(tau),
+        "feedback_power_balance_rel": _power_balance(fb),
+        "feedforward_rms_rel": _rms_rel(ff.tau, tau, after),
+        "feedforward_rms_rel_whole_motion": _rms_rel(ff.tau, tau),
         "feedforward_correction_rms_rel": rms(ff.tau - ff.tau_feedforward) / rms(tau),
         "feedforward_energy_rel": _relative(ff_energy["absolute"], analytic_energy["absolute"]),
         "feedforward_tracking": float(np.max(np.abs(ff.alpha - c.alpha_plan))),
