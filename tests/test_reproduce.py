@@ -25,7 +25,7 @@ def test_report_compares_with_the_paper_and_links_every_file(reproduced):
     out, data = reproduced
     report = (out / "report.md").read_text()
     assert "Beside the paper" in report and "684.65" in report  # the paper's case 1 E0
-    assert "All validation figures within tolerance" in report and data["all_passed"]
+    assert "All validation figures of the validated optima within tolerance" in report and data["all_passed"]
     for n in "12345":
         case = data["cases"][f"case{n}"]
         for link in [case["log"], case["video"], *case["figures"].values(), *case["results"].values()]:
@@ -70,6 +70,26 @@ def test_every_optimum_passes_every_figure_at_the_models_timestep(reproduced):
     assert "Zero end accelerations (`--rest accel`)" in (out / "report.md").read_text()
 
 
+def test_the_full_resolution_optima_are_replayed_and_every_failing_figure_is_marked(reproduced):
+    # the optimum with the lowest f (SLSQP at N_p = 80) is replayed too, and the report marks each
+    # of its figures beyond tolerance as failing, as it does the validated optima's
+    out, data = reproduced
+    report = (out / "report.md").read_text()
+    rows = list(data["cases"].values()) + list(data["paper_calibration"]["cases"].values())
+    full = [row for row in rows if row["full_resolution"] is not None]
+    assert full, "SLSQP's full-resolution optimum had the lower f in no case"
+    validations = [row["validation"] for row in rows] + [row["full_resolution"]["validation"] for row in full]
+    validations += [case["rest_accel"]["validation"] for case in data["cases"].values()]
+    for row in full:
+        f_validated = row["objective"][row["best_method"]] if "objective" in row else row["methods"][row["best_method"]]["f"]
+        assert row["full_resolution"]["n_points"] == 80 and row["full_resolution"]["objective"] < f_validated
+        assert row["full_resolution"]["validation"]["figures"]["timestep"] == 0.0005
+    failing = sum(not ok for v in validations for ok in v["passed"].values())
+    assert report.count("**✗**") == failing
+    assert data["full_resolution_all_passed"] == all(row["full_resolution"]["validation"]["all_passed"] for row in full)
+    assert ("do not enter the exit status" in report) != data["full_resolution_all_passed"]
+
+
 def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reproduced):
     _, data = reproduced
     for case in data["cases"].values():
@@ -99,3 +119,33 @@ def test_videos_have_the_expected_frames(reproduced):
         assert len(frames) == case["video_frames"] and case["video_fps"] == 30
         assert case["T"] / case["video_speed"] >= 3.0 - 1e-9 and len(frames) / 30 >= 3.0 + 1.0  # and two holds
         assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.1
+
+
+def test_the_papers_table_on_the_calibrated_model(reproduced):
+    # the calibration reproduces the paper's durations by time scaling alone (cases 1, 2, 4, 5;
+    # measured within 0.009 s) and every better optimiser beats the paper's f, in the quick run's
+    # budgets too (CMA-ES at 3,000 evaluations; at 800 it does not on case 3)
+    out, data = reproduced
+    table = data["paper_calibration"]
+    rows = table["cases"]
+    assert table["calibration"]["name"] == "paper" and data["settings"]["calibration"]["name"] == "nominal"
+    assert list(rows) == ["case1", "case2", "case3", "case3_fitted", "case4", "case5"]
+    for key in ("case1", "case2", "case4", "case5"):
+        assert abs(rows[key]["methods"]["timescale"]["T"] - rows[key]["paper"]["T"]) <= 0.02, key
+    for key, row in rows.items():
+        for method in ("slsqp", "cmaes"):
+            assert row["methods"][method]["f"] < row["paper"]["f"], (key, method)
+        assert row["methods"]["ga"]["f"] < 0.99, key  # GAOT's 200 x 200 moves, in the quick run too
+        assert row["validation"]["all_passed"]
+        for method, link in row["results"].items():
+            document = json.loads((out / link).read_text())
+            assert link.endswith("_calpaper_seed0.json") and document["settings"]["calibration"] == table["calibration"]
+            assert document["objective"] == row["methods"][method]["f"]
+    report = (out / "report.md").read_text()
+    section = report[report.index("## The paper's table on a model calibrated"):report.index("## Cross-validation")]
+    for words in ("A/G", "floor", "jointly **", "unit factor", "The unit hypothesis", "excluded",
+                  "implied by its own A and G", "did not reach plain time scaling", "case3_fitted", "Pinocchio"):
+        assert words in section, words
+    assert f"{table['calibration']['gravity']:.5f} m/s^2" in section
+
+
