@@ -22,7 +22,7 @@ from capaman_sim.simulation.replay import replay_trajectory
 
 from .convergence import convergence_study, largest_passing_timestep, observed_orders
 from .figures import plot_convergence, plot_torques
-from .verdict import FIGURE_LABELS, TOLERANCES, Verdict, judge
+from .verdict import TOLERANCES, Verdict, judge, shown_figures
 
 
 def run_validation(model, params, entries, out_dir, convergence=True, progress=None, model_path=None,
@@ -90,6 +90,11 @@ def validation_summary(document: dict) -> list[str]:
     return lines
 
 
+def cell_text(text: str) -> str:
+    """``text`` for a Markdown table cell: a bare | would split the row (``|lambda| h``)."""
+    return text.replace("|", "\\|")
+
+
 def _cell(verdict: Verdict, key: str) -> str:
     if key not in verdict.figures:
         return ""
@@ -105,13 +110,11 @@ def figure_table(verdicts: dict, titles: dict) -> list[str]:
     from ``{key: Verdict}``, each at the replay's timestep, and the start window left out."""
     keys = list(verdicts)
     lines = ["| figure | tolerance | " + " | ".join(titles[k] for k in keys) + " |", "|" + "---|" * (2 + len(keys))]
-    for key, run, label in FIGURE_LABELS:
-        if not any(key in verdicts[k].figures for k in keys):
-            continue
+    for key, run, label in shown_figures(verdicts.values()):
         tolerances = next((verdicts[k].tolerances for k in keys if key in verdicts[k].tolerances), TOLERANCES)
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
-        escaped = label.replace("|", "\\|")  # a bare | would split the Markdown table
-        lines.append(f"| {run}: {escaped} | {limit} | " + " | ".join(_cell(verdicts[k], key) for k in keys) + " |")
+        name = f"{run}: {label}" if run else label
+        lines.append(f"| {cell_text(name)} | {limit} | " + " | ".join(_cell(verdicts[k], key) for k in keys) + " |")
     lines.append("| feedback alone: start window left out (ms) | | "
                  + " | ".join(f"{1e3 * verdicts[k].figures['start_window']:.1f}" for k in keys) + " |")
     lines.append("| timestep (ms), servo max abs(lambda) h | | "
@@ -151,7 +154,8 @@ def markdown_report(document: dict, verdicts: dict, titles: dict) -> str:
         for n, study in document["convergence"].items():
             for r in study["rows"]:
                 if "diverged" in r or "refused" in r:
-                    result = f"{'diverged' if 'diverged' in r else 'refused'}: {r.get('diverged') or r['refused']} | | |"
+                    result = (f"{'diverged' if 'diverged' in r else 'refused'}: "
+                              f"{cell_text(r.get('diverged') or r['refused'])} | | |")
                 else:
                     mark = lambda key: (" ✓" if r["passes"][key] else " ✗") if key in r["passes"] else ""  # noqa: E731
                     figure = "feedforward_rms_rel" if r["mode"] == "feedforward" else "feedback_rms_rel"

@@ -94,9 +94,9 @@ class Verdict:
 
     @property
     def failed(self) -> list[str]:
-        """The held figures beyond their tolerance, in :data:`FIGURE_LABELS` order."""
-        passed = self.passed
-        return [key for key, _, _ in FIGURE_LABELS if key in passed and not passed[key]]
+        """Every held figure beyond its tolerance: those with a label in :data:`FIGURE_LABELS`
+        order, then any other in the order it was held (a figure without a label still fails)."""
+        return [key for key in _in_label_order(self.tolerances) if not self.passed[key]]
 
     def with_figure(self, key: str, value: float, tolerance: float | None = None) -> "Verdict":
         """This verdict with one more figure (held to ``tolerance`` if given)."""
@@ -252,10 +252,27 @@ FAILURE_HINTS = {
 }
 
 
+def _in_label_order(keys) -> list[str]:
+    """``keys`` with those in :data:`FIGURE_LABELS` first, in its order, then the rest as given."""
+    order = {key: i for i, (key, _, _) in enumerate(FIGURE_LABELS)}
+    return sorted(keys, key=lambda key: order.get(key, len(order)))
+
+
+def shown_figures(verdicts) -> list[tuple[str, str, str]]:
+    """(key, run, label) of every figure a table of ``verdicts`` shows: each labelled figure one
+    of them has, in :data:`FIGURE_LABELS` order, then each figure one of them holds that has no
+    label (run '', label its key), so that a held figure is never left out of a table."""
+    labels = {key: (run, label) for key, run, label in FIGURE_LABELS}
+    present = {key for verdict in verdicts for key in verdict.figures if key in labels}
+    held = {key: None for verdict in verdicts for key in verdict.tolerances}
+    return ([(key, run, label) for key, run, label in FIGURE_LABELS if key in present]
+            + [(key, "", key) for key in held if key not in labels])
+
+
 def failure_lines(verdict: Verdict) -> list[str]:
     """One line per failing figure: its name, value and tolerance, and what a user can try."""
-    labels = {key: f"{run}: {label}" for key, run, label in FIGURE_LABELS}
-    return [f"figure '{key}' ({labels[key]}) = {verdict.figures[key]:.3g} exceeds its tolerance "
+    labels = {key: f" ({run}: {label})" for key, run, label in FIGURE_LABELS}
+    return [f"figure '{key}'{labels.get(key, '')} = {verdict.figures[key]:.3g} exceeds its tolerance "
             f"{verdict.tolerances[key]:.0e}: {FAILURE_HINTS.get(key, 'see validate/verdict.py')}"
             for key in verdict.failed]
 
@@ -264,9 +281,7 @@ def format_verdict(title: str, verdict: Verdict) -> str:
     """The table ``capaman replay`` prints."""
     figures, tolerances, passed = verdict.figures, verdict.tolerances, verdict.passed
     lines = [title, f"  {'run':<15}{'figure':<48}{'value':>10}  {'tolerance':>9}  ok"]
-    for key, run, label in FIGURE_LABELS:
-        if key not in figures:
-            continue
+    for key, run, label in shown_figures([verdict]):
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
         ok = ("yes" if passed[key] else "NO") if key in passed else ""
         lines.append(f"  {run:<15}{label:<48}{figures[key]:10.2e}  {limit:>9}  {ok}")

@@ -1,0 +1,88 @@
+"""The verdict's bookkeeping on figures made up for the purpose (no replay): every held figure
+reaches ``failed``, the failure lines and every table, whether or not it has a label."""
+
+import re
+
+import pytest
+
+from capaman_sim.errors import CapamanError
+from validate.report import figure_table, markdown_report
+from validate.verdict import FIGURE_LABELS, TOLERANCES, Verdict, failure_lines, format_verdict
+
+ENERGY = {"signed": 0.0, "absolute": 1.0, "positive": 0.5, "copper": 0.2}
+
+
+def made_up_verdict(**held) -> Verdict:
+    """Every labelled figure at half its tolerance (or 1e-3 where it has none), the figures the
+    tables read beside them, and ``held`` as {key: (value, tolerance)}."""
+    figures = {key: 0.5 * TOLERANCES.get(key, 2e-3) for key, _, _ in FIGURE_LABELS}
+    figures.update(energy_analytic=ENERGY, energy_feedback=ENERGY, start_window=0.0125, timestep=5e-4,
+                   servo_lambda_h=0.77)
+    verdict = Verdict(figures=figures, tolerances={k: v for k, v in TOLERANCES.items()})
+    for key, (value, tolerance) in held.items():
+        verdict = verdict.with_figure(key, value, tolerance)
+    return verdict
+
+
+def test_every_held_figure_has_a_label():
+    labelled = {key for key, _, _ in FIGURE_LABELS}
+    assert set(TOLERANCES) | {"pinocchio_max_rel"} <= labelled
+
+
+def test_a_held_figure_without_a_label_fails_and_is_shown_everywhere():
+    verdict = made_up_verdict(not_labelled=(2.0, 1.0), feedback_rms_rel=(0.5, TOLERANCES["feedback_rms_rel"]))
+    assert not verdict.all_passed
+    assert verdict.failed == ["feedback_rms_rel", "not_labelled"]  # label order, then the rest
+    lines = failure_lines(verdict)
+    assert len(lines) == 2 and lines[1].startswith("figure 'not_labelled' = 2 exceeds its tolerance 1e+00")
+    table = format_verdict("title", verdict).splitlines()
+    assert [line.split() for line in table if "not_labelled" in line] == [["not_labelled", "2.00e+00", "1e+00", "NO"]]
+    assert table[-1] == "  SOME FIGURES EXCEED THEIR TOLERANCE"
+    rows = [row for row in figure_table({"a": verdict}, {"a": "case a"}) if "not_labelled" in row]
+    assert rows == ["| not_labelled | 1e+00 | 2.00e+00 **✗** |"]
+
+
+def test_a_passing_unlabelled_figure_is_shown_and_passes():
+    verdict = made_up_verdict(not_labelled=(0.5, 1.0))
+    assert verdict.all_passed and verdict.failed == []
+    assert any(line.split()[-1] == "yes" for line in format_verdict("t", verdict).splitlines() if "not_labelled" in line)
+
+
+def test_every_row_of_every_report_table_has_the_headers_column_count(params, cases):
+    # the convergence table quotes the servo's refusal, which says "|lambda| h": a bare | there
+    # would split its row
+    from capaman_sim.simulation.replay import DEFAULT_GAINS
+    from capaman_sim.simulation.servo import check_timestep
+
+    with pytest.raises(CapamanError) as refusal:
+        check_timestep(params, cases[0].initial_trajectory(), DEFAULT_GAINS["feedback"], 0.001, "feedback servo")
+    assert "|lambda| h" in str(refusal.value)
+    row = {"loop_timeconst": 0.002, "effective_timeconst": 0.002, "mode": "feedforward"}
+    rows = [{**row, "timestep": 5e-4, "rms_rel": 2e-5, "loop_violation": 2e-8, "passes": {"feedforward_rms_rel": True}},
+            {**row, "timestep": 1e-3, "mode": "feedback", "refused": str(refusal.value)},
+            {**row, "timestep": 2e-3, "diverged": "simulation diverged at step 3 (t = 0.0015 s): a loop | opened"}]
+    verdicts = {"a": made_up_verdict(), "b": made_up_verdict(not_labelled=(2.0, 1.0))}
+    study = {"rows": rows, "observed_order_feedforward": {"0.002": [4.2]},
+             "largest_passing_timestep": {"feedforward_rms_rel": 5e-4, "feedback_rms_rel": None}}
+    document = {"cases": {k: {**v.to_json(), "figure": f"{k}.png", "title": k} for k, v in verdicts.items()},
+                "all_passed": False, "convergence": {"a": study}, "calibration": None}
+    assert assert_tables_are_whole(markdown_report(document, verdicts, {"a": "a", "b": "b"})) == 2
+
+
+def table_cells(row: str) -> int:
+    """The cells of a Markdown table row: bars that are not escaped, less one."""
+    return len(re.findall(r"(?<!\\)\|", row)) - 1
+
+
+def assert_tables_are_whole(markdown: str) -> int:
+    """Every row of every table in ``markdown`` has its header's cell count; returns the tables."""
+    tables = 0
+    header = None
+    for line in markdown.splitlines() + [""]:
+        if not line.startswith("|"):
+            header = None
+            continue
+        if header is None:
+            header, tables = table_cells(line), tables + 1
+        assert table_cells(line) == header, line
+    return tables
