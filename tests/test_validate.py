@@ -4,7 +4,10 @@ full five-case run is a command)."""
 import json
 import re
 
+import pytest
+
 from capaman.cli import main
+from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH
 from validate.convergence import convergence_study, observed_orders
 from validate.report import run_validation
@@ -81,3 +84,16 @@ def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp
     out, err = capsys.readouterr()
     assert "SOME FIGURES EXCEED THEIR TOLERANCE" in out and "figure 'feedback_loop_violation'" in err
     assert main(["validate", "--cases", "9", "--out", str(tmp_path)]) == 2
+
+
+def test_two_trajectories_of_one_name_are_refused_before_anything_runs(model, params, cases, tmp_path):
+    # the later entry would replace the earlier one in the document, so a failing trajectory
+    # could vanish from the verdict behind a passing one of the same name
+    trajectory = cases[0].initial_trajectory()
+    entries = [("x", "s1/x.json", trajectory), ("y", "y.json", trajectory),
+               ("x", "s2/x.json", trajectory.with_duration(0.6))]
+    with pytest.raises(CapamanError, match=r"share the name 'x'"):
+        run_validation(model, params, entries, tmp_path, convergence=False)
+    with pytest.raises(CapamanError, match=r"share the name 'case1'"):
+        run_validation(model, params, [cases[0], ("case1", "case1.json", trajectory)], tmp_path, convergence=False)
+    assert list(tmp_path.iterdir()) == []

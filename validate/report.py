@@ -13,10 +13,8 @@ Writes into the output folder:
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-import numpy as np
-
+from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import atomic_write, check_writable_dir
 from capaman_sim.simulation.replay import replay_trajectory
 
@@ -30,9 +28,19 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     """Replay ``entries`` -- cases (their initial trajectories) or ``(key, title, trajectory)``
     triples, e.g. optimisation results -- write the report into ``out_dir`` and return the whole
     document (``all_passed`` inside: every verdict at the replay's timestep; the convergence
-    study is reported apart and never enters it). ``progress(done, total, text)``, if given, is
+    study is reported apart and never enters it). Each entry needs its own key (its entry in the
+    document and its figure's name): a key given twice is refused, naming it, before anything
+    runs. ``progress(done, total, text)``, if given, is
     called as each step (a replay, a convergence study) starts. ``calibration``, the
     :class:`~capaman_sim.calibration.Calibration` that made ``model``, is recorded."""
+    entries = [entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory())
+               for entry in entries]
+    keys = [key for key, _, _ in entries]
+    repeated = sorted({key for key in keys if keys.count(key) > 1})
+    if repeated:  # one would replace the other in the document, the report and the figure files
+        raise CapamanError(f"two trajectories to validate share the name '{repeated[0]}' (a case and a file, or two "
+                           "files of one stem in different folders): each needs its own name in the report; "
+                           "rename or copy one of them")
     out = check_writable_dir(out_dir)
     document = {"cases": {}, "tolerances": dict(TOLERANCES), "convergence": {},
                 "calibration": calibration.to_json() if calibration is not None else None}
@@ -40,9 +48,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     plotted_convergence = False
     steps = len(entries) * (2 if convergence else 1)
     report = progress or (lambda done, total, text: None)
-    for number, entry in enumerate(entries):
-        key, title, trajectory = entry if isinstance(entry, tuple) else (
-            entry.key, entry.name, entry.initial_trajectory())
+    for number, (key, title, trajectory) in enumerate(entries):
         report(number * steps // len(entries), steps, f"{title}: replay")
         replays = replay_trajectory(model, params, trajectory)
         verdict = judge(replays, model_path)
