@@ -241,3 +241,20 @@ def test_replay_command_json_and_errors(capsys, tmp_path):
     assert "--dt: 0 is outside the limit 1e-05..0.002 s" in capsys.readouterr().err
     assert main(["replay", "nonsense.toml"]) == 2
     assert "unknown case" in capsys.readouterr().err
+
+
+def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, params, cases, capsys):
+    # case 1 in 10 ms starts with a step of the planned torque that the feedback servo needs
+    # 13.7 ms to answer: no sample lies after the window, so the figures after it are undefined
+    short = cases[0].initial_trajectory().with_duration(0.01)
+    replays = replay_trajectory(model, params, short)
+    with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before the feedback servo's start window "
+                                           r"of 13\.7 ms .*--rest accel"):
+        summarise(replays)
+    imposed = replace(replays, settings=replace(replays.settings, transient=0.0101))
+    with pytest.raises(CapamanError, match=r"ends before the start window of 10\.1 ms the replay settings impose"):
+        summarise(imposed)
+    assert summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).figures["start_window"] == 0.01
+    assert main(["replay", "1", "--T", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("capaman: error: the motion (T = 10 ms) ends before") and err.count("\n") == 1

@@ -17,7 +17,8 @@ import numpy as np
 from capaman_sim.errors import CapamanError
 from capaman_sim.simulation.replay import SimulationDiverged, dynamic_replay, plan_simulation
 
-from .verdict import ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, derived_window, power_balance, rms, rms_rel
+from .verdict import (ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, after_window, derived_window, power_balance, rms,
+                      rms_rel)
 
 TIMESTEPS = (0.001, 0.0005, 0.00025)
 FIGURES = {"feedforward": ("feedforward_rms_rel",),
@@ -51,7 +52,8 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                     figures = {"feedforward_rms_rel": rms_rel(run.tau, plan.tau, floor=torque_floor)}
                 else:
                     window = derived_window(params, trajectory, rms(plan.tau), run.gains)
-                    figures = {"feedback_rms_rel": rms_rel(run.tau, plan.tau, plan.t >= window, torque_floor),
+                    after = after_window(plan.t, window, float(trajectory.duration))
+                    figures = {"feedback_rms_rel": rms_rel(run.tau, plan.tau, after, torque_floor),
                                "feedback_power_balance_rel": power_balance(run, energy_floor),
                                "feedback_loop_violation": loop}
                 row.update(figures, rms_rel=figures[FIGURES[mode][0]], loop_violation=loop,

@@ -52,6 +52,7 @@ from types import MappingProxyType
 import numpy as np
 
 from capaman_sim.energy import energies
+from capaman_sim.errors import CapamanError
 from capaman_sim.simulation.replay import DynamicReplay, ReplaySet
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
 
@@ -150,13 +151,31 @@ def feedback_window(replays: ReplaySet) -> float:
     return derived_window(replays.params, replays.plan.trajectory, rms(replays.plan.tau), replays.feedback.gains)
 
 
+def after_window(t, window: float, duration: float, imposed: bool = False) -> np.ndarray:
+    """The samples of times ``t`` (s) at or after the feedback-alone start window ``window`` (s).
+    A motion of ``duration`` (s) that ends before the window closes has no such sample: the
+    figures after the window are undefined, and it is refused in one line (a figure over no
+    samples would be NaN or an error, never a verdict). ``imposed``: the window was set by the
+    replay settings, not derived."""
+    after = np.asarray(t) >= window
+    if not np.any(after):
+        what = ("the start window of {:.1f} ms the replay settings impose" if imposed else
+                "the feedback servo's start window of {:.1f} ms (the time its answer to the step in planned "
+                "acceleration at the start takes to decay)").format(1e3 * window)
+        raise CapamanError(f"the motion (T = {1e3 * duration:g} ms) ends before {what}, so the feedback-alone "
+                           "figures after that window are undefined: use a longer T, or --rest accel (zero end "
+                           "accelerations: no start window)")
+    return after
+
+
 def summarise(replays: ReplaySet) -> Verdict:
-    """Every figure of the replays of one trajectory, held to :data:`TOLERANCES`."""
+    """Every figure of the replays of one trajectory, held to :data:`TOLERANCES`; a motion that
+    ends before its start window is refused (:func:`after_window`)."""
     plan, fb, ff, params = replays.plan, replays.feedback, replays.feedforward, replays.params
     tau_ref = params.torque_scale
     torque_floor, energy_floor = TORQUE_FLOOR * tau_ref, ENERGY_FLOOR * tau_ref
     window = feedback_window(replays)
-    after = plan.t >= window
+    after = after_window(plan.t, window, float(plan.trajectory.duration), replays.settings.transient is not None)
     tau = plan.tau
     analytic_energy = energies(plan.t, tau, plan.alpha_dot)
     fb_energy = energies(fb.t, fb.tau, fb.alpha_dot)
