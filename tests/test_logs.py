@@ -277,3 +277,29 @@ def test_the_opengl_backend_is_chosen_before_mujoco_is_imported():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["egl", "egl", "egl"]
+
+
+@pytest.mark.parametrize("motion", ["holding still", "case 1"])
+def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, tmp_path, motion):
+    # what `capaman play` prints of a log is what `capaman replay` judged for that run, floors
+    # included: holding still, |tau| ~ 1e-17 N m, round-off over round-off without them; case 1
+    # peaks at 0.87 N m, below tau_ref = 1.95 N m, the inverse figure's floor
+    from capaman_sim.model import default_model_path
+    from capaman_sim.recording.logs import replay_log
+    from capaman_sim.simulation.replay import ReplaySettings
+    from capaman_sim.trajectory import CubicBSplineTrajectory
+    from validate.verdict import log_start_window, recorded_torque_agreement, summarise
+
+    trajectory = (CubicBSplineTrajectory.from_points(np.full((3, 8), np.radians(90.0)), 0.05) if motion == "holding still"
+                  else cases[0].initial_trajectory())
+    settings = ReplaySettings()
+    log = replay_log(tmp_path / "run.mcap", model, default_model_path().read_text(), trajectory, settings)
+    verdict = summarise(replay_trajectory(model, params, trajectory, settings, open_loop=False, recorder=log.recording))
+    recorded = open_replay_log(tmp_path / "run.mcap")
+    assert log_start_window(recorded) == verdict.figures["start_window"]
+    played = recorded_torque_agreement(recorded, log_start_window(recorded))
+    figures = verdict.figures
+    assert played == pytest.approx({"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
+                                    "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
+                                    "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
+                                    "max_loop_violation": figures["feedback_loop_violation"]}, rel=1e-12, abs=0)

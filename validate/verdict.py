@@ -122,6 +122,25 @@ def rms_rel(tau_sim, tau, mask=slice(None), floor: float = 0.0) -> float:
     return rms(tau_sim[mask] - tau[mask]) / max(rms(tau[mask]), floor)
 
 
+def max_rel(tau_other, tau, tau_ref: float) -> float:
+    """max |tau_other - tau| / max(max |tau|, ``tau_ref``): a round-off figure of two torque
+    series (N m) that should be one."""
+    return float(np.max(np.abs(tau_other - tau)) / max(np.max(np.abs(tau)), tau_ref))
+
+
+def torque_figures(tau, tau_sim, tau_inverse, after, tau_ref: float) -> dict:
+    """The torque figures of a feedback-alone run against the plan's analytic torques ``tau``
+    (steps, 3) N m, with the floors of :data:`TORQUE_FLOOR` x ``tau_ref`` and ``tau_ref`` (N m):
+    ``inverse_max_rel`` (:func:`max_rel` of the inverse replay's ``tau_inverse``),
+    ``feedback_rms_rel`` (of ``tau_sim`` on the steps ``after`` selects, after the start window;
+    None when it selects none) and ``feedback_rms_rel_whole_motion``. :func:`summarise` and the
+    playback of a log (:func:`recorded_torque_agreement`) both take them from here."""
+    floor = TORQUE_FLOOR * tau_ref
+    return {"inverse_max_rel": max_rel(tau_inverse, tau, tau_ref),
+            "feedback_rms_rel": rms_rel(tau_sim, tau, after, floor) if np.any(after) else None,
+            "feedback_rms_rel_whole_motion": rms_rel(tau_sim, tau, floor=floor)}
+
+
 def power_balance(run: DynamicReplay, floor: float = 0.0) -> float:
     """Actuator work minus the change of MuJoCo's mechanical energy, over max(absolute work,
     ``floor`` J)."""
@@ -182,10 +201,8 @@ def summarise(replays: ReplaySet) -> Verdict:
     ff_energy = energies(ff.t, ff.tau, ff.alpha_dot)
     fastest, slowest = servo_poles(params, trajectory_poses(plan.trajectory), fb.gains)
     figures = {
-        "inverse_max_rel": float(np.max(np.abs(replays.inverse.tau - tau)) / max(np.max(np.abs(tau)), tau_ref)),
+        **torque_figures(tau, fb.tau, replays.inverse.tau, after, tau_ref),
         "inverse_loop_violation": float(np.max(replays.inverse.loop_violation)),
-        "feedback_rms_rel": rms_rel(fb.tau, tau, after, torque_floor),
-        "feedback_rms_rel_whole_motion": rms_rel(fb.tau, tau, floor=torque_floor),
         "feedback_energy_rel": _relative(fb_energy["absolute"], analytic_energy["absolute"], energy_floor),
         "feedback_tracking": float(np.max(np.abs(fb.alpha[after] - plan.alpha[after]))),
         "feedback_tracking_whole_motion": float(np.max(np.abs(fb.alpha - plan.alpha))),
@@ -223,8 +240,8 @@ def add_pinocchio_figure(verdict: Verdict, model_path, replays: ReplaySet) -> Ve
         return verdict
     plan = replays.plan
     tau = pinocchio_torques(model_path, replays.params, plan.trajectory, plan.t)
-    value = float(np.max(np.abs(tau - plan.tau)) / max(np.max(np.abs(plan.tau)), replays.params.torque_scale))
-    return verdict.with_figure("pinocchio_max_rel", value, PINOCCHIO_TOLERANCE)
+    return verdict.with_figure("pinocchio_max_rel", max_rel(tau, plan.tau, replays.params.torque_scale),
+                               PINOCCHIO_TOLERANCE)
 
 
 def judge(replays: ReplaySet, model_path=None) -> Verdict:
@@ -334,8 +351,7 @@ def partial_document(replay: DynamicReplay, message: str) -> dict:
 def log_start_window(log) -> float:
     """The feedback-alone start window (s) of a recorded replay log, from its own model,
     trajectory and servo gains (or the window its settings imposed)."""
-    from capaman_sim.model import RobotParameters
-    from capaman_sim.recording.playback import model_from_log, recorded_gains, recorded_transient, trajectory_from_log
+    from capaman_sim.recording.playback import recorded_gains, recorded_transient, trajectory_from_log
 
     transient = recorded_transient(log)  # the log's metadata, checked like command-line input
     if transient is not None:
@@ -344,23 +360,31 @@ def log_start_window(log) -> float:
     if gains is None:
         return 0.0
     tau = np.array([m["tau_analytic"] for _, m in log.messages.get("/capaman/joints", [])])
-    return derived_window(RobotParameters.from_model(model_from_log(log)), trajectory_from_log(log),
-                          rms(tau) if len(tau) else 0.0, gains)
+    return derived_window(_log_parameters(log), trajectory_from_log(log), rms(tau) if len(tau) else 0.0, gains)
+
+
+def _log_parameters(log):
+    """The analytic parameters of the model a log carries."""
+    from capaman_sim.model import RobotParameters
+    from capaman_sim.recording.playback import model_from_log
+
+    return RobotParameters.from_model(model_from_log(log))
 
 
 def recorded_torque_agreement(log, transient: float) -> dict | None:
-    """The torque figures a replay log holds (``/capaman/joints``): the simulated against the
-    analytic torque after ``transient`` seconds and over the whole run, the inverse replay
-    against the analytic torque, and the largest loop violation; None without joint messages."""
+    """The torque figures of a replay log (``/capaman/joints``), computed as :func:`summarise`
+    computes them for the run (:func:`torque_figures`, the same floors, tau_ref of the log's own
+    model): the simulated against the analytic torque after ``transient`` seconds (None when no
+    step lies after it) and over the whole run, the inverse replay against the analytic torque,
+    and the largest loop violation (m); None without joint messages."""
     joints = [m for _, m in log.messages.get("/capaman/joints", [])]
     if not joints:
         return None
     t = log.times("/capaman/joints")  # simulation time; log times are wall-clock
-    tau_sim = np.array([m["tau_sim"] for m in joints])
-    tau = np.array([m["tau_analytic"] for m in joints])
-    tau_inverse = np.array([m["tau_inverse"] for m in joints])
-    after = t >= transient
-    return {"rms_rel_sim_vs_analytic": rms_rel(tau_sim, tau, after) if np.any(after) else None,
-            "rms_rel_sim_vs_analytic_whole": rms_rel(tau_sim, tau),
-            "max_rel_inverse_vs_analytic": float(np.max(np.abs(tau_inverse - tau)) / np.max(np.abs(tau))),
+    tau_sim, tau, tau_inverse = (np.array([m[name] for m in joints])
+                                 for name in ("tau_sim", "tau_analytic", "tau_inverse"))
+    figures = torque_figures(tau, tau_sim, tau_inverse, t >= transient, _log_parameters(log).torque_scale)
+    return {"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
+            "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
+            "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
             "max_loop_violation": float(max(m["loop_violation"] for m in joints))}
