@@ -19,7 +19,7 @@ from capaman_sim.simulation.replay import (DEFAULT_GAINS, SimulationDiverged, dy
                                            replay_trajectory, servo_model)
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
-from validate.verdict import TOLERANCES, rms, summarise
+from validate.verdict import FIGURE_LABELS, TOLERANCES, rms, summarise
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +44,13 @@ def test_replay_figures_within_tolerance(summary, figure):
     assert summary.figures[figure] <= TOLERANCES[figure], summary.figures[figure]
 
 
+def test_each_figure_says_something_no_other_says(summary):
+    # a figure equal to another by construction (the feed-forward "correction", ff.tau minus the
+    # plan's torque fed forward, was feedforward_rms_rel again, to the bit) adds a row, not a fact
+    shown = {key: summary.figures[key] for key, _, _ in FIGURE_LABELS if key in summary.figures}
+    assert len(set(shown.values())) == len(shown), shown
+
+
 def test_feedback_alone_uses_no_analytic_input(model, params, comparison):
     # the analytic torques in the plan replaced by zeros: the feedback-alone run must not change
     # by a bit (it follows the planned angles and rates only), the feed-forward run must
@@ -64,8 +71,6 @@ def test_feedback_torques_are_the_machines_own_not_zero(comparison, summary):
     assert rms(fb.tau) == pytest.approx(rms(plan.tau), rel=1e-2)
     np.testing.assert_allclose(np.mean(fb.tau * fb.alpha_dot, axis=0), np.mean(plan.tau * plan.alpha_dot, axis=0),
                                rtol=0, atol=1e-2 * np.max(np.abs(plan.tau * plan.alpha_dot)))
-    # with the analytic torques fed forward, the servo has little left to correct
-    assert summary.figures["feedforward_correction_rms_rel"] < 0.01
 
 
 def test_open_loop_holds_the_plan_with_the_right_torques_and_loses_it_with_wrong_ones(model, params, comparison):

@@ -209,7 +209,6 @@ def summarise(replays: ReplaySet) -> Verdict:
         "feedback_loop_violation": float(np.max(fb.loop_violation)),
         "feedback_power_balance_rel": power_balance(fb, energy_floor),
         "feedforward_rms_rel": rms_rel(ff.tau, tau, floor=torque_floor),
-        "feedforward_correction_rms_rel": rms(ff.tau - ff.tau_feedforward) / max(rms(tau), torque_floor),
         "feedforward_energy_rel": _relative(ff_energy["absolute"], analytic_energy["absolute"], energy_floor),
         "feedforward_tracking": float(np.max(np.abs(ff.alpha - plan.alpha))),
         "energy_analytic": {k: float(v) for k, v in analytic_energy.items()},
@@ -263,7 +262,6 @@ FIGURE_LABELS = [
     ("feedback_loop_violation", "feedback alone", "loop violation (m)"),
     ("feedback_power_balance_rel", "feedback alone", "work - change of mechanical energy (rel.)"),
     ("feedforward_rms_rel", "feed-forward", "RMS d tau / RMS tau (whole motion)"),
-    ("feedforward_correction_rms_rel", "feed-forward", "RMS feedback correction / RMS tau"),
     ("feedforward_energy_rel", "feed-forward", "absolute energy difference (relative)"),
     ("open_loop_max_drift", "open loop", "max crank drift from the plan (rad)"),
 ]
