@@ -1,12 +1,19 @@
 """The layering the README states, checked on every module's imports (static, by ``ast``), and on
-what importing the analytic core really loads.
+what importing the analytic core really loads and changes.
 
-* the analytic core (``capaman_sim`` minus its subpackages) imports no other package of this
-  project and none of the heavy libraries below, and sets no environment variable;
-* ``capaman_sim.simulation`` imports the core only; ``capaman_sim.recording`` the core and the
-  simulation; no part of ``capaman_sim`` imports ``optimize``, ``validate`` or ``capaman``;
+* the analytic core (``capaman_sim`` minus its subpackages) imports no other part of this project,
+  and of the rest only the standard library, mujoco, numpy and scipy (so none of the heavy
+  libraries below); importing it changes no environment variable and loads no heavy library;
+* ``capaman_sim.simulation`` imports the core only (and the same libraries);
+  ``capaman_sim.recording`` the core and the simulation; no part of ``capaman_sim`` imports
+  ``optimize``, ``validate`` or ``capaman``;
 * ``optimize`` imports ``capaman_sim``'s analytic core only, never ``validate`` or ``capaman``;
-* ``validate`` may import ``capaman_sim`` and ``optimize``, never ``capaman``.
+* ``validate`` may import ``capaman_sim`` and ``optimize``, never ``capaman``;
+* ``optimize/gradients.py`` is the only module that imports JAX.
+
+An import is every ``import``, every ``from ... import`` (each imported name also taken as a
+possible submodule: ``from capaman_sim import simulation`` imports ``capaman_sim.simulation``)
+and every ``importlib.import_module`` or ``__import__`` of a string literal.
 """
 
 import ast
@@ -19,25 +26,51 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 HEAVY = {"foxglove", "imageio", "imageio_ffmpeg", "matplotlib", "mcap", "pymoo", "cma", "dask", "distributed",
          "pinocchio", "jax", "jaxlib", "numba", "llvmlite", "threadpoolctl", "PIL", "tqdm", "mcap_protobuf"}
-CORE = ("arrays", "model", "kinematics", "trajectory", "dynamics", "energy", "cases", "evaluation", "errors", "versions",
-        "limits", "fileio", "calibration", "calibration_report")
+THIRD_PARTY = {  # layer -> the packages outside the standard library and this project it may import
+    "core": {"mujoco", "numpy", "scipy"},
+    "simulation": {"mujoco", "numpy", "scipy"},
+}
+JAX = {"jax", "jaxlib"}
+JAX_MODULE = "optimize/gradients.py"
+CORE = tuple(sorted(path.stem for path in (ROOT / "capaman_sim").glob("*.py") if path.stem != "__init__"))
+
+
+def _package(path: Path) -> str:
+    """The package a relative import in ``path`` is resolved against."""
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    return package if path.name == "__init__.py" else package.rsplit(".", 1)[0]
+
+
+def _relative(package: str, level: int, module: str | None) -> str:
+    base = package.split(".")[: len(package.split(".")) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+def _literal_import(node: ast.Call) -> str | None:
+    """The module named by ``importlib.import_module("...")``, ``import_module("...")`` or
+    ``__import__("...")``, or None for any other call."""
+    func = node.func
+    name = func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else None
+    if name not in ("import_module", "__import__") or not node.args:
+        return None
+    first = node.args[0]
+    return first.value if isinstance(first, ast.Constant) and isinstance(first.value, str) else None
 
 
 def imported_modules(path: Path):
-    """Absolute names of the modules a file imports (relative imports resolved)."""
-    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
-    if path.name != "__init__.py":
-        package = package.rsplit(".", 1)[0]
-    tree = ast.parse(path.read_text())
-    for node in ast.walk(tree):
+    """Absolute names of the modules a file imports (relative imports resolved; a name imported
+    from a package also as its possible submodule; literal dynamic imports included)."""
+    package = _package(path)
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             yield from (alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
-            if node.level == 0:
-                yield node.module
-            else:
-                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-                yield ".".join(base + ([node.module] if node.module else []))
+            module = node.module if node.level == 0 else _relative(package, node.level, node.module)
+            yield module
+            yield from (f"{module}.{alias.name}" for alias in node.names if alias.name != "*")
+        elif isinstance(node, ast.Call) and (name := _literal_import(node)) is not None:
+            stripped = name.lstrip(".")
+            yield _relative(package, len(name) - len(stripped), stripped or None) if name.startswith(".") else name
 
 
 def layer(module: str) -> str:
@@ -65,21 +98,67 @@ def project_files():
         yield from sorted((ROOT / package).rglob("*.py"))
 
 
+def layering_problems(path: Path, root: Path = ROOT) -> list[str]:
+    """What in the imports of ``path`` (a file of the tree at ``root``) breaks the layering."""
+    name = str(path.relative_to(root))
+    own = layer(".".join(path.relative_to(root).with_suffix("").parts))
+    problems = []
+    for module in imported_modules(path):
+        top = module.split(".")[0]
+        if top in PROJECT:
+            if layer(module) not in ALLOWED[own]:
+                problems.append(f"{name} ({own}) imports {module}")
+        elif own in THIRD_PARTY and top not in sys.stdlib_module_names and top not in THIRD_PARTY[own]:
+            problems.append(f"{name} ({own}) imports {module}, not one of {sorted(THIRD_PARTY[own])} "
+                            "or the standard library")
+        if top in JAX and name != JAX_MODULE:
+            problems.append(f"{name} imports {module}: only {JAX_MODULE} imports JAX")
+    return problems
+
+
 @pytest.mark.parametrize("path", list(project_files()), ids=lambda p: str(p.relative_to(ROOT)))
 def test_each_module_imports_only_the_layers_below_it(path):
-    own = layer(".".join(path.relative_to(ROOT).with_suffix("").parts))
-    for module in imported_modules(path):
-        if module.split(".")[0] in PROJECT:
-            assert layer(module) in ALLOWED[own], f"{path.relative_to(ROOT)} ({own}) imports {module}"
-        if own == "core":
-            assert module.split(".")[0] not in HEAVY, f"{path.relative_to(ROOT)} imports {module}"
+    assert layering_problems(path) == []
+
+
+def test_the_allow_list_keeps_out_every_heavy_library():
+    assert not (HEAVY & set().union(*THIRD_PARTY.values())) and not HEAVY & set(sys.stdlib_module_names)
+
+
+CHILD = """
+import importlib, json, os, sys
+heavy = set(json.loads(sys.argv[1]))
+before = dict(os.environ)
+problems = []
+for name in json.loads(sys.argv[2]):
+    importlib.import_module(name)
+    now = dict(os.environ)
+    if now != before:
+        changed = sorted(k for k in set(now) | set(before) if now.get(k) != before.get(k))
+        problems.append(f"importing {name} changed the environment: {changed}")
+        before = now
+    loaded = sorted(m for m in sys.modules if m.split('.')[0] in heavy)
+    if loaded:
+        problems.append(f"importing {name} loaded {loaded}")
+        heavy -= {m.split('.')[0] for m in loaded}
+print(json.dumps(problems))
+"""
+
+
+def import_problems(modules, root: Path = ROOT) -> list[str]:
+    """What importing ``modules``, one after another in a fresh interpreter with the tree at
+    ``root`` first on its path, changes in ``os.environ`` or loads of :data:`HEAVY`."""
+    import json
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    env["PYTHONPATH"] = os.pathsep.join([str(root)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    result = subprocess.run([sys.executable, "-c", CHILD, json.dumps(sorted(HEAVY)), json.dumps(list(modules))],
+                            capture_output=True, text=True, env=env, cwd=root)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
 
 
 def test_importing_the_analytic_core_loads_no_heavy_package_and_leaves_the_environment_alone():
-    code = ("import os, sys; import " + ", ".join(f"capaman_sim.{m}" for m in CORE) +
-            "; heavy = sorted(m for m in sys.modules if m.split('.')[0] in %r); "
-            "print(heavy, os.environ.get('MUJOCO_GL'))" % (HEAVY,))
-    env = {k: v for k, v in __import__("os").environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "[] None"
+    assert len(CORE) >= 14
+    assert import_problems([f"capaman_sim.{m}" for m in CORE]) == []
