@@ -89,13 +89,23 @@ def test_signed_work_is_the_change_of_potential_energy(model, params, case):
     assert evaluation.energy["signed"] == pytest.approx(v1 - v0, abs=1e-6 * evaluation.energy["absolute"])
 
 
-def test_signed_work_of_case_1_is_zero_by_symmetry(params):
-    # alpha(T - t) = pi - alpha(t): the heights and speeds repeat mirrored, the power is odd in
-    # time and the trapezoidal sum cancels to round-off
+def test_case_1_ends_at_its_start_height_in_mujoco(model, params):
+    # why case 1's signed work is zero (README: so the paper's E0 cannot be signed work): MuJoCo,
+    # closing the loops itself, puts the platform at 50 and at 130 deg at one height with one
+    # potential energy. The signed work itself is held to MuJoCo's change of potential energy on
+    # every case above (test_signed_work_is_the_change_of_potential_energy)
     case = CASES[0]
-    evaluation = evaluate_trajectory(params, case.initial_trajectory())
-    assert abs(evaluation.energy["signed"]) < 1e-12
-    assert evaluation.energy["absolute"] > 0.1
+    poses = [close_loops(model, params, alpha) for alpha in (case.start, case.end)]
+    (v0, _), (v1, _) = (mechanical_energy(model, q, np.zeros(model.nv)) for q in poses)
+    assert abs(v1 - v0) <= 1e-12 * abs(v0) and abs(v0) > 1.0
+    heights = []
+    for qpos in poses:
+        data = mujoco.MjData(model)
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        heights.append(data.body("platform").xpos[2])
+    assert heights[0] == pytest.approx(heights[1], abs=1e-12)
+    assert not np.allclose(poses[0], poses[1])  # not the same pose: the sliders and cranks mirror
 
 
 def assert_virtual_work(model, params, alpha):

@@ -27,7 +27,15 @@ def test_the_python_snippets_run(tmp_path, monkeypatch, capsys):
     for block in blocks:
         exec(compile(block, str(README), "exec"), namespace)
     printed = capsys.readouterr().out.splitlines()
-    assert printed[1] == "True " + repr(namespace["verdict"].figures["feedback_rms_rel"])
+    # the verdict printed passes, and its figure is the one the log the snippet wrote gives back
+    # (read from the MCAP file, as `capaman play` reports it)
+    from validate.verdict import TOLERANCES, log_start_window, recorded_torque_agreement
+
+    passed, figure = printed[1].split()
+    recorded = namespace["recorded"]
+    assert passed == "True" and 0 < float(figure) <= TOLERANCES["feedback_rms_rel"]
+    agreement = recorded_torque_agreement(recorded, log_start_window(recorded))
+    assert agreement["rms_rel_sim_vs_analytic"] == pytest.approx(float(figure), rel=1e-12, abs=0)
     assert printed[2] == "['case3.png']" and (tmp_path / "case3.png").is_file() and (tmp_path / "case3.mcap").is_file()
     assert printed[3].endswith(" 0.0")
     assert namespace["tau_sim"].shape == (len(namespace["t"]), 3)

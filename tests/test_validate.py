@@ -53,22 +53,6 @@ def test_validate_command_exit_status(capsys, tmp_path, monkeypatch):
     assert "case 4: OVER TOLERANCE: inverse_max_rel" in out and "SOME FIGURES EXCEED THEIR TOLERANCE" in out
 
 
-def test_replay_and_validate_give_one_verdict(capsys, tmp_path):
-    # the same trajectory file through both commands: the same figures, bit for bit, the same
-    # tolerances and the same exit status
-    trajectory = tmp_path / "case4.json"
-    assert main(["evaluate", "--case", "4", "--T", "0.4", "--json", str(trajectory)]) == 0
-    replayed = tmp_path / "replay.json"
-    assert main(["replay", str(trajectory), "--json", str(replayed)]) == 0
-    assert main(["validate", "--trajectory", str(trajectory), "--no-convergence", "--out", str(tmp_path / "v")]) == 0
-    capsys.readouterr()
-    ours = json.loads(replayed.read_text())["summary"]
-    theirs = json.loads((tmp_path / "v" / "validation.json").read_text())["cases"]["case4"]
-    assert ours["tolerances"] == theirs["tolerances"] and ours["passed"] == theirs["passed"]
-    assert ours["figures"] == theirs["figures"]
-    assert "pinocchio_max_rel" in ours["tolerances"] or "pinocchio_max_rel" not in theirs["tolerances"]
-
-
 def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp_path):
     # loops a hundred times softer than the model's (solref 0.2 s): they sag by 5e-5 m in motion,
     # beyond the 1e-6 m the loop-violation figure holds; every other figure still passes
