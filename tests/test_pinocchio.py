@@ -10,6 +10,7 @@ from capaman_sim.model import DEFAULT_MODEL_PATH
 pytest.importorskip("pinocchio")
 
 from validate.pinocchio_check import pinocchio_model, pinocchio_torques  # noqa: E402
+from validate.verdict import PINOCCHIO_TOLERANCE, max_rel  # noqa: E402
 
 
 def test_pinocchio_reads_the_whole_machine(model, params):
@@ -20,16 +21,51 @@ def test_pinocchio_reads_the_whole_machine(model, params):
     assert masses[-1] == pytest.approx(params.platform_mass, rel=1e-12)
 
 
+@pytest.fixture(scope="module")
+def pinocchio_figures(params):
+    """max |tau_pinocchio - tau| / max(max |tau|, tau_ref) per case, on 61 instants of its initial
+    trajectory."""
+    figures = {}
+    for case in all_cases():
+        trajectory = case.initial_trajectory()
+        t = np.linspace(0.0, case.T0, 61)
+        ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
+        figures[case.name] = max_rel(pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, t), ours,
+                                     params.torque_scale)
+    return figures
+
+
 @pytest.mark.parametrize("case", all_cases(), ids=lambda c: c.name)
-def test_pinocchio_torques_equal_newton_euler(params, case):
+def test_pinocchio_torques_equal_newton_euler(pinocchio_figures, case):
     # the same inertial parameters through an independent recursion (Pinocchio's RNEA on the open
-    # tree, loop forces removed by virtual power): only round-off may differ, measured <= 2.2e-15
-    # of the peak torque; held at 1e-12, as the verdict holds it
+    # tree, loop forces removed by virtual power): only round-off may differ, held at 1e-13 as
+    # the verdict holds it
+    assert pinocchio_figures[case.name] <= PINOCCHIO_TOLERANCE
+
+
+def test_the_pinocchio_tolerance_is_about_a_hundred_times_what_it_measures(pinocchio_figures):
+    # measured 3.1e-16 to 6.8e-16 on the cases: a tolerance 300 times beyond would hold nothing
+    assert 10 <= PINOCCHIO_TOLERANCE / max(pinocchio_figures.values()) <= 300, pinocchio_figures
+
+
+def test_pinocchio_torques_equal_newton_euler_on_model_variants(variant, tmp_path):
+    # the tests' model variants (tilted gravity, armature, a payload off the axis, densities),
+    # written at full precision for Pinocchio to read (measured at most 7.9e-16)
+    import mujoco
+
+    name, model, params, edits = variant
+    spec = mujoco.MjSpec.from_file(str(DEFAULT_MODEL_PATH))
+    for edit in edits:
+        edit(spec)
+    spec.compiler.savecompiled = False  # numbers at full precision: the very same compiled model
+    path = tmp_path / "variant.xml"
+    path.write_text(spec.to_xml())
+    np.testing.assert_array_equal(mujoco.MjModel.from_xml_path(str(path)).body_inertia, model.body_inertia)
+    case = all_cases()[2]
     trajectory = case.initial_trajectory()
-    t = np.linspace(0.0, case.T0, 61)
+    t = np.linspace(0.0, case.T0, 31)
     ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
-    theirs = pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, t)
-    assert np.max(np.abs(theirs - ours)) <= 1e-12 * max(np.max(np.abs(ours)), params.torque_scale)
+    assert max_rel(pinocchio_torques(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE
 
 
 def test_pinocchio_runs_at_the_calibrated_gravity():
@@ -43,4 +79,4 @@ def test_pinocchio_runs_at_the_calibrated_gravity():
     t = np.linspace(0.0, case.T0, 31)
     ours = rnea(calibrated, *(trajectory(t, d) for d in range(3))).tau
     theirs = pinocchio_torques(DEFAULT_MODEL_PATH, calibrated, trajectory, t)
-    assert np.max(np.abs(theirs - ours)) <= 1e-12 * max(np.max(np.abs(ours)), calibrated.torque_scale)
+    assert max_rel(theirs, ours, calibrated.torque_scale) <= PINOCCHIO_TOLERANCE

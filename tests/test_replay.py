@@ -44,6 +44,13 @@ def test_replay_figures_within_tolerance(summary, figure):
     assert summary.figures[figure] <= TOLERANCES[figure], summary.figures[figure]
 
 
+@pytest.mark.parametrize("figure", ["inverse_max_rel", "feedforward_rms_rel", "feedforward_energy_rel"])
+def test_round_off_and_integration_error_are_held_at_about_a_hundred_times_what_they_measure(summary, figure):
+    # case 1 measures 4.8e-15, 2.3e-5 and 3.1e-5 (209, 43 and 32 times within the tolerances);
+    # a tolerance loosened beyond 300 times would hold nothing these figures could show
+    assert 10 <= TOLERANCES[figure] / summary.figures[figure] <= 300, summary.figures[figure]
+
+
 def test_each_figure_says_something_no_other_says(summary):
     # a figure equal to another by construction (the feed-forward "correction", ff.tau minus the
     # plan's torque fed forward, was feedforward_rms_rel again, to the bit) adds a row, not a fact

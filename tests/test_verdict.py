@@ -7,7 +7,8 @@ import pytest
 
 from capaman_sim.errors import CapamanError
 from validate.report import figure_table, markdown_report
-from validate.verdict import FIGURE_LABELS, TOLERANCES, Verdict, failure_lines, format_verdict
+from validate.verdict import (FIGURE_LABELS, TOLERANCE_REASONS, TOLERANCES, Verdict, failure_lines,
+                              format_verdict)
 
 ENERGY = {"signed": 0.0, "absolute": 1.0, "positive": 0.5, "copper": 0.2}
 
@@ -24,9 +25,13 @@ def made_up_verdict(**held) -> Verdict:
     return verdict
 
 
-def test_every_held_figure_has_a_label():
+def test_every_held_figure_has_a_label_and_a_reason_that_quotes_what_is_measured():
     labelled = {key for key, _, _ in FIGURE_LABELS}
     assert set(TOLERANCES) | {"pinocchio_max_rel"} <= labelled
+    assert set(TOLERANCE_REASONS) == set(TOLERANCES) | {"pinocchio_max_rel"}
+    for key, reason in TOLERANCE_REASONS.items():
+        assert re.search(r"measured( after the start window)? \d\.\de-\d+ to \d\.\de-\d+ on the cases", reason), key
+        assert re.search(r"\d\.\de-\d+ to \d\.\de-\d+ on the five optima", reason), key
 
 
 def test_a_held_figure_without_a_label_fails_and_is_shown_everywhere():

@@ -14,34 +14,37 @@ round-off by round-off, so every denominator has an absolute floor: max |tau| >=
 round-off figures, RMS tau >= 0.01 tau_ref (0.02 N m) and energies >= 0.01 tau_ref x 1 rad
 (0.02 J) for the others.
 
-Tolerances and their measured basis (the five optima of ``capaman reproduce`` at the model's
-0.5 ms, RK4, plan looked up at every stage; ``docs/mujoco-model.md``):
+Figures. Inverse replay and Pinocchio's third opinion, max |d tau| / max(max |tau|, tau_ref):
+the same physics evaluated by other code, so only round-off may differ. Feedback alone (a PD servo
+on the plan, no analytic input): RMS d tau / RMS tau, the absolute-energy difference, crank
+tracking, loop violation, and the power balance (actuator work, trapezoid of tau alpha_dot at the
+step states, minus the change of MuJoCo's mechanical energy, over the absolute work). The torque and
+tracking figures leave out the start window in which the servo answers the step in planned
+acceleration at t = 0,
 
-* inverse replay, max |d tau| / max(max |tau|, tau_ref) <= 1e-12: the same physics evaluated
-  twice, so only round-off may differ; measured <= 3.4e-14 over 15 trajectories and the model
-  variants of the tests, so about 100 times that (Pinocchio's third opinion likewise, measured
-  <= 2.2e-15);
-* feedback alone (a PD servo on the plan, no analytic input): RMS d tau / RMS tau <= 1 %
-  (measured 2.2e-3 to 5.9e-3), absolute-energy difference <= 1 % (4.2e-4 to 1.4e-3), crank
-  tracking <= 1e-3 rad (1.5e-4 to 2.7e-4), loop violation <= 1e-6 m (3.7e-8 to 5.0e-8: the soft
-  loops' lag at the model's time constant; 20 times); the torque and tracking figures leave out
-  the start window in which the servo answers the step in planned acceleration at t = 0,
-  t_w = max(0, ln(|d tau_0| / (0.1 x 1 % x RMS tau))) / sigma_min
-  (:func:`capaman_sim.simulation.servo.start_window`: until its answer has decayed to a tenth of
-  what the figure tolerates; zero for a trajectory with zero end accelerations), and report the
-  whole motion beside them; the energy figure keeps the whole motion;
-* power balance of the feedback-alone simulation, actuator work (trapezoid of tau alpha_dot at
-  the step states) minus the change of MuJoCo's mechanical energy, over the absolute work,
-  <= 1 % (measured 4.6e-5 to 3.4e-4);
-* feed-forward plus a soft PD, whole motion: RMS d tau / RMS tau <= 0.1 % (2.7e-5 to 5.0e-5),
-  energy difference <= 1 % (1.0e-5 to 2.9e-5);
-* open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
-  The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s):
-  with the exact torques it drifts by 1.2e-5 to 7.3e-5 rad on the optima (T 0.25-0.34 s) and
-  2e-7 to 8e-7 rad on the initial trajectories of cases 1-3 (0.3 s), but 6e-4 and 1.4e-3 rad on
-  those of cases 4 and 5 (1 s) and about 1 rad on the same paths in 2 s: no fixed tolerance
-  holds for every duration. Torques 1 % off drift by 0.09
-  rad and more within 0.3 s (``tests/test_replay.py`` holds that on short motions).
+    t_w = max(0, ln(|d tau_0| / (0.1 x 1 % x RMS tau))) / sigma_min
+
+(:func:`capaman_sim.simulation.servo.start_window`: until its answer has decayed to a tenth of what
+the figure tolerates; zero for a trajectory with zero end accelerations), and report the whole
+motion beside them; the energy figure keeps the whole motion. A motion that ends before its window
+is refused (:func:`after_window`). Feed-forward (the analytic torque plus a soft PD), whole motion:
+RMS d tau / RMS tau and the energy difference, the integration error alone.
+
+Tolerances. :data:`TOLERANCES` and :data:`PINOCCHIO_TOLERANCE`; :data:`TOLERANCE_REASONS` gives each
+one's reason with what it is measured at, at the model's 0.5 ms, RK4, plan looked up at every
+stage (``docs/mujoco-model.md``): on the cases' initial trajectories, on "the five optima" (the
+paper-faithful optima the full ``capaman reproduce`` validates) and on "every optimum" (those and
+the rest-accel and calibrated optima of the full run, and every optimum ``capaman reproduce
+--quick`` replays: paper-faithful, rest-accel, calibrated, and SLSQP's full-resolution ones, which
+the feedback servo does not follow within 1 %).
+
+Open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
+The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s): with
+the exact torques it drifts by 1.1e-5 to 7.3e-5 rad on the five optima (T 0.25-0.34 s) and 2.3e-7
+to 8.1e-7 rad on the initial trajectories of cases 1-3 (0.3 s), but 6.1e-4 and 1.4e-3 rad on those
+of cases 4 and 5 (1 s) and 0.67 rad on the path of cases 1 and 4 in 2 s: no fixed tolerance holds
+for every duration. Torques 1 % off drift by 0.09 rad and more within 0.3 s (``tests/test_replay.py``
+holds that on short motions).
 """
 
 from __future__ import annotations
@@ -64,9 +67,39 @@ TOLERANCES = {
     "feedback_loop_violation": 1e-6,
     "feedback_power_balance_rel": 1e-2,
     "feedforward_rms_rel": 1e-3,
-    "feedforward_energy_rel": 1e-2,
+    "feedforward_energy_rel": 1e-3,
 }
-PINOCCHIO_TOLERANCE = 1e-12  # same parameters, independent recursion: round-off only (measured 2.2e-15)
+PINOCCHIO_TOLERANCE = 1e-13  # held as pinocchio_max_rel when Pinocchio is installed
+TOLERANCE_REASONS = {  # measured with every figure of judge() (module docstring, "Tolerances")
+    "inverse_max_rel": "the same physics evaluated twice (MuJoCo's inverse dynamics at the assembled states, split "
+                       "by the loop Jacobian): round-off only; measured 4.1e-15 to 5.2e-15 on the cases, 4.5e-15 to "
+                       "7.4e-15 on the five optima, at most 8.5e-15 on every optimum and 4.3e-15 on the tests' model "
+                       "variants: about 100 times that",
+    "pinocchio_max_rel": "the same inertial parameters through an independent recursion (Pinocchio's RNEA of the "
+                         "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
+                         "6.8e-16 on the cases, 1.3e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
+                         "optimum and 7.9e-16 on the tests' model variants: about 60 times that",
+    "feedback_rms_rel": "a PD servo makes these torques from the planned angles alone, and 1 % bounds its lag: "
+                        "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 2.3e-3 to 6.1e-3 on the "
+                        "five optima (SLSQP's full-resolution optima reach 7.4e-3 to 1.6e-2: some fail it)",
+    "feedback_energy_rel": "the servo's torques do the plan's absolute work but for its lag, 1 %: measured 1.3e-5 "
+                           "to 1.0e-3 on the cases, 4.2e-4 to 1.4e-3 on the five optima, at most 3.7e-3 on every "
+                           "optimum",
+    "feedback_tracking": "the servo's lag, tau / kp (rad): measured after the start window 4.3e-5 to 8.7e-5 on the "
+                         "cases, 1.5e-4 to 2.7e-4 on the five optima, at most 6.4e-4 on every optimum",
+    "feedback_loop_violation": "the soft loops' lag at the model's 2 ms time constant (m): measured 1.4e-8 to 2.2e-8 "
+                               "on the cases, 3.7e-8 to 5.0e-8 on the five optima (20 times that), at most 9.6e-8 "
+                               "on every optimum",
+    "feedback_power_balance_rel": "energy conservation of the simulation, 1 % as the replay is required to hold it: "
+                                  "measured 1.4e-5 to 2.3e-4 on the cases, 4.6e-5 to 3.4e-4 on the five optima, at "
+                                  "most 6.0e-4 on every optimum",
+    "feedforward_rms_rel": "with the analytic torque fed forward the PD corrects only the integration error: measured "
+                           "3.0e-6 to 2.3e-5 on the cases, 3.0e-5 to 4.7e-5 on the five optima (20 times that), at "
+                           "most 1.3e-4 on every optimum",
+    "feedforward_energy_rel": "the same integration error in the absolute work: measured 2.4e-6 to 3.1e-5 on the "
+                              "cases, 1.0e-5 to 2.9e-5 on the five optima (30 times that), at most 8.9e-5 on every "
+                              "optimum",
+}
 TORQUE_FLOOR = 0.01  # of tau_ref: the smallest RMS torque a relative torque figure divides by
 ENERGY_FLOOR = 0.01  # of tau_ref x 1 rad: the smallest work an energy figure divides by
 WINDOW_LEVEL = 0.1  # the start window ends when the servo's answer is this fraction of what feedback_rms_rel tolerates
