@@ -270,3 +270,21 @@ def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, pa
     assert main(["replay", "1", "--T", "0.01"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("capaman: error: the motion (T = 10 ms) ends before") and err.count("\n") == 1
+
+
+def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
+    # gains, stiffness ratio and damping ratios of both servos over the reduced crank inertia
+    # along the cases, as capaman_sim.simulation.replay says them
+    from capaman_sim.simulation import replay
+    from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
+
+    text = " ".join(replay.__doc__.split())
+    mu = np.concatenate([np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(c.initial_trajectory()))).ravel()
+                         for c in cases])
+    fb, ff = DEFAULT_GAINS["feedback"], DEFAULT_GAINS["feedforward"]
+    zeta = {mode: g.kv / (2 * np.sqrt(g.kp * mu)) for mode, g in (("feedback", fb), ("feedforward", ff))}
+    assert f"kp = {ff.kp:g} N m/rad ({fb.kp / ff.kp:g} times softer than the feedback servo's) and kv = {ff.kv:g}" in text
+    assert f"kp = {fb.kp:g} N m/rad and kv = {fb.kv:g} N m s/rad" in text
+    for mode, z in zeta.items():
+        assert f"damping ratios {z.min():.2f}-{z.max():.2f}" in text, mode
+    assert f"between {mu.min():.4f} and {mu.max():.4f} kg m^2" in text

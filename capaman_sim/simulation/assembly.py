@@ -82,8 +82,9 @@ def _connect_sites(model: mujoco.MjModel):
 
 
 def loop_constraints(model: mujoco.MjModel, data: mujoco.MjData, jacobian: bool = True):
-    """Residual (3 n, m) of the model's ``n`` connect constraints (site1 - site2) at ``data``'s
-    kinematics (call ``mj_kinematics`` and ``mj_comPos`` first) and its Jacobian (3 n, nv)."""
+    """Residual (3 n,) m of the model's ``n`` connect constraints (site1 - site2) at ``data``'s
+    kinematics (call ``mj_kinematics`` and ``mj_comPos`` first) and its Jacobian (3 n, nv), or
+    None for it when ``jacobian`` is False."""
     pairs = _connect_sites(model)
     residual = np.concatenate([data.site_xpos[a] - data.site_xpos[b] for a, b in pairs])
     if not jacobian:

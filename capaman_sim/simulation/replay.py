@@ -18,23 +18,26 @@ simulated crank angles and rates, the loop violation and MuJoCo's mechanical ene
   which makes it kp (alpha_ref - q) + kv (alpha_dot_ref - q_dot) exactly: a velocity reference
   (``docs/mujoco-model.md``: damping the absolute velocity alone lags by degrees). This is MuJoCo 4's
   ``pid`` actuator with position and velocity setpoints and no integral term.
-* ``feedforward``: the analytic torque plus a PD correction four times softer (kp = 500 N m/rad,
-  kv = 3.5 N m s/rad, again critically damped); the correction shows how little the analytic
-  model leaves to feedback.
+* ``feedforward``: the analytic torque plus a soft PD correction, kp = 500 N m/rad (20 times
+  softer than the feedback servo's) and kv = 3.5 N m s/rad: natural frequencies 240-346 rad/s,
+  damping ratios 0.84-1.21 over the reduced crank inertia (near critical), slowest decay rate
+  183 1/s. With the exact torques fed forward the correction answers only the integration error:
+  the feed-forward torque figure shows how little the analytic model leaves to feedback.
 * ``open_loop``: the analytic torques alone; reports how far the mechanism drifts.
 
 Before the motion the servo holds the start pose for ``settle`` seconds (default 0.05 s) so that
 the loops and the servo reach equilibrium; that settling is not recorded (0.05 s is 27 time
-constants of the feedback servo's slowest mode and 25 of the loops': the torques of every mode
-differ from those after a 0.2 s settle by at most 2e-9 N m, measured).
+constants of the feedback servo's slowest mode, 9 of the feed-forward one's and 25 of the loops':
+on cases 1-3 the torques differ from those after a 0.2 s settle by at most 1e-11 N m in feedback,
+2.1e-9 N m in feed-forward and not at all in open loop, measured).
 
 **Integration: RK4, with the plan looked up at every stage.** The model's integrator (RK4 in
 ``models/capaman.xml``, the measurements beside it) integrates the closed chain at the model's
 timestep h. A control written before ``mj_step`` would be held over the whole step while the plan
-moves on: under RK4 the held position reference lags by h/2, kp alpha_dot h/2 ~ 6 N m on the
-optima. Instead the controls are set at each stage by a control callback
-(:mod:`capaman_sim.simulation.control`) from a table computed once on the stage grid j h/2, j =
-0 .. 2 n: RK4's stages at t_n, t_n + h/2, t_n + h/2, t_n + h read rows 2n, 2n + 1, 2n + 1, 2n + 2
+moves on: under RK4 the held position reference lags by h/2 on average, kp alpha_dot h/2 up to
+19 N m on the optima (peak crank rates 5.6-7.4 rad/s). Instead the controls are set at each
+stage by a control callback (:mod:`capaman_sim.simulation.control`) from a table computed once
+on the stage grid j h/2, j = 0 .. 2 n: RK4's stages at t_n, t_n + h/2, t_n + h/2, t_n + h read rows 2n, 2n + 1, 2n + 1, 2n + 2
 (the row from the stage's offset in half steps from the step's start, so round-off in the
 simulation time never moves a row). Everything recorded for step n belongs to the state at t_n:
 qpos and qvel before the step, the energy and the loop residuals copied by the callback at the

@@ -15,9 +15,10 @@ poles lambda = -zeta omega_n +- omega_n sqrt(zeta^2 - 1). Two numbers follow (:f
 * the **fastest pole** max |lambda| (omega_n when zeta <= 1, omega_n (zeta + sqrt(zeta^2 - 1))
   when overdamped), which bounds the timestep h (:func:`check_timestep`). RK4 is stable up to
   |lambda| h = 2.785 but loses accuracy long before: its one-step factor for a mode
-  exp(lambda h), 1 + z + z^2/2 + z^3/6 + z^4/24 at z = lambda h, is 0.4 % off at |z| = 0.77 (the
-  default servo at 0.5 ms), 2 % at 1 and 4.6 % at 1.16. The feedback-alone torque figure of the
-  five optima of ``capaman reproduce`` follows: its worst case is 6.1e-3 at |lambda| h = 0.77,
+  exp(lambda h), 1 + z + z^2/2 + z^3/6 + z^4/24 at z = lambda h, is 0.37 % off at |z| = 0.77 (the
+  default servo's fastest pole, zeta 0.51, at 0.5 ms), 1.6 % at 1.01 and 3.6 % at 1.16 (0.65 and
+  0.75 ms; on the negative real axis 0.43 %, 1.9 % and 4.7 %). The feedback-alone torque figure
+  of the five optima of ``capaman reproduce`` follows: its worst case is 6.1e-3 at |lambda| h = 0.77,
   7.7e-3 at 1.0 and 1.05e-2, beyond its 1 % tolerance, at 1.16 (kp 10000, kv 9.5 at 0.5, 0.65
   and 0.75 ms; measured). A replay refuses max |lambda| h > :data:`MAX_LAMBDA_H` = 1;
 * the **slowest decay rate** sigma_min = min over the modes of zeta omega_n (zeta <= 1) or
