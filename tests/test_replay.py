@@ -19,7 +19,8 @@ from capaman_sim.simulation.replay import (DEFAULT_GAINS, SimulationDiverged, dy
                                            replay_trajectory, servo_model)
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
-from validate.verdict import FIGURE_LABELS, TOLERANCES, rms, summarise
+from validate.report import run_validation
+from validate.verdict import FIGURE_LABELS, TOLERANCES, check_outlasts_window, rms, summarise
 
 
 @pytest.fixture(scope="module")
@@ -255,14 +256,21 @@ def test_replay_command_json_and_errors(capsys, tmp_path):
     assert "unknown case" in capsys.readouterr().err
 
 
-def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, params, cases, capsys):
+def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, params, cases, capsys, tmp_path):
     # case 1 in 10 ms starts with a step of the planned torque that the feedback servo needs
     # 13.7 ms to answer: no sample lies after the window, so the figures after it are undefined
     short = cases[0].initial_trajectory().with_duration(0.01)
     replays = replay_trajectory(model, params, short)
     with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before the feedback servo's start window "
-                                           r"of 13\.7 ms .*--rest accel"):
+                                           r"of 13\.7 ms .*--rest accel") as refused:
         summarise(replays)
+    with pytest.raises(CapamanError) as before:  # the same refusal before anything is simulated
+        check_outlasts_window(model, params, short)
+    assert str(before.value) == str(refused.value)
+    check_outlasts_window(model, params, cases[0].initial_trajectory().with_duration(0.02))
+    with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before"):
+        run_validation(model, params, [cases[0], ("short", "10 ms", short)], tmp_path, convergence=False)
+    assert list(tmp_path.iterdir()) == []
     imposed = replace(replays, settings=replace(replays.settings, transient=0.0101))
     with pytest.raises(CapamanError, match=r"ends before the start window of 10\.1 ms the replay settings impose"):
         summarise(imposed)

@@ -20,7 +20,7 @@ from capaman_sim.simulation.replay import replay_trajectory
 
 from .convergence import convergence_study, largest_passing_timestep, observed_orders
 from .figures import plot_convergence, plot_torques
-from .verdict import TOLERANCES, Verdict, judge, shown_figures
+from .verdict import TOLERANCES, Verdict, check_outlasts_window, judge, shown_figures
 
 
 def run_validation(model, params, entries, out_dir, convergence=True, progress=None, model_path=None,
@@ -30,7 +30,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     document (``all_passed`` inside: every verdict at the replay's timestep; the convergence
     study is reported apart and never enters it). Each entry needs its own key (its entry in the
     document and its figure's name): a key given twice is refused, naming it, before anything
-    runs. ``progress(done, total, text)``, if given, is
+    runs, and so is a motion that ends before its start window (:func:`~.verdict.after_window`). ``progress(done, total, text)``, if given, is
     called as each step (a replay, a convergence study) starts. ``calibration``, the
     :class:`~capaman_sim.calibration.Calibration` that made ``model``, is recorded."""
     entries = [entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory())
@@ -41,6 +41,8 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
         raise CapamanError(f"two trajectories to validate share the name '{repeated[0]}' (a case and a file, or two "
                            "files of one stem in different folders): each needs its own name in the report; "
                            "rename or copy one of them")
+    for _, _, trajectory in entries:  # a motion shorter than its start window, before anything runs
+        check_outlasts_window(model, params, trajectory)
     out = check_writable_dir(out_dir)
     document = {"cases": {}, "tolerances": dict(TOLERANCES), "convergence": {},
                 "calibration": calibration.to_json() if calibration is not None else None}

@@ -56,7 +56,8 @@ import numpy as np
 
 from capaman_sim.energy import energies
 from capaman_sim.errors import CapamanError
-from capaman_sim.simulation.replay import DynamicReplay, ReplaySet
+from capaman_sim.simulation.replay import (DynamicReplay, ReplaySet, ReplaySettings, plan_motion,
+                                          simulation_times)
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
 
 TOLERANCES = {
@@ -218,6 +219,20 @@ def after_window(t, window: float, duration: float, imposed: bool = False) -> np
                            "figures after that window are undefined: use a longer T, or --rest accel (zero end "
                            "accelerations: no start window)")
     return after
+
+
+def check_outlasts_window(model, params, trajectory, settings: ReplaySettings | None = None) -> None:
+    """Refuse, before anything is simulated, a motion that :func:`summarise` would refuse: one
+    that ends before the feedback-alone start window of its replay under ``settings`` (default
+    :class:`~capaman_sim.simulation.replay.ReplaySettings`) on ``model``, ``params``
+    (:func:`after_window`; the window from the plan's torques on the replay's own step grid)."""
+    settings = (settings or ReplaySettings()).resolved(model)
+    t = simulation_times(float(trajectory.duration), settings.timestep)
+    window = settings.transient
+    if window is None:
+        tau = plan_motion(params, trajectory, t).tau
+        window = derived_window(params, trajectory, rms(tau), settings.gains["feedback"])
+    after_window(t, float(window), float(trajectory.duration), settings.transient is not None)
 
 
 def summarise(replays: ReplaySet) -> Verdict:
