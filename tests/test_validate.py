@@ -7,6 +7,7 @@ import re
 import pytest
 
 from capaman.cli import main
+from test_verdict import assert_tables_are_whole
 from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH
 from validate.convergence import convergence_study, observed_orders
@@ -36,6 +37,7 @@ def test_validation_writes_report_figures_and_json(model, params, cases, tmp_pat
     report = (tmp_path / "report.md").read_text()
     assert "| figure | tolerance | case 3 |" in report and "All figures within tolerance" in report
     assert "start window left out (ms)" in report and "(whole motion)" in report
+    assert assert_tables_are_whole(report) == 1
     png = (tmp_path / "case3_torque.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
