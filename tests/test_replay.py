@@ -19,7 +19,8 @@ from capaman_sim.simulation.replay import (DEFAULT_GAINS, SimulationDiverged, dy
                                            replay_trajectory, servo_model)
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
-from validate.verdict import TOLERANCES, rms, summarise
+from validate.report import run_validation
+from validate.verdict import FIGURE_LABELS, TOLERANCES, check_outlasts_window, rms, summarise
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +45,20 @@ def test_replay_figures_within_tolerance(summary, figure):
     assert summary.figures[figure] <= TOLERANCES[figure], summary.figures[figure]
 
 
+@pytest.mark.parametrize("figure", ["inverse_max_rel", "feedforward_rms_rel", "feedforward_energy_rel"])
+def test_round_off_and_integration_error_are_held_at_about_a_hundred_times_what_they_measure(summary, figure):
+    # case 1 measures 4.8e-15, 2.3e-5 and 3.1e-5 (209, 43 and 32 times within the tolerances);
+    # a tolerance loosened beyond 300 times would hold nothing these figures could show
+    assert 10 <= TOLERANCES[figure] / summary.figures[figure] <= 300, summary.figures[figure]
+
+
+def test_each_figure_says_something_no_other_says(summary):
+    # a figure equal to another by construction (the feed-forward "correction", ff.tau minus the
+    # plan's torque fed forward, was feedforward_rms_rel again, to the bit) adds a row, not a fact
+    shown = {key: summary.figures[key] for key, _, _ in FIGURE_LABELS if key in summary.figures}
+    assert len(set(shown.values())) == len(shown), shown
+
+
 def test_feedback_alone_uses_no_analytic_input(model, params, comparison):
     # the analytic torques in the plan replaced by zeros: the feedback-alone run must not change
     # by a bit (it follows the planned angles and rates only), the feed-forward run must
@@ -64,8 +79,6 @@ def test_feedback_torques_are_the_machines_own_not_zero(comparison, summary):
     assert rms(fb.tau) == pytest.approx(rms(plan.tau), rel=1e-2)
     np.testing.assert_allclose(np.mean(fb.tau * fb.alpha_dot, axis=0), np.mean(plan.tau * plan.alpha_dot, axis=0),
                                rtol=0, atol=1e-2 * np.max(np.abs(plan.tau * plan.alpha_dot)))
-    # with the analytic torques fed forward, the servo has little left to correct
-    assert summary.figures["feedforward_correction_rms_rel"] < 0.01
 
 
 def test_open_loop_holds_the_plan_with_the_right_torques_and_loses_it_with_wrong_ones(model, params, comparison):
@@ -241,3 +254,45 @@ def test_replay_command_json_and_errors(capsys, tmp_path):
     assert "--dt: 0 is outside the limit 1e-05..0.002 s" in capsys.readouterr().err
     assert main(["replay", "nonsense.toml"]) == 2
     assert "unknown case" in capsys.readouterr().err
+
+
+def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, params, cases, capsys, tmp_path):
+    # case 1 in 10 ms starts with a step of the planned torque that the feedback servo needs
+    # 13.7 ms to answer: no sample lies after the window, so the figures after it are undefined
+    short = cases[0].initial_trajectory().with_duration(0.01)
+    replays = replay_trajectory(model, params, short)
+    with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before the feedback servo's start window "
+                                           r"of 13\.7 ms .*--rest accel") as refused:
+        summarise(replays)
+    with pytest.raises(CapamanError) as before:  # the same refusal before anything is simulated
+        check_outlasts_window(model, params, short)
+    assert str(before.value) == str(refused.value)
+    check_outlasts_window(model, params, cases[0].initial_trajectory().with_duration(0.02))
+    with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before"):
+        run_validation(model, params, [cases[0], ("short", "10 ms", short)], tmp_path, convergence=False)
+    assert list(tmp_path.iterdir()) == []
+    imposed = replace(replays, settings=replace(replays.settings, transient=0.0101))
+    with pytest.raises(CapamanError, match=r"ends before the start window of 10\.1 ms the replay settings impose"):
+        summarise(imposed)
+    assert summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).figures["start_window"] == 0.01
+    assert main(["replay", "1", "--T", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("capaman: error: the motion (T = 10 ms) ends before") and err.count("\n") == 1
+
+
+def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
+    # gains, stiffness ratio and damping ratios of both servos over the reduced crank inertia
+    # along the cases, as capaman_sim.simulation.replay says them
+    from capaman_sim.simulation import replay
+    from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
+
+    text = " ".join(replay.__doc__.split())
+    mu = np.concatenate([np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(c.initial_trajectory()))).ravel()
+                         for c in cases])
+    fb, ff = DEFAULT_GAINS["feedback"], DEFAULT_GAINS["feedforward"]
+    zeta = {mode: g.kv / (2 * np.sqrt(g.kp * mu)) for mode, g in (("feedback", fb), ("feedforward", ff))}
+    assert f"kp = {ff.kp:g} N m/rad ({fb.kp / ff.kp:g} times softer than the feedback servo's) and kv = {ff.kv:g}" in text
+    assert f"kp = {fb.kp:g} N m/rad and kv = {fb.kv:g} N m s/rad" in text
+    for mode, z in zeta.items():
+        assert f"damping ratios {z.min():.2f}-{z.max():.2f}" in text, mode
+    assert f"between {mu.min():.4f} and {mu.max():.4f} kg m^2" in text

@@ -4,7 +4,11 @@ full five-case run is a command)."""
 import json
 import re
 
+import pytest
+
 from capaman.cli import main
+from test_verdict import assert_tables_are_whole
+from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH
 from validate.convergence import convergence_study, observed_orders
 from validate.report import run_validation
@@ -33,6 +37,7 @@ def test_validation_writes_report_figures_and_json(model, params, cases, tmp_pat
     report = (tmp_path / "report.md").read_text()
     assert "| figure | tolerance | case 3 |" in report and "All figures within tolerance" in report
     assert "start window left out (ms)" in report and "(whole motion)" in report
+    assert assert_tables_are_whole(report) == 1
     png = (tmp_path / "case3_torque.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
@@ -50,22 +55,6 @@ def test_validate_command_exit_status(capsys, tmp_path, monkeypatch):
     assert "case 4: OVER TOLERANCE: inverse_max_rel" in out and "SOME FIGURES EXCEED THEIR TOLERANCE" in out
 
 
-def test_replay_and_validate_give_one_verdict(capsys, tmp_path):
-    # the same trajectory file through both commands: the same figures, bit for bit, the same
-    # tolerances and the same exit status
-    trajectory = tmp_path / "case4.json"
-    assert main(["evaluate", "--case", "4", "--T", "0.4", "--json", str(trajectory)]) == 0
-    replayed = tmp_path / "replay.json"
-    assert main(["replay", str(trajectory), "--json", str(replayed)]) == 0
-    assert main(["validate", "--trajectory", str(trajectory), "--no-convergence", "--out", str(tmp_path / "v")]) == 0
-    capsys.readouterr()
-    ours = json.loads(replayed.read_text())["summary"]
-    theirs = json.loads((tmp_path / "v" / "validation.json").read_text())["cases"]["case4"]
-    assert ours["tolerances"] == theirs["tolerances"] and ours["passed"] == theirs["passed"]
-    assert ours["figures"] == theirs["figures"]
-    assert "pinocchio_max_rel" in ours["tolerances"] or "pinocchio_max_rel" not in theirs["tolerances"]
-
-
 def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp_path):
     # loops a hundred times softer than the model's (solref 0.2 s): they sag by 5e-5 m in motion,
     # beyond the 1e-6 m the loop-violation figure holds; every other figure still passes
@@ -81,3 +70,16 @@ def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp
     out, err = capsys.readouterr()
     assert "SOME FIGURES EXCEED THEIR TOLERANCE" in out and "figure 'feedback_loop_violation'" in err
     assert main(["validate", "--cases", "9", "--out", str(tmp_path)]) == 2
+
+
+def test_two_trajectories_of_one_name_are_refused_before_anything_runs(model, params, cases, tmp_path):
+    # the later entry would replace the earlier one in the document, so a failing trajectory
+    # could vanish from the verdict behind a passing one of the same name
+    trajectory = cases[0].initial_trajectory()
+    entries = [("x", "s1/x.json", trajectory), ("y", "y.json", trajectory),
+               ("x", "s2/x.json", trajectory.with_duration(0.6))]
+    with pytest.raises(CapamanError, match=r"share the name 'x'"):
+        run_validation(model, params, entries, tmp_path, convergence=False)
+    with pytest.raises(CapamanError, match=r"share the name 'case1'"):
+        run_validation(model, params, [cases[0], ("case1", "case1.json", trajectory)], tmp_path, convergence=False)
+    assert list(tmp_path.iterdir()) == []

@@ -13,16 +13,14 @@ Writes into the output folder:
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-import numpy as np
-
+from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import atomic_write, check_writable_dir
 from capaman_sim.simulation.replay import replay_trajectory
 
 from .convergence import convergence_study, largest_passing_timestep, observed_orders
 from .figures import plot_convergence, plot_torques
-from .verdict import FIGURE_LABELS, TOLERANCES, Verdict, judge
+from .verdict import TOLERANCES, Verdict, check_outlasts_window, judge, shown_figures
 
 
 def run_validation(model, params, entries, out_dir, convergence=True, progress=None, model_path=None,
@@ -30,9 +28,21 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     """Replay ``entries`` -- cases (their initial trajectories) or ``(key, title, trajectory)``
     triples, e.g. optimisation results -- write the report into ``out_dir`` and return the whole
     document (``all_passed`` inside: every verdict at the replay's timestep; the convergence
-    study is reported apart and never enters it). ``progress(done, total, text)``, if given, is
+    study is reported apart and never enters it). Each entry needs its own key (its entry in the
+    document and its figure's name): a key given twice is refused, naming it, before anything
+    runs, and so is a motion that ends before its start window (:func:`~.verdict.after_window`). ``progress(done, total, text)``, if given, is
     called as each step (a replay, a convergence study) starts. ``calibration``, the
     :class:`~capaman_sim.calibration.Calibration` that made ``model``, is recorded."""
+    entries = [entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory())
+               for entry in entries]
+    keys = [key for key, _, _ in entries]
+    repeated = sorted({key for key in keys if keys.count(key) > 1})
+    if repeated:  # one would replace the other in the document, the report and the figure files
+        raise CapamanError(f"two trajectories to validate share the name '{repeated[0]}' (a case and a file, or two "
+                           "files of one stem in different folders): each needs its own name in the report; "
+                           "rename or copy one of them")
+    for _, _, trajectory in entries:  # a motion shorter than its start window, before anything runs
+        check_outlasts_window(model, params, trajectory)
     out = check_writable_dir(out_dir)
     document = {"cases": {}, "tolerances": dict(TOLERANCES), "convergence": {},
                 "calibration": calibration.to_json() if calibration is not None else None}
@@ -40,9 +50,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     plotted_convergence = False
     steps = len(entries) * (2 if convergence else 1)
     report = progress or (lambda done, total, text: None)
-    for number, entry in enumerate(entries):
-        key, title, trajectory = entry if isinstance(entry, tuple) else (
-            entry.key, entry.name, entry.initial_trajectory())
+    for number, (key, title, trajectory) in enumerate(entries):
         report(number * steps // len(entries), steps, f"{title}: replay")
         replays = replay_trajectory(model, params, trajectory)
         verdict = judge(replays, model_path)
@@ -90,6 +98,11 @@ def validation_summary(document: dict) -> list[str]:
     return lines
 
 
+def cell_text(text: str) -> str:
+    """``text`` for a Markdown table cell: a bare | would split the row (``|lambda| h``)."""
+    return text.replace("|", "\\|")
+
+
 def _cell(verdict: Verdict, key: str) -> str:
     if key not in verdict.figures:
         return ""
@@ -105,13 +118,11 @@ def figure_table(verdicts: dict, titles: dict) -> list[str]:
     from ``{key: Verdict}``, each at the replay's timestep, and the start window left out."""
     keys = list(verdicts)
     lines = ["| figure | tolerance | " + " | ".join(titles[k] for k in keys) + " |", "|" + "---|" * (2 + len(keys))]
-    for key, run, label in FIGURE_LABELS:
-        if not any(key in verdicts[k].figures for k in keys):
-            continue
+    for key, run, label in shown_figures(verdicts.values()):
         tolerances = next((verdicts[k].tolerances for k in keys if key in verdicts[k].tolerances), TOLERANCES)
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
-        escaped = label.replace("|", "\\|")  # a bare | would split the Markdown table
-        lines.append(f"| {run}: {escaped} | {limit} | " + " | ".join(_cell(verdicts[k], key) for k in keys) + " |")
+        name = f"{run}: {label}" if run else label
+        lines.append(f"| {cell_text(name)} | {limit} | " + " | ".join(_cell(verdicts[k], key) for k in keys) + " |")
     lines.append("| feedback alone: start window left out (ms) | | "
                  + " | ".join(f"{1e3 * verdicts[k].figures['start_window']:.1f}" for k in keys) + " |")
     lines.append("| timestep (ms), servo max abs(lambda) h | | "
@@ -151,7 +162,8 @@ def markdown_report(document: dict, verdicts: dict, titles: dict) -> str:
         for n, study in document["convergence"].items():
             for r in study["rows"]:
                 if "diverged" in r or "refused" in r:
-                    result = f"{'diverged' if 'diverged' in r else 'refused'}: {r.get('diverged') or r['refused']} | | |"
+                    result = (f"{'diverged' if 'diverged' in r else 'refused'}: "
+                              f"{cell_text(r.get('diverged') or r['refused'])} | | |")
                 else:
                     mark = lambda key: (" ✓" if r["passes"][key] else " ✗") if key in r["passes"] else ""  # noqa: E731
                     figure = "feedforward_rms_rel" if r["mode"] == "feedforward" else "feedback_rms_rel"

@@ -14,34 +14,37 @@ round-off by round-off, so every denominator has an absolute floor: max |tau| >=
 round-off figures, RMS tau >= 0.01 tau_ref (0.02 N m) and energies >= 0.01 tau_ref x 1 rad
 (0.02 J) for the others.
 
-Tolerances and their measured basis (the five optima of ``capaman reproduce`` at the model's
-0.5 ms, RK4, plan looked up at every stage; ``docs/mujoco-model.md``):
+Figures. Inverse replay and Pinocchio's third opinion, max |d tau| / max(max |tau|, tau_ref):
+the same physics evaluated by other code, so only round-off may differ. Feedback alone (a PD servo
+on the plan, no analytic input): RMS d tau / RMS tau, the absolute-energy difference, crank
+tracking, loop violation, and the power balance (actuator work, trapezoid of tau alpha_dot at the
+step states, minus the change of MuJoCo's mechanical energy, over the absolute work). The torque and
+tracking figures leave out the start window in which the servo answers the step in planned
+acceleration at t = 0,
 
-* inverse replay, max |d tau| / max(max |tau|, tau_ref) <= 1e-12: the same physics evaluated
-  twice, so only round-off may differ; measured <= 3.4e-14 over 15 trajectories and the model
-  variants of the tests, so about 100 times that (Pinocchio's third opinion likewise, measured
-  <= 2.2e-15);
-* feedback alone (a PD servo on the plan, no analytic input): RMS d tau / RMS tau <= 1 %
-  (measured 2.2e-3 to 5.9e-3), absolute-energy difference <= 1 % (4.2e-4 to 1.4e-3), crank
-  tracking <= 1e-3 rad (1.5e-4 to 2.7e-4), loop violation <= 1e-6 m (3.7e-8 to 5.0e-8: the soft
-  loops' lag at the model's time constant; 20 times); the torque and tracking figures leave out
-  the start window in which the servo answers the step in planned acceleration at t = 0,
-  t_w = max(0, ln(|d tau_0| / (0.1 x 1 % x RMS tau))) / sigma_min
-  (:func:`capaman_sim.simulation.servo.start_window`: until its answer has decayed to a tenth of
-  what the figure tolerates; zero for a trajectory with zero end accelerations), and report the
-  whole motion beside them; the energy figure keeps the whole motion;
-* power balance of the feedback-alone simulation, actuator work (trapezoid of tau alpha_dot at
-  the step states) minus the change of MuJoCo's mechanical energy, over the absolute work,
-  <= 1 % (measured 4.6e-5 to 3.4e-4);
-* feed-forward plus a soft PD, whole motion: RMS d tau / RMS tau <= 0.1 % (2.7e-5 to 5.0e-5),
-  energy difference <= 1 % (1.0e-5 to 2.9e-5);
-* open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
-  The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s):
-  with the exact torques it drifts by 1.2e-5 to 7.3e-5 rad on the optima (T 0.25-0.34 s) and
-  2e-7 to 8e-7 rad on the initial trajectories of cases 1-3 (0.3 s), but 6e-4 and 1.4e-3 rad on
-  those of cases 4 and 5 (1 s) and about 1 rad on the same paths in 2 s: no fixed tolerance
-  holds for every duration. Torques 1 % off drift by 0.09
-  rad and more within 0.3 s (``tests/test_replay.py`` holds that on short motions).
+    t_w = max(0, ln(|d tau_0| / (0.1 x 1 % x RMS tau))) / sigma_min
+
+(:func:`capaman_sim.simulation.servo.start_window`: until its answer has decayed to a tenth of what
+the figure tolerates; zero for a trajectory with zero end accelerations), and report the whole
+motion beside them; the energy figure keeps the whole motion. A motion that ends before its window
+is refused (:func:`after_window`). Feed-forward (the analytic torque plus a soft PD), whole motion:
+RMS d tau / RMS tau and the energy difference, the integration error alone.
+
+Tolerances. :data:`TOLERANCES` and :data:`PINOCCHIO_TOLERANCE`; :data:`TOLERANCE_REASONS` gives each
+one's reason with what it is measured at, at the model's 0.5 ms, RK4, plan looked up at every
+stage (``docs/mujoco-model.md``): on the cases' initial trajectories, on "the five optima" (the
+paper-faithful optima the full ``capaman reproduce`` validates) and on "every optimum" (those and
+the rest-accel and calibrated optima of the full run, and every optimum ``capaman reproduce
+--quick`` replays: paper-faithful, rest-accel, calibrated, and SLSQP's full-resolution ones, which
+the feedback servo does not follow within 1 %).
+
+Open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
+The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s): with
+the exact torques it drifts by 1.1e-5 to 7.3e-5 rad on the five optima (T 0.25-0.34 s) and 2.3e-7
+to 8.1e-7 rad on the initial trajectories of cases 1-3 (0.3 s), but 6.1e-4 and 1.4e-3 rad on those
+of cases 4 and 5 (1 s) and 0.67 rad on the path of cases 1 and 4 in 2 s: no fixed tolerance holds
+for every duration. Torques 1 % off drift by 0.09 rad and more within 0.3 s (``tests/test_replay.py``
+holds that on short motions).
 """
 
 from __future__ import annotations
@@ -52,7 +55,9 @@ from types import MappingProxyType
 import numpy as np
 
 from capaman_sim.energy import energies
-from capaman_sim.simulation.replay import DynamicReplay, ReplaySet
+from capaman_sim.errors import CapamanError
+from capaman_sim.simulation.replay import (DynamicReplay, ReplaySet, ReplaySettings, plan_motion,
+                                          simulation_times)
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
 
 TOLERANCES = {
@@ -63,9 +68,39 @@ TOLERANCES = {
     "feedback_loop_violation": 1e-6,
     "feedback_power_balance_rel": 1e-2,
     "feedforward_rms_rel": 1e-3,
-    "feedforward_energy_rel": 1e-2,
+    "feedforward_energy_rel": 1e-3,
 }
-PINOCCHIO_TOLERANCE = 1e-12  # same parameters, independent recursion: round-off only (measured 2.2e-15)
+PINOCCHIO_TOLERANCE = 1e-13  # held as pinocchio_max_rel when Pinocchio is installed
+TOLERANCE_REASONS = {  # measured with every figure of judge() (module docstring, "Tolerances")
+    "inverse_max_rel": "the same physics evaluated twice (MuJoCo's inverse dynamics at the assembled states, split "
+                       "by the loop Jacobian): round-off only; measured 4.1e-15 to 5.2e-15 on the cases, 4.5e-15 to "
+                       "7.4e-15 on the five optima, at most 8.5e-15 on every optimum and 4.3e-15 on the tests' model "
+                       "variants: about 100 times that",
+    "pinocchio_max_rel": "the same inertial parameters through an independent recursion (Pinocchio's RNEA of the "
+                         "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
+                         "6.8e-16 on the cases, 1.3e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
+                         "optimum and 7.9e-16 on the tests' model variants: about 60 times that",
+    "feedback_rms_rel": "a PD servo makes these torques from the planned angles alone, and 1 % bounds its lag: "
+                        "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 2.3e-3 to 6.1e-3 on the "
+                        "five optima (SLSQP's full-resolution optima reach 7.4e-3 to 1.6e-2: some fail it)",
+    "feedback_energy_rel": "the servo's torques do the plan's absolute work but for its lag, 1 %: measured 1.3e-5 "
+                           "to 1.0e-3 on the cases, 4.2e-4 to 1.4e-3 on the five optima, at most 3.7e-3 on every "
+                           "optimum",
+    "feedback_tracking": "the servo's lag, tau / kp (rad): measured after the start window 4.3e-5 to 8.7e-5 on the "
+                         "cases, 1.5e-4 to 2.7e-4 on the five optima, at most 6.4e-4 on every optimum",
+    "feedback_loop_violation": "the soft loops' lag at the model's 2 ms time constant (m): measured 1.4e-8 to 2.2e-8 "
+                               "on the cases, 3.7e-8 to 5.0e-8 on the five optima (20 times that), at most 9.6e-8 "
+                               "on every optimum",
+    "feedback_power_balance_rel": "energy conservation of the simulation, 1 % as the replay is required to hold it: "
+                                  "measured 1.4e-5 to 2.3e-4 on the cases, 4.6e-5 to 3.4e-4 on the five optima, at "
+                                  "most 6.0e-4 on every optimum",
+    "feedforward_rms_rel": "with the analytic torque fed forward the PD corrects only the integration error: measured "
+                           "3.0e-6 to 2.3e-5 on the cases, 3.0e-5 to 4.7e-5 on the five optima (20 times that), at "
+                           "most 1.3e-4 on every optimum",
+    "feedforward_energy_rel": "the same integration error in the absolute work: measured 2.4e-6 to 3.1e-5 on the "
+                              "cases, 1.0e-5 to 2.9e-5 on the five optima (30 times that), at most 8.9e-5 on every "
+                              "optimum",
+}
 TORQUE_FLOOR = 0.01  # of tau_ref: the smallest RMS torque a relative torque figure divides by
 ENERGY_FLOOR = 0.01  # of tau_ref x 1 rad: the smallest work an energy figure divides by
 WINDOW_LEVEL = 0.1  # the start window ends when the servo's answer is this fraction of what feedback_rms_rel tolerates
@@ -94,9 +129,9 @@ class Verdict:
 
     @property
     def failed(self) -> list[str]:
-        """The held figures beyond their tolerance, in :data:`FIGURE_LABELS` order."""
-        passed = self.passed
-        return [key for key, _, _ in FIGURE_LABELS if key in passed and not passed[key]]
+        """Every held figure beyond its tolerance: those with a label in :data:`FIGURE_LABELS`
+        order, then any other in the order it was held (a figure without a label still fails)."""
+        return [key for key in _in_label_order(self.tolerances) if not self.passed[key]]
 
     def with_figure(self, key: str, value: float, tolerance: float | None = None) -> "Verdict":
         """This verdict with one more figure (held to ``tolerance`` if given)."""
@@ -119,6 +154,25 @@ def rms_rel(tau_sim, tau, mask=slice(None), floor: float = 0.0) -> float:
     """RMS of the torque difference over max(RMS torque, ``floor`` N m), on the samples ``mask``
     selects."""
     return rms(tau_sim[mask] - tau[mask]) / max(rms(tau[mask]), floor)
+
+
+def max_rel(tau_other, tau, tau_ref: float) -> float:
+    """max |tau_other - tau| / max(max |tau|, ``tau_ref``): a round-off figure of two torque
+    series (N m) that should be one."""
+    return float(np.max(np.abs(tau_other - tau)) / max(np.max(np.abs(tau)), tau_ref))
+
+
+def torque_figures(tau, tau_sim, tau_inverse, after, tau_ref: float) -> dict:
+    """The torque figures of a feedback-alone run against the plan's analytic torques ``tau``
+    (steps, 3) N m, with the floors of :data:`TORQUE_FLOOR` x ``tau_ref`` and ``tau_ref`` (N m):
+    ``inverse_max_rel`` (:func:`max_rel` of the inverse replay's ``tau_inverse``),
+    ``feedback_rms_rel`` (of ``tau_sim`` on the steps ``after`` selects, after the start window;
+    None when it selects none) and ``feedback_rms_rel_whole_motion``. :func:`summarise` and the
+    playback of a log (:func:`recorded_torque_agreement`) both take them from here."""
+    floor = TORQUE_FLOOR * tau_ref
+    return {"inverse_max_rel": max_rel(tau_inverse, tau, tau_ref),
+            "feedback_rms_rel": rms_rel(tau_sim, tau, after, floor) if np.any(after) else None,
+            "feedback_rms_rel_whole_motion": rms_rel(tau_sim, tau, floor=floor)}
 
 
 def power_balance(run: DynamicReplay, floor: float = 0.0) -> float:
@@ -150,30 +204,59 @@ def feedback_window(replays: ReplaySet) -> float:
     return derived_window(replays.params, replays.plan.trajectory, rms(replays.plan.tau), replays.feedback.gains)
 
 
+def after_window(t, window: float, duration: float, imposed: bool = False) -> np.ndarray:
+    """The samples of times ``t`` (s) at or after the feedback-alone start window ``window`` (s).
+    A motion of ``duration`` (s) that ends before the window closes has no such sample: the
+    figures after the window are undefined, and it is refused in one line (a figure over no
+    samples would be NaN or an error, never a verdict). ``imposed``: the window was set by the
+    replay settings, not derived."""
+    after = np.asarray(t) >= window
+    if not np.any(after):
+        what = ("the start window of {:.1f} ms the replay settings impose" if imposed else
+                "the feedback servo's start window of {:.1f} ms (the time its answer to the step in planned "
+                "acceleration at the start takes to decay)").format(1e3 * window)
+        raise CapamanError(f"the motion (T = {1e3 * duration:g} ms) ends before {what}, so the feedback-alone "
+                           "figures after that window are undefined: use a longer T, or --rest accel (zero end "
+                           "accelerations: no start window)")
+    return after
+
+
+def check_outlasts_window(model, params, trajectory, settings: ReplaySettings | None = None) -> None:
+    """Refuse, before anything is simulated, a motion that :func:`summarise` would refuse: one
+    that ends before the feedback-alone start window of its replay under ``settings`` (default
+    :class:`~capaman_sim.simulation.replay.ReplaySettings`) on ``model``, ``params``
+    (:func:`after_window`; the window from the plan's torques on the replay's own step grid)."""
+    settings = (settings or ReplaySettings()).resolved(model)
+    t = simulation_times(float(trajectory.duration), settings.timestep)
+    window = settings.transient
+    if window is None:
+        tau = plan_motion(params, trajectory, t).tau
+        window = derived_window(params, trajectory, rms(tau), settings.gains["feedback"])
+    after_window(t, float(window), float(trajectory.duration), settings.transient is not None)
+
+
 def summarise(replays: ReplaySet) -> Verdict:
-    """Every figure of the replays of one trajectory, held to :data:`TOLERANCES`."""
+    """Every figure of the replays of one trajectory, held to :data:`TOLERANCES`; a motion that
+    ends before its start window is refused (:func:`after_window`)."""
     plan, fb, ff, params = replays.plan, replays.feedback, replays.feedforward, replays.params
     tau_ref = params.torque_scale
     torque_floor, energy_floor = TORQUE_FLOOR * tau_ref, ENERGY_FLOOR * tau_ref
     window = feedback_window(replays)
-    after = plan.t >= window
+    after = after_window(plan.t, window, float(plan.trajectory.duration), replays.settings.transient is not None)
     tau = plan.tau
     analytic_energy = energies(plan.t, tau, plan.alpha_dot)
     fb_energy = energies(fb.t, fb.tau, fb.alpha_dot)
     ff_energy = energies(ff.t, ff.tau, ff.alpha_dot)
     fastest, slowest = servo_poles(params, trajectory_poses(plan.trajectory), fb.gains)
     figures = {
-        "inverse_max_rel": float(np.max(np.abs(replays.inverse.tau - tau)) / max(np.max(np.abs(tau)), tau_ref)),
+        **torque_figures(tau, fb.tau, replays.inverse.tau, after, tau_ref),
         "inverse_loop_violation": float(np.max(replays.inverse.loop_violation)),
-        "feedback_rms_rel": rms_rel(fb.tau, tau, after, torque_floor),
-        "feedback_rms_rel_whole_motion": rms_rel(fb.tau, tau, floor=torque_floor),
         "feedback_energy_rel": _relative(fb_energy["absolute"], analytic_energy["absolute"], energy_floor),
         "feedback_tracking": float(np.max(np.abs(fb.alpha[after] - plan.alpha[after]))),
         "feedback_tracking_whole_motion": float(np.max(np.abs(fb.alpha - plan.alpha))),
         "feedback_loop_violation": float(np.max(fb.loop_violation)),
         "feedback_power_balance_rel": power_balance(fb, energy_floor),
         "feedforward_rms_rel": rms_rel(ff.tau, tau, floor=torque_floor),
-        "feedforward_correction_rms_rel": rms(ff.tau - ff.tau_feedforward) / max(rms(tau), torque_floor),
         "feedforward_energy_rel": _relative(ff_energy["absolute"], analytic_energy["absolute"], energy_floor),
         "feedforward_tracking": float(np.max(np.abs(ff.alpha - plan.alpha))),
         "energy_analytic": {k: float(v) for k, v in analytic_energy.items()},
@@ -204,8 +287,8 @@ def add_pinocchio_figure(verdict: Verdict, model_path, replays: ReplaySet) -> Ve
         return verdict
     plan = replays.plan
     tau = pinocchio_torques(model_path, replays.params, plan.trajectory, plan.t)
-    value = float(np.max(np.abs(tau - plan.tau)) / max(np.max(np.abs(plan.tau)), replays.params.torque_scale))
-    return verdict.with_figure("pinocchio_max_rel", value, PINOCCHIO_TOLERANCE)
+    return verdict.with_figure("pinocchio_max_rel", max_rel(tau, plan.tau, replays.params.torque_scale),
+                               PINOCCHIO_TOLERANCE)
 
 
 def judge(replays: ReplaySet, model_path=None) -> Verdict:
@@ -227,7 +310,6 @@ FIGURE_LABELS = [
     ("feedback_loop_violation", "feedback alone", "loop violation (m)"),
     ("feedback_power_balance_rel", "feedback alone", "work - change of mechanical energy (rel.)"),
     ("feedforward_rms_rel", "feed-forward", "RMS d tau / RMS tau (whole motion)"),
-    ("feedforward_correction_rms_rel", "feed-forward", "RMS feedback correction / RMS tau"),
     ("feedforward_energy_rel", "feed-forward", "absolute energy difference (relative)"),
     ("open_loop_max_drift", "open loop", "max crank drift from the plan (rad)"),
 ]
@@ -252,10 +334,27 @@ FAILURE_HINTS = {
 }
 
 
+def _in_label_order(keys) -> list[str]:
+    """``keys`` with those in :data:`FIGURE_LABELS` first, in its order, then the rest as given."""
+    order = {key: i for i, (key, _, _) in enumerate(FIGURE_LABELS)}
+    return sorted(keys, key=lambda key: order.get(key, len(order)))
+
+
+def shown_figures(verdicts) -> list[tuple[str, str, str]]:
+    """(key, run, label) of every figure a table of ``verdicts`` shows: each labelled figure one
+    of them has, in :data:`FIGURE_LABELS` order, then each figure one of them holds that has no
+    label (run '', label its key), so that a held figure is never left out of a table."""
+    labels = {key: (run, label) for key, run, label in FIGURE_LABELS}
+    present = {key for verdict in verdicts for key in verdict.figures if key in labels}
+    held = {key: None for verdict in verdicts for key in verdict.tolerances}
+    return ([(key, run, label) for key, run, label in FIGURE_LABELS if key in present]
+            + [(key, "", key) for key in held if key not in labels])
+
+
 def failure_lines(verdict: Verdict) -> list[str]:
     """One line per failing figure: its name, value and tolerance, and what a user can try."""
-    labels = {key: f"{run}: {label}" for key, run, label in FIGURE_LABELS}
-    return [f"figure '{key}' ({labels[key]}) = {verdict.figures[key]:.3g} exceeds its tolerance "
+    labels = {key: f" ({run}: {label})" for key, run, label in FIGURE_LABELS}
+    return [f"figure '{key}'{labels.get(key, '')} = {verdict.figures[key]:.3g} exceeds its tolerance "
             f"{verdict.tolerances[key]:.0e}: {FAILURE_HINTS.get(key, 'see validate/verdict.py')}"
             for key in verdict.failed]
 
@@ -264,9 +363,7 @@ def format_verdict(title: str, verdict: Verdict) -> str:
     """The table ``capaman replay`` prints."""
     figures, tolerances, passed = verdict.figures, verdict.tolerances, verdict.passed
     lines = [title, f"  {'run':<15}{'figure':<48}{'value':>10}  {'tolerance':>9}  ok"]
-    for key, run, label in FIGURE_LABELS:
-        if key not in figures:
-            continue
+    for key, run, label in shown_figures([verdict]):
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
         ok = ("yes" if passed[key] else "NO") if key in passed else ""
         lines.append(f"  {run:<15}{label:<48}{figures[key]:10.2e}  {limit:>9}  {ok}")
@@ -300,8 +397,7 @@ def partial_document(replay: DynamicReplay, message: str) -> dict:
 def log_start_window(log) -> float:
     """The feedback-alone start window (s) of a recorded replay log, from its own model,
     trajectory and servo gains (or the window its settings imposed)."""
-    from capaman_sim.model import RobotParameters
-    from capaman_sim.recording.playback import model_from_log, recorded_gains, recorded_transient, trajectory_from_log
+    from capaman_sim.recording.playback import recorded_gains, recorded_transient, trajectory_from_log
 
     transient = recorded_transient(log)  # the log's metadata, checked like command-line input
     if transient is not None:
@@ -310,23 +406,31 @@ def log_start_window(log) -> float:
     if gains is None:
         return 0.0
     tau = np.array([m["tau_analytic"] for _, m in log.messages.get("/capaman/joints", [])])
-    return derived_window(RobotParameters.from_model(model_from_log(log)), trajectory_from_log(log),
-                          rms(tau) if len(tau) else 0.0, gains)
+    return derived_window(_log_parameters(log), trajectory_from_log(log), rms(tau) if len(tau) else 0.0, gains)
+
+
+def _log_parameters(log):
+    """The analytic parameters of the model a log carries."""
+    from capaman_sim.model import RobotParameters
+    from capaman_sim.recording.playback import model_from_log
+
+    return RobotParameters.from_model(model_from_log(log))
 
 
 def recorded_torque_agreement(log, transient: float) -> dict | None:
-    """The torque figures a replay log holds (``/capaman/joints``): the simulated against the
-    analytic torque after ``transient`` seconds and over the whole run, the inverse replay
-    against the analytic torque, and the largest loop violation; None without joint messages."""
+    """The torque figures of a replay log (``/capaman/joints``), computed as :func:`summarise`
+    computes them for the run (:func:`torque_figures`, the same floors, tau_ref of the log's own
+    model): the simulated against the analytic torque after ``transient`` seconds (None when no
+    step lies after it) and over the whole run, the inverse replay against the analytic torque,
+    and the largest loop violation (m); None without joint messages."""
     joints = [m for _, m in log.messages.get("/capaman/joints", [])]
     if not joints:
         return None
     t = log.times("/capaman/joints")  # simulation time; log times are wall-clock
-    tau_sim = np.array([m["tau_sim"] for m in joints])
-    tau = np.array([m["tau_analytic"] for m in joints])
-    tau_inverse = np.array([m["tau_inverse"] for m in joints])
-    after = t >= transient
-    return {"rms_rel_sim_vs_analytic": rms_rel(tau_sim, tau, after) if np.any(after) else None,
-            "rms_rel_sim_vs_analytic_whole": rms_rel(tau_sim, tau),
-            "max_rel_inverse_vs_analytic": float(np.max(np.abs(tau_inverse - tau)) / np.max(np.abs(tau))),
+    tau_sim, tau, tau_inverse = (np.array([m[name] for m in joints])
+                                 for name in ("tau_sim", "tau_analytic", "tau_inverse"))
+    figures = torque_figures(tau, tau_sim, tau_inverse, t >= transient, _log_parameters(log).torque_scale)
+    return {"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
+            "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
+            "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
             "max_loop_violation": float(max(m["loop_violation"] for m in joints))}
