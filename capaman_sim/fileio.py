@@ -6,11 +6,21 @@ rename -- flushed and fsync'ed, then moved over the target. On any failure the t
 removed and the previous target is left as it was; a process killed outright (SIGKILL) leaves at
 most a hidden ``.NAME.<16 hex>.tmp.SUFFIX`` beside it, which never replaces anything.
 
-* :func:`atomic_write` -- bytes or text;
+A symbolic link is written through: the temporary file goes beside the file it names, which is
+replaced, and the link stays. An existing target that is not a regular file (a device such as
+``/dev/null``, a FIFO) is never replaced: :func:`atomic_write` writes a document straight into a
+character device or FIFO (there is no previous file to keep, and a rename would put a regular
+file in the device's place), and writers that open a file by name are refused it, since they seek
+in their file or read it back.
+
+* :func:`atomic_write` -- bytes or text; :func:`write_json` -- a JSON document, refused in one
+  line if it holds NaN or an infinity (JSON has neither; every reader of this package refuses them);
 * :func:`atomic_path` -- a temporary *path* for writers that open a file by name (matplotlib,
   imageio, foxglove); the temporary name keeps the target's suffix, from which they choose the
   format; :func:`save_figure` is it for a matplotlib figure;
-* :func:`check_writable` -- before a long run: can a file be created where the output goes?
+* :func:`replaced_file` -- the regular file an output really replaces (links followed);
+* :func:`check_writable` -- before a long run: can a file be created where the output goes (its
+  folder must exist)? :func:`check_writable_dir` -- the same for an output folder, made if missing;
 * :func:`refuse_same_paths` -- no output may overwrite an input or another output;
 * :class:`Terminated` -- SIGTERM delivered as an exception (the ``capaman`` command installs
   it), a :class:`KeyboardInterrupt`, so that a run stopped either way finalises what it recorded.
@@ -21,6 +31,8 @@ Errors are :class:`WriteError`, one line: ``cannot write PATH: <reason>``. Stand
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import secrets
 import stat
@@ -118,10 +130,44 @@ def _make_parent(path: Path) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
-        blocker = next(p for p in [path.parent, *path.parent.parents] if p.exists() and not p.is_dir())
-        raise WriteError(f"cannot write {path}: {blocker} is not a directory") from None
+        raise WriteError(f"cannot write {path}: {_blocker(path)} is not a directory") from None
     except OSError as exc:
         raise write_error(path, exc) from None
+
+
+def _blocker(path: Path) -> Path:
+    """The first existing ancestor of ``path`` that is not a directory (else its parent)."""
+    return next((p for p in [path.parent, *path.parent.parents] if p.exists() and not p.is_dir()), path.parent)
+
+
+_SPECIAL_KINDS = ((stat.S_ISCHR, "a character device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISBLK, "a block device"),
+                  (stat.S_ISSOCK, "a socket"))
+STREAMS = ("a character device", "a FIFO")  # what atomic_write writes into directly
+
+
+def special_kind(path) -> str | None:
+    """What an existing ``path`` (links followed) is when it is neither a regular file nor a
+    directory: 'a character device', 'a FIFO', 'a block device', 'a socket'; else None."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    return next((kind for test, kind in _SPECIAL_KINDS if test(mode)), None)
+
+
+def replaced_file(path) -> Path:
+    """The regular file that writing ``path`` replaces: ``path`` with every symbolic link
+    followed, so that the temporary file goes beside the real file and the link stays. Raises
+    :class:`WriteError` for a target that is not a regular file or directory (atomic replacement
+    would turn a device or FIFO into a regular file) and for a loop of links."""
+    path = Path(path)
+    kind = special_kind(path)
+    if kind is not None:
+        raise WriteError(f"cannot write {path}: it is {kind}, not a regular file")
+    real = Path(os.path.realpath(path))
+    if real.is_symlink():
+        raise WriteError(f"cannot write {path}: its symbolic links form a loop")
+    return real
 
 
 @contextlib.contextmanager
@@ -129,8 +175,9 @@ def atomic_path(path, commit_on: tuple = ()):
     """Yield a temporary path beside ``path``; when the block ends normally, move the file written
     there onto ``path``; when it raises, remove it and re-raise -- except for the exception types in
     ``commit_on``, for which what was written is moved into place first. An :class:`OSError`
-    becomes a one-line :class:`WriteError`."""
-    path = Path(path)
+    becomes a one-line :class:`WriteError`. A link is written through (:func:`replaced_file`); a
+    device or FIFO is refused; a missing folder is made."""
+    shown, path = Path(path), replaced_file(path)
     _make_parent(path)
     temp = temporary_name(path)
     mode = _final_mode(path)
@@ -144,7 +191,7 @@ def atomic_path(path, commit_on: tuple = ()):
         commit_temporary(temp, path, mode)
     except OSError as exc:
         remove_temporary(temp)
-        raise write_error(path, exc) from None
+        raise write_error(shown, exc) from None
     except BaseException:
         remove_temporary(temp)
         raise
@@ -152,14 +199,58 @@ def atomic_path(path, commit_on: tuple = ()):
 
 def atomic_write(path, data, encoding: str = "utf-8") -> Path:
     """Write ``data`` (bytes or str) to ``path`` atomically; returns the path. Raises
-    :class:`WriteError` in one line (the previous file, if any, is intact)."""
+    :class:`WriteError` in one line (the previous file, if any, is intact). Into an existing
+    character device or FIFO (``/dev/null``, ``/dev/stdout``, a named pipe) the data is written
+    directly, in one piece."""
     payload = data.encode(encoding) if isinstance(data, str) else bytes(data)
+    if special_kind(path) in STREAMS:
+        try:
+            with open(path, "wb") as handle:
+                handle.write(payload)
+        except OSError as exc:
+            raise write_error(path, exc) from None
+        return Path(path)
     with atomic_path(path) as temp:
         with open(temp, "xb") as handle:
             handle.write(payload)
             handle.flush()
             os.fsync(handle.fileno())
     return Path(path)
+
+
+def _non_finite(value, where: str = "") -> str | None:
+    """Where (a dotted key path) the first NaN or infinity of a JSON-ready document is, else None."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else f"{where or 'the document'} = {value}"
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, (list, tuple)) else ()
+    for key, item in items:
+        found = _non_finite(item, f"{where}.{key}" if where else str(key))
+        if found:
+            return found
+    return None
+
+
+def json_text(document, indent: int | None = 1) -> str:
+    """``document`` as JSON text; raises :class:`ValueError` naming the first NaN or infinity
+    (which JSON does not have: Python would write ``NaN`` and ``Infinity``, which every reader of
+    this package refuses)."""
+    try:
+        return json.dumps(document, indent=indent, allow_nan=False)
+    except ValueError:
+        where = _non_finite(document)
+        if where is None:
+            raise  # not a number's fault (a circular reference)
+        raise ValueError(f"{where} is not a finite number") from None
+
+
+def write_json(path, document, indent: int | None = 1) -> Path:
+    """Write ``document`` as JSON to ``path`` (:func:`atomic_write`); a document holding NaN or
+    an infinity is refused in one :class:`WriteError` naming where, and nothing is written."""
+    try:
+        text = json_text(document, indent)
+    except ValueError as exc:
+        raise WriteError(f"cannot write {path}: {exc}") from None
+    return atomic_write(path, text)
 
 
 def save_figure(figure, path, **savefig_options) -> Path:
@@ -169,14 +260,26 @@ def save_figure(figure, path, **savefig_options) -> Path:
     return Path(path)
 
 
-def check_writable(path) -> Path:
-    """Refuse early, before a long run, an output file that could not be created: its directory
-    cannot be made or written, or the path is a directory. Returns the path."""
+def check_writable(path, stream_ok: bool = False) -> Path:
+    """Refuse early, before a long run, an output file that could not be created: its folder does
+    not exist or cannot be written, the path is a directory, or it is a device or FIFO (accepted
+    with ``stream_ok``, for outputs written by :func:`atomic_write`, if it can be opened for
+    writing). Returns the path."""
     path = Path(path)
     if path.is_dir():
         raise WriteError(f"cannot write {path}: it is a directory")
-    _make_parent(path)
-    probe = temporary_name(path).with_suffix(".probe")
+    kind = special_kind(path)
+    if kind is not None and stream_ok and kind in STREAMS:
+        if not os.access(path, os.W_OK):
+            raise WriteError(f"cannot write {path}: Permission denied")
+        return path
+    real = replaced_file(path)
+    if not real.parent.is_dir():
+        blocker = _blocker(real)
+        if blocker.exists():
+            raise WriteError(f"cannot write {path}: {blocker} is not a directory")
+        raise WriteError(f"cannot write {path}: the folder {real.parent} does not exist")
+    probe = temporary_name(real).with_suffix(".probe")
     try:
         with open(probe, "xb"):
             pass
@@ -191,6 +294,7 @@ def check_writable_dir(folder) -> Path:
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise WriteError(f"cannot write into {folder}: it is not a directory")
+    _make_parent(folder / "probe")
     check_writable(folder / "probe")
     return folder
 
@@ -199,8 +303,8 @@ def same_file(a, b) -> bool:
     """Whether two paths name one file (an existing one by inode, else by resolved path)."""
     try:
         return os.path.samefile(a, b)
-    except OSError:
-        return Path(a).resolve() == Path(b).resolve()
+    except OSError:  # realpath, unlike Path.resolve, does not raise on a loop of links
+        return os.path.realpath(a) == os.path.realpath(b)
 
 
 def refuse_same_paths(outputs: dict, inputs: dict | None = None) -> None:

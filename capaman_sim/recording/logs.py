@@ -55,7 +55,7 @@ import mujoco
 import numpy as np
 
 from ..errors import TrajectoryError
-from ..fileio import Terminated, WriteError, commit_temporary, remove_temporary, temporary_name
+from ..fileio import Terminated, WriteError, commit_temporary, json_text, remove_temporary, replaced_file, temporary_name
 from .mcap_reader import LogCorrupt, LogError, LogTooLarge, read_mcap  # noqa: F401 (the readers' errors)
 from .portable_model import ASSET_PREFIX
 from .scene import TF_RATE, body_name, frame_transforms, scene_update, tf_stride
@@ -177,12 +177,13 @@ class ReplayLog:
         self._writer = None
         self._last = None  # (log time ns, qpos) of the last step if its /tf is not written yet
         self._temp = None
+        self._target = None  # the file the log replaces: path with its links followed
         self._sdk_errors = None
 
     def __enter__(self) -> "ReplayLog":
         """Open the log under a temporary name beside :attr:`path` (renamed onto it in
-        :meth:`__exit__`), with the model, its assets, the trajectory and the metadata written
-        first."""
+        :meth:`__exit__`; beside the file a link names, and a device or FIFO is refused), with the
+        model, its assets, the trajectory and the metadata written first."""
         import foxglove
         from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -190,10 +191,11 @@ class ReplayLog:
         if self.start_time_ns is None:
             self.start_time_ns = time.time_ns()
         start = self.start_time_ns
+        self._target = replaced_file(self.path)
         self._sdk_errors = _capture_sdk_errors()
-        self._temp = temporary_name(self.path)
+        self._temp = temporary_name(self._target)
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._target.parent.mkdir(parents=True, exist_ok=True)
             self.context = foxglove.Context()
             options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024)
             self._writer = foxglove.open_mcap(self._temp, allow_overwrite=False, context=self.context,
@@ -204,7 +206,7 @@ class ReplayLog:
                 self._writer.attach(log_time=start, create_time=start, name=ASSET_PREFIX + name,
                                     media_type="application/octet-stream", data=data)
             self._writer.attach(log_time=start, create_time=start, name=TRAJECTORY_ATTACHMENT,
-                                media_type="application/json", data=json.dumps(self.trajectory).encode())
+                                media_type="application/json", data=json_text(self.trajectory, None).encode())
             started = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(start // 10**9)) + f".{start % 10**9:09d}Z"
             self._writer.write_metadata(METADATA_NAME, {
                 **{k: str(v) for k, v in self.metadata.items()}, "log_start_time_ns": str(start),
@@ -280,7 +282,7 @@ class ReplayLog:
             self._raise_if_failed()
             failed_to_write = kind is not None and issubclass(kind, (WriteError, OSError))
             if kind is None or (self.steps > 0 and not failed_to_write):
-                commit_temporary(self._temp, self.path)
+                commit_temporary(self._temp, self._target)
             else:
                 remove_temporary(self._temp)
         except (OSError, RuntimeError, WriteError) as exc:
