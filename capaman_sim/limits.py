@@ -33,7 +33,8 @@ LIMITS = {
     "dt": Limit(1e-5, 2e-3, "s", "a longer step makes the crank servos unstable, and the replay's stability "
                 "check narrows it for stiff gains; a shorter one only costs time"),
     "settle": Limit(0.0, 1.0, "s", "5x the default settling time"),
-    "transient": Limit(0.0, 1.0, "s", "the start-up window left out of the figures; default 20 ms"),
+    "transient": Limit(0.0, 1.0, "s", "a start window imposed on the feedback-alone figures; by default it is "
+                       "derived from the servo (14-15 ms on the optima, 0 with zero end accelerations)"),
     "steps": Limit(1, 200_000, "steps", "(T + settle) / dt: 6.7x the largest real run (3 s at 0.1 ms); at the "
                    "limit a replay of all modes takes 1 min and 1.1 GB here, its log 0.2 GB, playing that back 1.3 GB"),
     "points": Limit(4, 500, "points", "N_p: 6x the paper's 80; the interpolation inverse takes 0.2 s at 500"),
@@ -47,8 +48,14 @@ LIMITS = {
     "budget": Limit(1, 2_000_000, "evaluations", "50x the largest default, the GA's 40,000"),
     "seed": Limit(0, 2**32 - 1, "", "the seeds numpy, pymoo and cma all accept"),
     "workers": Limit(1, 256, "processes", "local worker processes of a sweep"),
-    "kp": Limit(0, 1_000_000, "N m/rad", "servo stiffness of a log's run; default 5000 (feedback)"),
-    "kv": Limit(0, 10_000, "N m s/rad", "servo damping of a log's run; default 11 (feedback)"),
+    "kp": Limit(0, 1_000_000, "N m/rad", "servo stiffness of a log's run; default 10000 (feedback alone), "
+                "500 (feed-forward)"),
+    "kv": Limit(0, 10_000, "N m s/rad", "servo damping of a log's run; default 9.5 (feedback alone), "
+                "3.5 (feed-forward)"),
+    "weights": Limit(0, 1_000_000, "", "K1, K2 of eq. 13: only their ratio moves the optimum (the paper's sum to 1); "
+                     "bounded so that f stays a finite number"),
+    "speed": Limit(1e-3, 1e3, "x real time", "a video's playback speed: at 0.001 a 0.3 s motion lasts 5 min on "
+                   "screen, at 1000 a 30 s one is a single frame"),
     "input_bytes": Limit(0, 64 << 20, "bytes", "a trajectory, result or case file; the largest written "
                          "(evaluate --json at 20,001 samples) is about 12 MB"),
     "log_bytes": Limit(0, 4 << 30, "bytes", "an MCAP log on disk: 20x a log at the step limit (1 kB per step)"),

@@ -322,7 +322,7 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
                   trace: bool = True, progress=None, speed: float | None = None, label: str = "") -> dict:
     """Render the recorded states (times (n,) s, qpos (n, nq)) to ``path`` (``.mp4``, ``.gif``,
     ``.png`` or a numbered ``.png`` pattern, see the module docstring) at ``speed`` (a fraction of
-    real time; default :func:`default_speed`), ``fps`` frames per second on screen (default 30,
+    real time within the ``speed`` limit; default :func:`default_speed`), ``fps`` frames per second on screen (default 30,
     25 for a GIF), with ``label`` (e.g. the case and method) in the overlay. ``progress(done,
     total)`` follows the frames. Returns what was written: ``path``, ``files`` (every file),
     ``frames`` (frames written), ``fps``, ``speed``, ``seconds`` on screen, ``size``."""
@@ -334,9 +334,7 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
     if len(times) == 0:
         raise CapamanError("nothing to render: no recorded states")
     duration = float(times[-1] - times[0])
-    speed = default_speed(duration) if speed is None else float(speed)
-    if not speed > 0:
-        raise CapamanError(f"the speed must be a positive fraction of real time, got {speed:g}")
+    speed = default_speed(duration) if speed is None else check_limit("speed", speed, "the speed")
     fps = float(fps or (GIF_FPS if suffix == ".gif" else DEFAULT_FPS))
     if not fps > 0:
         raise CapamanError(f"frames per second must be positive, got {fps:g}")
