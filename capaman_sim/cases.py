@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,8 @@ CASE_DIR = Path(__file__).resolve().parent / "cases"
 CASE_NUMBERS = (1, 2, 3, 4, 5)
 PACKAGED_CASES = ("case3_fitted",)  # case files of this package loaded by name: case 3 with fitted directions
 PAPER_FIGURES = ("E0", "T_opt", "E_opt")  # the [paper] table of a case file, in the paper's units
+CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper")  # of a case file
+MAX_ANGLE_DEG = 360.0  # |angle| in a case file: a crank angle is one turn at most (the workspace is far smaller)
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +44,7 @@ class Case:
     paper: dict = field(default_factory=dict)
     source: str = ""
     definition: dict = field(default_factory=dict, repr=False)  # the case file's keys, as given (degrees)
+    file: str | None = None  # the case file it was read from; None for a definition a result carries
 
     @property
     def key(self) -> str:
@@ -100,36 +103,62 @@ class Case:
         return CubicBSplineTrajectory.from_points(rest_to_rest_points(self.start, self.end, n_points), duration)
 
 
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def _vector(data: dict, key: str, where: str) -> np.ndarray:
     if key not in data:
         raise CaseError(f"{where}: missing key '{key}'")
     value = data[key]
     if (not isinstance(value, list) or len(value) != 3
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)):
-        raise CaseError(f"{where}: '{key}' must be a list of 3 finite numbers (degrees), got {value!r}")
+            or not all(_is_number(x) and abs(x) <= MAX_ANGLE_DEG for x in value)):
+        raise CaseError(f"{where}: '{key}' must be a list of 3 angles in degrees within +-{MAX_ANGLE_DEG:g}, "
+                        f"got {repr(value)[:80]}")
     return np.radians(np.array(value, dtype=float))
 
 
+def _leg_groups(data: dict, where: str) -> list:
+    """The ``equal_legs`` groups: lists of distinct leg numbers 1-3, no leg in two groups."""
+    groups = data.get("equal_legs", [])
+    if not isinstance(groups, list) or not all(
+            isinstance(g, list) and g and all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 3
+                                              for k in g) for g in groups):
+        raise CaseError(f"{where}: 'equal_legs' must be a list of non-empty lists of leg numbers 1-3, "
+                        f"got {repr(groups)[:80]}")
+    legs = [k for g in groups for k in g]
+    if len(set(legs)) != len(legs):
+        raise CaseError(f"{where}: 'equal_legs' names a leg twice, got {groups!r}: legs that move together "
+                        "form one group, such as [[1, 2, 3]]")
+    return groups
+
+
 def case_from_dict(data: dict, source: str = "") -> Case:
-    """Validate a parsed case file and build its :class:`Case`."""
+    """Validate a parsed case file and build its :class:`Case`. A case whose key is one of this
+    package's cases (``case1`` .. ``case5``, ``case3_fitted``) must be that case: results are named
+    by the key, so another definition under it would pass for the paper's."""
     where = f"case file {source}" if source else "case"
+    unknown = [key for key in data if key not in CASE_KEYS]
+    if unknown:
+        raise CaseError(f"{where}: unknown key '{str(unknown[0])[:40]}' (a case file holds {', '.join(CASE_KEYS)})")
     start, end = _vector(data, "start_deg", where), _vector(data, "end_deg", where)
     weights = data.get("weights", [0.8, 0.2])
     if (not isinstance(weights, list) or len(weights) != 2
-            or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w >= 0
-                       for w in weights) or sum(weights) == 0):
+            or not all(_is_number(w) and w >= 0 for w in weights) or sum(weights) == 0):
         raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {weights!r}")
+    try:
+        for w in weights:
+            check_limit("weights", w, f"{where}: a weight")
+    except CapamanError as exc:
+        raise CaseError(str(exc)) from None
     T0 = data.get("T0")
-    if not isinstance(T0, (int, float)) or isinstance(T0, bool) or not math.isfinite(T0) or T0 <= 0:
+    if not _is_number(T0) or T0 <= 0:
         raise CaseError(f"{where}: 'T0' must be a positive duration in seconds, got {T0!r}")
     try:
         check_limit("T", T0, f"{where}: 'T0'")
     except CapamanError as exc:
         raise CaseError(str(exc)) from None
-    groups = data.get("equal_legs", [])
-    if not isinstance(groups, list) or not all(
-            isinstance(g, list) and all(isinstance(k, int) and 1 <= k <= 3 for k in g) for g in groups):
-        raise CaseError(f"{where}: 'equal_legs' must be a list of lists of leg numbers 1-3, got {groups!r}")
+    groups = _leg_groups(data, where)
     for group in groups:
         idx = [k - 1 for k in group]
         if np.ptp(start[idx]) > 0 or np.ptp(end[idx]) > 0:
@@ -141,7 +170,9 @@ def case_from_dict(data: dict, source: str = "") -> Case:
     if not isinstance(paper, dict):
         raise CaseError(f"{where}: [paper] must be a table")
     for name, value in paper.items():
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        if name not in PAPER_FIGURES:
+            raise CaseError(f"{where}: [paper] unknown key '{str(name)[:40]}' (it holds {', '.join(PAPER_FIGURES)})")
+        if not _is_number(value) or value <= 0:
             raise CaseError(f"{where}: [paper] {name} must be a positive number, got {value!r}")
     title = data.get("title", "")
     if not isinstance(title, str):
@@ -151,10 +182,35 @@ def case_from_dict(data: dict, source: str = "") -> Case:
                   "T0": float(T0), "equal_legs": [list(g) for g in groups], "paper": dict(paper)}
     if number is not None:
         definition["number"] = number
-    return Case(number=number, title=title, start=start, end=end,
+    case = Case(number=number, title=title, start=start, end=end,
                 weights=(float(weights[0]), float(weights[1])), T0=float(T0),
                 equal_legs=tuple(tuple(g) for g in groups), paper=dict(paper), source=source,
                 definition=definition)
+    _refuse_a_packaged_key(case, where)
+    return case
+
+
+def packaged_case_file(key: str) -> Path | None:
+    """The case file of this package whose key is ``key`` (``case1`` .. ``case5``,
+    ``case3_fitted``), else None."""
+    names = [f"case{n}" for n in CASE_NUMBERS] + list(PACKAGED_CASES)
+    return CASE_DIR / f"{key}.toml" if key in names else None
+
+
+def _refuse_a_packaged_key(case: Case, where: str) -> None:
+    """Refuse a case that takes the key of one of this package's cases with another definition
+    (number and title aside): its results would be named, and compared, as the paper's."""
+    packaged = packaged_case_file(case.key)
+    if packaged is None or (case.source and Path(case.source).resolve() == packaged):
+        return
+    ours = load_case(case.key).definition
+    differs = [key for key in CASE_KEYS if key not in ("number", "title") and case.definition.get(key) != ours.get(key)]
+    if differs:
+        key = differs[0]
+        fix = "give it another 'number' (the paper's are 1-5)" if case.number is not None else "rename the file"
+        raise CaseError(f"{where}: its key '{case.key}' is this package's {case.key} but its '{key}' differs "
+                        f"({case.definition.get(key)!r}, not {ours.get(key)!r}): results are named by the key, so "
+                        f"{fix}")
 
 
 def load_case(spec) -> Case:
@@ -183,7 +239,7 @@ def load_case(spec) -> Case:
         raise CaseError(f"case file {path} is not valid TOML: {' '.join(str(exc).split())}") from None
     except CapamanError as exc:
         raise CaseError(str(exc)) from None
-    return case_from_dict(data, str(path))
+    return replace(case_from_dict(data, str(path)), file=str(path))
 
 
 def all_cases() -> list[Case]:
