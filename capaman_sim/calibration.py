@@ -40,7 +40,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .errors import CapamanError, ModelError, one_line
 from .evaluation import trajectory_energy
-from .model import RobotParameters, default_model_path, load_model
+from .model import RobotParameters, default_model_path, load_model, model_file
 
 CALIBRATIONS = ("nominal", "paper")
 DEFAULT_CALIBRATION = "nominal"
@@ -200,8 +200,7 @@ def resolve_calibration(calibration, path=None) -> Calibration:
     path = Path(path) if path is not None else default_model_path()
     if calibration == "nominal":
         return nominal_calibration(load_model(path))
-    if not path.is_file():
-        raise ModelError(f"model file not found: {path}")
+    model_file(path)
     return _paper_calibration(str(path.resolve()), _digest(path))
 
 

@@ -34,15 +34,24 @@ def default_model_path() -> Path:
     return Path(os.environ.get("CAPAMAN_MODEL", DEFAULT_MODEL_PATH))
 
 
+def model_file(path: str | os.PathLike | None = None) -> Path:
+    """The model file ``path`` (default :func:`default_model_path`), refused in one
+    :class:`ModelError` when it is missing or not a file."""
+    path = Path(path) if path is not None else default_model_path()
+    if path.is_dir():
+        raise ModelError(f"model {path} is a directory, not an MJCF file")
+    if not path.is_file():
+        raise ModelError(f"model file not found: {path}")
+    return path
+
+
 def load_model(path: str | os.PathLike | None = None) -> mujoco.MjModel:
     """Compile the MJCF file at ``path`` (default :func:`default_model_path`).
 
     Raises :class:`ModelError` with MuJoCo's own message, on one line, when the file is missing or
     does not compile.
     """
-    path = Path(path) if path is not None else default_model_path()
-    if not path.is_file():
-        raise ModelError(f"model file not found: {path}")
+    path = model_file(path)
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:

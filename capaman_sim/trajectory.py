@@ -13,6 +13,7 @@ points and changes T: alpha_dot scales by 1/T, alpha_ddot by 1/T^2.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -267,9 +268,14 @@ class CubicBSplineTrajectory:
         ignored). Raises :class:`TrajectoryError` on a malformed document."""
         if not isinstance(document, dict) or "control_points" not in document or "T" not in document:
             raise TrajectoryError("a trajectory needs the keys 'control_points' and 'T'")
+        duration, points = document["T"], document["control_points"]
+        if not _is_number(duration):
+            raise TrajectoryError(f"'T' must be a number of seconds, got {repr(duration)[:40]}")
+        bad = _first_non_number(points)
+        if bad is not None:
+            raise TrajectoryError(f"'control_points' must be 3 lists of numbers (rad), got {repr(bad)[:40]} among them")
         try:
-            points = np.array(document["control_points"], dtype=float)
-            duration = float(document["T"])
+            points = np.array(points, dtype=float)
         except (TypeError, ValueError):
             raise TrajectoryError("'control_points' must be 3 lists of numbers and 'T' a number") from None
         if points.ndim != 2 or points.shape[0] != 3:
@@ -290,6 +296,26 @@ class CubicBSplineTrajectory:
         T, n = float(self.duration), self.n_points
         knots = T * (np.arange(n + 6) - 3.0) / (n - 1)
         return [BSpline(knots, self.control_points[k], 3) for k in range(3)]
+
+
+def _is_number(value) -> bool:
+    """A real number, not a boolean (JSON's true is 1 to Python, not a duration)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _first_non_number(value):
+    """The first leaf of nested lists ``value`` that is not a number (a string, a boolean, null,
+    an object), else None; a bare value counts as a leaf, a numeric numpy array as numbers."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, (list, tuple)):
+            stack.extend(reversed(item))
+        elif isinstance(item, np.ndarray) and item.dtype.kind in "iuf":
+            continue
+        elif not _is_number(item):
+            return "null" if item is None else item
+    return None
 
 
 def rest_to_rest_points(start, end, n_points: int = DEFAULT_POINTS) -> np.ndarray:
@@ -358,8 +384,14 @@ def load_trajectory(path) -> tuple[CubicBSplineTrajectory, dict]:
         raise TrajectoryError(f"cannot read the trajectory file {path}: {exc.strerror}") from None
     if not isinstance(document, dict):
         raise TrajectoryError(f"trajectory file {path} is not a JSON object")
-    if not isinstance(document.get("settings", {}), dict):
+    settings = document.get("settings", {})
+    if not isinstance(settings, dict):
         raise TrajectoryError(f"trajectory file {path}: 'settings' must be a JSON object")
+    samples = settings.get("samples")
+    if samples is not None and not (isinstance(samples, int) and not isinstance(samples, bool)
+                                    and LIMITS["samples"].low <= samples <= LIMITS["samples"].high):
+        raise TrajectoryError(f"trajectory file {path}: settings.samples (the grid its energies were computed on) must "
+                              f"be an integer within {limit_text('samples')}, got {repr(samples)[:40]}")
     try:
         return CubicBSplineTrajectory.from_dict(document), document
     except TrajectoryError as exc:
