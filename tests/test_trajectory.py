@@ -107,7 +107,8 @@ def test_trajectory_files(tmp_path):
     assert trajectory.n_points == 8 and document["case"] == 1
     for text, message in [("{", "not valid JSON"), ('{"T": 1}', "needs the keys"),
                           ('{"T": 1, "control_points": [[1, 2]]}', "shape"),
-                          ('{"T": "x", "control_points": [[1]]}', "must be 3 lists")]:
+                          ('{"T": "x", "control_points": [[1]]}', "'T' must be a number of seconds, got 'x'"),
+                          ('{"T": 1, "control_points": [[1, "2"]]}', "must be 3 lists of numbers")]:
         path.write_text(text)
         with pytest.raises(TrajectoryError, match=message):
             load_trajectory(path)
