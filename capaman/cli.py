@@ -10,7 +10,6 @@ when it is first imported).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 import signal
@@ -73,6 +72,13 @@ def _limited(parse, limit: str):
     return convert
 
 
+def _path(text: str) -> str:
+    """A file or folder path (an argparse type): an empty one names nothing and is refused."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path")
+    return text
+
+
 def _method(text: str) -> str:
     """An optimiser name of :data:`optimize.METHODS`, or 'all' (a closed set)."""
     if text not in METHODS + ("all",):
@@ -89,9 +95,50 @@ def _cases_arg(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()] or [text]
 
 
+def _load_cases(text: str) -> list:
+    """The cases of a --case/--cases list (:func:`_cases_arg`), refused when two share a key:
+    the key names every file and report entry of a case, so one would overwrite the other."""
+    from capaman_sim.cases import load_case
+
+    cases = [load_case(spec) for spec in _cases_arg(text)]
+    _refuse_same_keys([(case.key, _case_label(case)) for case in cases])
+    return cases
+
+
+def _case_label(case) -> str:
+    """'case 1' for one of the package's case files, else 'the case file PATH'."""
+    from capaman_sim.cases import packaged_case_file
+
+    packaged = packaged_case_file(case.key)
+    if case.file is None or (packaged is not None and Path(case.file).resolve() == packaged):
+        return case.name
+    return f"the case file {case.file}"
+
+
+def _refuse_same_keys(entries) -> None:
+    """Refuse (key, label) entries of one run in which two share a key."""
+    seen = {}
+    for key, label in entries:
+        if key in seen:
+            if seen[key] == label:
+                raise CapamanError(f"{label} is given twice")
+            raise CapamanError(f"{seen[key]} and {label} both have the key '{key}', which names their results and "
+                               "report entries: give each its own name")
+        seen[key] = label
+
+
+def _inputs(args, cases=(), files: dict | None = None) -> dict:
+    """What a command reads, {what: path}, for the check that no output overwrites it: the model
+    file (the default one too), the file of every case read (the package's own too) and
+    ``files`` ({option: path or None})."""
+    inputs = {"--model": _model_path(args)}
+    inputs.update({f"the case file of {case.name}": case.file for case in cases if case is not None and case.file})
+    inputs.update(files or {})
+    return inputs
+
+
 def cmd_evaluate(args) -> int:
     from capaman_sim.evaluation import evaluate_trajectory, format_summary
-    from capaman_sim.model import default_model_path
     from capaman_sim.trajectory import check_bounds
 
     _, params, calibration = _calibrated(args)
@@ -99,15 +146,22 @@ def cmd_evaluate(args) -> int:
         raise CapamanError("give either --case or --trajectory, not both")
     if args.trajectory is None and args.case is None:
         raise CapamanError("give --case N|all|FILE.toml or --trajectory FILE.json")
-    specs = [args.trajectory] if args.trajectory is not None else _cases_arg(args.case)
-    _check_outputs({"--json": args.json}, {"--model": args.model, "--trajectory": args.trajectory})
+    if args.trajectory is not None:
+        if args.points is not None:
+            raise CapamanError(f"--points sets N_p of a case's initial trajectory; {args.trajectory} is a trajectory "
+                               "file, whose own control points apply")
+        targets = [(args.trajectory, trajectory_file(args.trajectory, duration=args.T, rest=args.rest))]
+    else:
+        targets = [(case.name, case_trajectory(case, args.points, args.T, args.rest))
+                   for case in _load_cases(args.case)]
+    _check_outputs({"--json": args.json},
+                   _inputs(args, [target[0] for _, target in targets], {"--trajectory": args.trajectory}))
     documents = []
-    for spec in specs:
-        case, trajectory, title, source = resolve_trajectory(spec, n_points=args.points, duration=args.T,
-                                                             rest=args.rest)
+    for spec, (case, trajectory, title, source) in targets:
         _warn_other_calibration(source, calibration, spec)
-        # a result file says which grid its energies were computed on: use the same by default
-        samples = int(args.samples or (source.get("settings") or {}).get("samples") or DEFAULT_SAMPLES)
+        # a result file says which grid its energies were computed on (checked when it was read):
+        # use the same by default
+        samples = args.samples or (source.get("settings") or {}).get("samples") or DEFAULT_SAMPLES
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, samples)
         evaluation = evaluate_trajectory(params, trajectory, samples)
@@ -117,7 +171,7 @@ def cmd_evaluate(args) -> int:
             print(f"  {args.energy} energy in the paper's units: {evaluation.energy[args.energy]:.6g} J x "
                   f"{calibration.unit_factor:.5g} = {calibration.unit_factor * evaluation.energy[args.energy]:.6g}")
         document = {"case": case.number if case is not None else None, "energy_measure": args.energy,
-                    "model": str(args.model or default_model_path()),
+                    "model": str(_model_path(args)),
                     "rest": source.get("rest", args.rest or DEFAULT_REST), "calibration": calibration.to_json(),
                     **_case_keys(case)}
         document.update(evaluation.to_json())
@@ -133,9 +187,9 @@ def _case_keys(case) -> dict:
 
 
 def _write_json(path, document) -> None:
-    from capaman_sim.fileio import atomic_write
+    from capaman_sim.fileio import write_json
 
-    atomic_write(path, json.dumps(document, indent=1))
+    write_json(path, document)
     print(f"wrote {path}")
 
 
@@ -146,10 +200,15 @@ def _check_outputs(outputs: dict, inputs: dict | None = None, folders: dict | No
 
     refuse_same_paths({**outputs, **(folders or {})}, inputs)
     for option, path in outputs.items():
-        if path:
-            if option == "--video" and Path(path).suffix.lower() not in (".mp4", ".gif", ".png"):
-                raise CapamanError(f"--video must end in .mp4, .gif or .png, got '{Path(path).name}'")
-            check_writable(Path(str(path) % 0) if option == "--video" and _numbered(path) else path)
+        if not path:
+            continue
+        if option == "--video" and Path(path).suffix.lower() not in (".mp4", ".gif", ".png"):
+            raise CapamanError(f"--video must end in .mp4, .gif or .png, got '{Path(path).name}'")
+        if option == "--video" and _numbered(path):  # a numbered series, written into its folder (made)
+            check_writable_dir(Path(path).parent)
+            check_writable(Path(str(path) % 0))
+        else:  # a JSON document may go to a device or FIFO (/dev/null, /dev/stdout); logs and videos not
+            check_writable(path, stream_ok=option == "--json")
     for path in (folders or {}).values():
         if path:
             check_writable_dir(path)
@@ -169,19 +228,29 @@ def resolve_trajectory(spec: str, n_points: int | None = None, duration=None, re
     must then be None). Returns (case or None, trajectory, title, the trajectory file's document
     or {})."""
     from capaman_sim.cases import load_case
+
+    if str(spec).lower().endswith(".json"):
+        return trajectory_file(spec, duration, rest)
+    return case_trajectory(load_case(spec), n_points, duration, rest)
+
+
+def trajectory_file(spec, duration=None, rest: str | None = None):
+    """:func:`resolve_trajectory` of a trajectory JSON file, whatever its name."""
     from capaman_sim.trajectory import load_trajectory
 
+    if rest is not None:
+        raise CapamanError(f"--rest shapes a case's initial trajectory; {spec} is a trajectory file, "
+                           "whose own end conditions apply")
+    trajectory, document = load_trajectory(spec)
+    case = _document_case(document, spec)
+    if duration is not None:
+        trajectory = trajectory.with_duration(duration)
+    return case, trajectory, f"trajectory {spec}", document
+
+
+def case_trajectory(case, n_points: int | None = None, duration=None, rest: str | None = None):
+    """:func:`resolve_trajectory` of a loaded case: its initial trajectory."""
     n_points = DEFAULT_POINTS if n_points is None else n_points
-    if str(spec).lower().endswith(".json"):
-        if rest is not None:
-            raise CapamanError(f"--rest shapes a case's initial trajectory; {spec} is a trajectory file, "
-                               "whose own end conditions apply")
-        trajectory, document = load_trajectory(spec)
-        case = _document_case(document, spec)
-        if duration is not None:
-            trajectory = trajectory.with_duration(duration)
-        return case, trajectory, f"trajectory {spec}", document
-    case = load_case(spec)
     rest = rest or DEFAULT_REST
     return case, case.initial_trajectory(n_points=n_points, duration=duration, rest=rest), \
         f"{case.name}: {case.title}, initial trajectory{', rest accel' if rest == 'accel' else ''}", {}
@@ -214,15 +283,14 @@ def _document_case(document: dict, spec) -> "object | None":
 
 def _size(text: str) -> tuple[int, int]:
     """'640x480' -> (640, 480)."""
+    from capaman_sim.limits import LIMITS, limit_text
+
     try:
         width, height = (int(part) for part in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an image size WIDTHxHEIGHT: {text!r}") from None
-    if width < 16 or height < 16:
-        raise argparse.ArgumentTypeError(f"an image size must be at least 16x16, got {text!r}")
-    from capaman_sim.limits import LIMITS, limit_text
-
-    if max(width, height) > LIMITS["video_pixels"].high:
+    limit = LIMITS["video_pixels"]
+    if not (limit.low <= width <= limit.high and limit.low <= height <= limit.high):
         raise argparse.ArgumentTypeError(f"{text} is outside the limit {limit_text('video_pixels')} "
                                          f"({LIMITS['video_pixels'].reason})")
     return width, height
@@ -287,13 +355,11 @@ def cmd_replay(args) -> int:
     check_trajectory(params, trajectory)
     if case is not None:
         check_bounds(trajectory, case.lower, case.upper, CHECK_SAMPLES)
-    if args.dt is not None and not args.dt > 0:
-        raise CapamanError(f"--dt must be a positive timestep in seconds, got {args.dt}")
     settings = ReplaySettings(timestep=args.dt)
     resolved = settings.resolved(model)
     check_steps(float(trajectory.duration), resolved.timestep, resolved.settle, "the replay")
     _check_outputs({"--json": args.json, "--log": args.log, "--video": args.video},
-                   {"--model": _model_path(args), "the trajectory file": args.target})
+                   _inputs(args, [case], {"the trajectory file": args.target if document else None}))
     recorder = None
     if args.log:
         from capaman_sim.recording.logs import replay_log
@@ -304,7 +370,7 @@ def cmd_replay(args) -> int:
                          case.key if case is not None else None, document.get("method", "initial"), args.target,
                          assets, calibration)
         recorder = log.recording
-    steps = len(simulation_times(float(trajectory.duration), settings.resolved(model).timestep))
+    steps = len(simulation_times(float(trajectory.duration), resolved.timestep))
     bar, progress = _replay_progress(f"replay {title.split(':')[0]}", steps, 3)
     try:
         replays = replay_trajectory(model, params, trajectory, settings, progress=progress, recorder=recorder)
@@ -346,14 +412,17 @@ def mujoco_integrator(model) -> str:
 
 
 def _verdict_status(title: str, verdicts) -> int:
-    """0 when every verdict passed; else each failing figure and what to try on stderr, and
-    :data:`EXIT_FIGURE`."""
+    """0 when every verdict passed (``all_passed``); else each failing figure and what to try on
+    stderr, and :data:`EXIT_FIGURE`. The status follows ``all_passed`` alone, never the lines."""
     from validate.verdict import failure_lines
 
-    lines = [line for verdict in verdicts for line in failure_lines(verdict)]
-    for line in lines:
-        print(f"capaman: {title}: {line}", file=sys.stderr)
-    return EXIT_FIGURE if lines else 0
+    failing = [verdict for verdict in verdicts if not verdict.all_passed]
+    for verdict in failing:
+        lines = failure_lines(verdict) or [
+            "figures " + ", ".join(f"'{key}'" for key, ok in verdict.passed.items() if not ok) + " exceed their tolerances"]
+        for line in lines:
+            print(f"capaman: {title}: {line}", file=sys.stderr)
+    return EXIT_FIGURE if failing else 0
 
 
 def _render(model, t, qpos, args, label: str) -> None:
@@ -377,7 +446,8 @@ def cmd_render(args) -> int:
     case, trajectory, _, document = resolve_trajectory(args.target, duration=args.T, rest=args.rest)
     _warn_other_calibration(document, calibration, args.target)
     check_trajectory(params, trajectory)
-    _check_outputs({"--video": args.video}, {"--model": _model_path(args), "the trajectory file": args.target})
+    _check_outputs({"--video": args.video},
+                   _inputs(args, [case], {"the trajectory file": args.target if document else None}))
     run = dynamic_replay(model, params, trajectory, "feedback")
     _render(model, run.t, run.qpos, args, _video_label(case.name if case else "", document.get("method")))
     return 0
@@ -436,22 +506,26 @@ def cmd_validate(args) -> int:
     from validate.verdict import Verdict
 
     model, params, calibration = _calibrated(args)
-    specs = _cases_arg(args.cases) if args.cases is not None else ([] if args.trajectory else _cases_arg("all"))
-    entries = []
-    for spec in specs:
-        case, trajectory, _, _ = resolve_trajectory(spec, rest=args.rest)
+    cases = _load_cases(args.cases) if args.cases is not None else ([] if args.trajectory else _load_cases("all"))
+    entries, labels, read = [], [], []
+    for case in cases:
+        _, trajectory, _, _ = case_trajectory(case, rest=args.rest)
         check_trajectory(params, trajectory)
         accel = (args.rest or DEFAULT_REST) == "accel"
         entries.append((case.key + ("_restaccel" if accel else ""), case.name + (" (rest accel)" if accel else ""),
                         trajectory))
+        labels.append(_case_label(case))
     for path in args.trajectory or []:
-        case, trajectory, _, document = resolve_trajectory(path)
+        case, trajectory, _, document = trajectory_file(path)
         _warn_other_calibration(document, calibration, path)
         check_trajectory(params, trajectory)
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, CHECK_SAMPLES)
-        entries.append((Path(path).stem, Path(path).stem, trajectory))
-    _check_outputs({}, {"--model": args.model, **{f"--trajectory {p}": p for p in args.trajectory or []}},
+        entries.append((Path(path).stem, Path(path).stem, trajectory))  # the report names it by its file's stem
+        labels.append(f"the trajectory file {path}")
+        read.append(case)
+    _refuse_same_keys([(entry[0], label) for entry, label in zip(entries, labels)])
+    _check_outputs({}, _inputs(args, cases + read, {f"--trajectory {p}": p for p in args.trajectory or []}),
                    folders={"--out": args.out})
     from .progress import Steps
 
@@ -465,7 +539,6 @@ def cmd_validate(args) -> int:
 
 
 def cmd_optimize(args) -> int:
-    from capaman_sim.cases import load_case
     from capaman_sim.evaluation import check_trajectory
     from optimize.problem import check_weights
     from optimize.report import comparison_lines
@@ -473,16 +546,12 @@ def cmd_optimize(args) -> int:
 
     methods = list(METHODS) if args.method == "all" else [args.method]
     if args.weights is not None:
-        check_weights(args.weights)
-    if args.budget is not None and args.budget <= 0:
-        raise CapamanError(f"the budget must be a positive number of evaluations, got {args.budget}")
-    if args.workers is not None and args.workers < 1:
-        raise CapamanError(f"--workers must be at least 1, got {args.workers}")
-    cases = [load_case(spec) for spec in _cases_arg(args.case)]
+        check_weights(args.weights)  # not both zero (each is within its limit already)
+    cases = _load_cases(args.case)
     _, params, calibration = _calibrated(args)
     for case in cases:  # refuse an infeasible case before any run
         check_trajectory(params, case.initial_trajectory(rest=args.rest or DEFAULT_REST))
-    _check_outputs({}, {"--model": args.model}, folders={"--out": args.out})
+    _check_outputs({}, _inputs(args, cases), folders={"--out": args.out})
     jobs = [{"case": case.source, "case_key": case.key, "case_definition": case.to_dict(), "method": method,
              "weights": args.weights, "seed": args.seed, "rest": args.rest, "budget": args.budget,
              "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json()}
@@ -524,9 +593,7 @@ def cmd_pareto(args) -> int:
     case = load_case(args.case)
     check_trajectory(params, case.initial_trajectory())
     out = Path(args.out)
-    _check_outputs({}, {"--model": args.model}, folders={"--out": out})
-    if args.budget is not None and args.budget <= 0:
-        raise CapamanError(f"the budget must be a positive number of evaluations, got {args.budget}")
+    _check_outputs({}, _inputs(args, [case]), folders={"--out": out})
     from .progress import Steps
 
     with Steps(f"pareto {case.name}", 1, "steps") as bar:
@@ -560,18 +627,18 @@ def cmd_pareto(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from capaman_sim.cases import load_case
+    from capaman_sim.cases import all_cases
     from capaman_sim.evaluation import check_trajectory
     from validate.verdict import Verdict
 
     from .progress import Steps
     from .reproduce import reproduce
 
-    cases = [load_case(spec) for spec in _cases_arg(args.cases)] if args.cases else None
+    cases = _load_cases(args.cases) if args.cases is not None else None  # an empty list is refused
     _, params, _ = _calibrated(args)
     for case in cases or []:  # refuse an infeasible case before any run
         check_trajectory(params, case.initial_trajectory())
-    _check_outputs({}, {"--model": args.model}, folders={"--out": args.out})
+    _check_outputs({}, _inputs(args, cases or all_cases()), folders={"--out": args.out})
     with Steps("reproduce", 1, "steps") as bar:
         data = reproduce(args.out, quick=args.quick, model_path=args.model, progress=bar, cases=cases,
                          calibration=args.calibration)
@@ -592,7 +659,7 @@ def cmd_calibrate(args) -> int:
     from capaman_sim.calibration_report import calibration_report, format_calibration_report
     from capaman_sim.model import RobotParameters
 
-    _check_outputs({"--json": args.json}, {"--model": _model_path(args)})
+    _check_outputs({"--json": args.json}, _inputs(args))
     if args.calibration != "nominal":
         raise CapamanError("calibrate fits the paper calibration to the model file as it is: drop --calibration")
     report = calibration_report(RobotParameters.load(args.model), str(_model_path(args)))
@@ -618,10 +685,10 @@ def _version() -> str:
 def _add_video_options(parser, required: bool = False) -> None:
     # the defaults are capaman_sim.recording.rendering's, written out: importing it here would
     # import mujoco before the OpenGL backend is chosen
-    parser.add_argument("--video", required=required, metavar="OUT",
+    parser.add_argument("--video", type=_path, required=required, metavar="OUT",
                         help="write a video: OUT.mp4, OUT.gif, OUT.png (one still, the end pose) or a numbered "
                              "pattern such as frames/f_%%04d.png (every frame)" + ("" if required else " (default none)"))
-    parser.add_argument("--speed", type=_number, default=None, metavar="FRACTION",
+    parser.add_argument("--speed", type=_limited(_number, "speed"), default=None, metavar="FRACTION",
                         help="playback speed as a fraction of real time: 0.1 shows one simulated second in ten "
                              "(default: the fastest of 1, 0.5, 0.2, 0.1, 0.05, ... that shows the motion for at least 3 s)")
     parser.add_argument("--fps", type=_limited(_number, "fps"), default=None,
@@ -630,81 +697,93 @@ def _add_video_options(parser, required: bool = False) -> None:
                         help="video frame size in pixels (default 640x480)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="capaman", description="CaPaMan trajectory planning and MuJoCo cross-validation.")
-    parser.add_argument("--version", action="version", version=_version(), help="print the version and exit")
-    parser.add_argument("--model", default=None,
+def _model_options(parser, defaults: bool) -> None:
+    """--model and --calibration, before the command (with their defaults) or after it (with
+    ``defaults`` False: argparse.SUPPRESS, so that an option not repeated there keeps the value
+    given before the command)."""
+    parser.add_argument("--model", type=_path, default=None if defaults else argparse.SUPPRESS,
                         help="MJCF model file (default: $CAPAMAN_MODEL, else models/capaman.xml of this checkout)")
     # capaman_sim.calibration.CALIBRATIONS, written out: importing it here would import mujoco
-    parser.add_argument("--calibration", choices=("nominal", "paper"), default="nominal",
+    parser.add_argument("--calibration", choices=("nominal", "paper"), default="nominal" if defaults else argparse.SUPPRESS,
                         help="the model every command runs on: nominal (the model file as it is, the default) or "
                              "paper (its gravity fitted to the paper's own E0 pairs, see 'capaman calibrate'); "
                              "results, logs and reports record it, and 'play' uses the log's own model")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="capaman", description="CaPaMan trajectory planning and MuJoCo cross-validation.")
+    parser.add_argument("--version", action="version", version=_version(), help="print the version and exit")
+    _model_options(parser, defaults=True)
+    after = argparse.ArgumentParser(add_help=False)  # the same options after the command
+    _model_options(after, defaults=False)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    ev = sub.add_parser("evaluate", help="torques and energies of a case's initial trajectory or a trajectory file")
+    def add_command(name: str, help: str):
+        return sub.add_parser(name, help=help, parents=[after])
+
+    ev = add_command("evaluate", help="torques and energies of a case's initial trajectory or a trajectory file")
     ev.add_argument("--case", help="case number 1-5, a comma-separated list, 'all', or a case file (TOML, degrees)")
-    ev.add_argument("--trajectory", help="trajectory JSON file (control_points in rad, T in s)")
+    ev.add_argument("--trajectory", type=_path, help="trajectory JSON file (control_points in rad, T in s)")
     ev.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
     ev.add_argument("--samples", type=_limited(_integer, "samples"), default=None,
                     help=f"time samples (default {DEFAULT_SAMPLES}, or the grid a result file was computed on)")
-    ev.add_argument("--points", type=_limited(_integer, "points"), default=DEFAULT_POINTS,
-                    help="N_p interpolation points per leg (default %(default)s)")
+    ev.add_argument("--points", type=_limited(_integer, "points"), default=None,
+                    help=f"N_p interpolation points per leg of a case's initial trajectory (default {DEFAULT_POINTS})")
     _rest_option(ev)
     ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
                     help="the energy measure to mark (all are printed; default %(default)s)")
-    ev.add_argument("--json", help="write per-sample results to this JSON file")
+    ev.add_argument("--json", type=_path, help="write per-sample results to this JSON file")
     ev.set_defaults(run=cmd_evaluate)
 
-    rp = sub.add_parser("replay", help="replay a trajectory in MuJoCo and compare with the analytic torques")
+    rp = add_command("replay", help="replay a trajectory in MuJoCo and compare with the analytic torques")
     rp.add_argument("target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)")
     rp.add_argument("--dt", type=_limited(_seconds, "dt"), default=None, help="simulation timestep in seconds (default: the model's)")
     rp.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
     _rest_option(rp)
-    rp.add_argument("--json", help="write per-step results and the summary to this JSON file")
-    rp.add_argument("--log", help="write an MCAP log of the feedback-alone run (Foxglove)")
+    rp.add_argument("--json", type=_path, help="write per-step results and the summary to this JSON file")
+    rp.add_argument("--log", type=_path, help="write an MCAP log of the feedback-alone run (Foxglove)")
     _add_video_options(rp)
     rp.set_defaults(run=cmd_replay)
 
-    rn = sub.add_parser("render", help="render a trajectory's MuJoCo replay offscreen")
+    rn = add_command("render", help="render a trajectory's MuJoCo replay offscreen")
     rn.add_argument("target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)")
     rn.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
     _rest_option(rn)
     _add_video_options(rn, required=True)
     rn.set_defaults(run=cmd_render)
 
-    pl = sub.add_parser("play", help="summarise, render or re-simulate a recorded MCAP log")
+    pl = add_command("play", help="summarise, render or re-simulate a recorded MCAP log")
     pl.add_argument("log", metavar="RUN.mcap", help="an MCAP log written by 'capaman replay --log' or 'capaman reproduce'")
     _add_video_options(pl)
     pl.add_argument("--resimulate", action="store_true", help="re-run the simulation from the log and compare")
     pl.set_defaults(run=cmd_play)
 
-    va = sub.add_parser("validate", help="replay cases in MuJoCo, check every figure, write a report")
+    va = add_command("validate", help="replay cases in MuJoCo, check every figure, write a report")
     va.add_argument("--cases", default=None,
                     help="comma-separated case numbers or case files, or 'all' (the default unless --trajectory)")
-    va.add_argument("--trajectory", action="append", metavar="FILE",
+    va.add_argument("--trajectory", type=_path, action="append", metavar="FILE",
                     help="a trajectory or optimisation result JSON to validate (repeatable)")
-    va.add_argument("--out", default="out/validation", help="output folder (default %(default)s)")
+    va.add_argument("--out", type=_path, default="out/validation", help="output folder (default %(default)s)")
     va.add_argument("--no-convergence", action="store_true", help="skip the timestep convergence study")
     _rest_option(va)
     va.set_defaults(run=cmd_validate)
 
-    op = sub.add_parser("optimize", help="optimise a case's trajectory (eq. 13) by one or all methods")
+    op = add_command("optimize", help="optimise a case's trajectory (eq. 13) by one or all methods")
     op.add_argument("--case", required=True, help="case number 1-5, a comma-separated list, 'all', or a case file")
     op.add_argument("--method", default="all", type=_method, metavar="{" + ",".join(METHODS + ("all",)) + "}",
                     help="optimiser, or all of them (default all)")
-    op.add_argument("--weights", type=_number, nargs=2, metavar=("K1", "K2"), default=None,
+    op.add_argument("--weights", type=_limited(_number, "weights"), nargs=2, metavar=("K1", "K2"), default=None,
                     help="weights of E/E0 and T/T0 (default: the case's)")
     op.add_argument("--seed", type=_limited(_integer, "seed"), default=0, help="random seed (default %(default)s)")
     op.add_argument("--budget", type=_limited(_integer, "budget"), default=None, help="objective evaluations per run (default per method)")
     op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
     _rest_option(op, "of the optimised trajectories")
-    op.add_argument("--out", default="out/optimize", help="folder for the result JSON files (default %(default)s)")
+    op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
     op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     op.set_defaults(run=cmd_optimize)
 
-    pa = sub.add_parser("pareto", help="the energy-time Pareto front of a case")
+    pa = add_command("pareto", help="the energy-time Pareto front of a case")
     pa.add_argument("--case", required=True, help="case number 1-5 or a case file")
     pa.add_argument("--seed", type=_limited(_integer, "seed"), default=0, help="random seed (default %(default)s)")
     pa.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
@@ -712,19 +791,19 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("--budget", type=_limited(_integer, "budget"), default=None, metavar="EVALUATIONS",
                     help="objective evaluations for each front and for the weighted optimum (default: NSGA-II "
                          "100 x 100, SLSQP up to 200 iterations per duration)")
-    pa.add_argument("--out", default="out/pareto", help="output folder (default %(default)s)")
+    pa.add_argument("--out", type=_path, default="out/pareto", help="output folder (default %(default)s)")
     pa.set_defaults(run=cmd_pareto)
 
-    rq = sub.add_parser("reproduce", help="the main job: optimise, replay, validate, log, render, plot, report")
-    rq.add_argument("--out", default="out/reproduce", help="output folder (default %(default)s)")
+    rq = add_command("reproduce", help="the main job: optimise, replay, validate, log, render, plot, report")
+    rq.add_argument("--out", type=_path, default="out/reproduce", help="output folder (default %(default)s)")
     rq.add_argument("--quick", action="store_true", help="small budgets, same pipeline (about two minutes)")
     rq.add_argument("--cases", default=None,
                     help="comma-separated case numbers or case files (TOML), or 'all' (default: the paper's five)")
     rq.set_defaults(run=cmd_reproduce)
 
-    ca = sub.add_parser("calibrate", help="fit the model's effective gravity to the paper's own numbers; unit "
+    ca = add_command("calibrate", help="fit the model's effective gravity to the paper's own numbers; unit "
                                           "hypotheses; case 3's directions")
-    ca.add_argument("--json", help="write the whole fit, every table and figure, to this JSON file")
+    ca.add_argument("--json", type=_path, help="write the whole fit, every table and figure, to this JSON file")
     ca.set_defaults(run=cmd_calibrate)
     return parser
 

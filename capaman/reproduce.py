@@ -42,7 +42,7 @@ from capaman_sim.calibration import calibrated_parameters
 from capaman_sim.calibration_report import calibration_report
 from capaman_sim.cases import all_cases, load_case
 from capaman_sim.errors import CapamanError
-from capaman_sim.fileio import atomic_write, check_writable_dir, same_file
+from capaman_sim.fileio import atomic_write, check_writable_dir, same_file, write_json
 from capaman_sim.model import default_model_path
 from capaman_sim.recording.logs import replay_log
 from capaman_sim.recording.portable_model import portable_mjcf
@@ -283,7 +283,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     data["full_resolution_all_passed"] = all(v.all_passed for v in full_resolution.values())
     data["wall_time"] = time.perf_counter() - start
     data["machine"]["load_average_at_end"] = machine_facts()["load_average_1_5_15_min"]
-    atomic_write(out / "reproduce.json", json.dumps(data, indent=1))
+    write_json(out / "reproduce.json", data)  # NaN and infinities refused: JSON has neither
     atomic_write(out / "report.md", report_markdown(data, verdicts, full_resolution))
     if progress is not None:
         progress(steps, steps, "report written")

@@ -13,7 +13,7 @@ from capaman_sim.model import DEFAULT_MODEL_PATH
 
 
 def run(capsys, *argv):
-    code = main(list(argv))
+    code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -58,7 +58,7 @@ def test_time_scaling_and_all_cases(capsys, tmp_path):
 
 
 def one_line_error(capsys, *argv, match):
-    code, out, err = run(capsys, *argv)
+    code, out, err = run(capsys, *map(str, argv))
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("capaman: error: ") and match in err, err
     return err
@@ -150,7 +150,7 @@ def test_long_runs_report_their_progress_in_a_log(capsys, monkeypatch, tmp_path)
 def test_bad_video_options_give_one_line_errors(capsys, tmp_path):
     one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.avi"), match="must end in .mp4, .gif or .png")
     one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.mp4"), "--speed", "0",
-                   match="the speed must be a positive fraction of real time")
+                   match="--speed: 0 is outside the limit 0.001..1000 x real time")
     one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.mp4"), "--size", "64", match="WIDTHxHEIGHT")
     one_line_error(capsys, "pareto", "--case", "1", "--budget", "0", match="--budget: 0 is outside the limit 1..2,000,000")
 
@@ -187,3 +187,107 @@ def test_a_model_with_a_loop_removed_is_refused_in_one_line(capsys, tmp_path):
     open_loop.write_text(text.replace(line, ""))
     for command in (["evaluate", "--case", "1"], ["replay", "1"], ["validate", "--cases", "1"]):
         one_line_error(capsys, "--model", str(open_loop), *command, match="no connect closes the loop slider_H_2")
+
+
+def test_model_and_calibration_go_before_or_after_the_command(capsys, tmp_path):
+    from capaman.cli import build_parser
+
+    parse = build_parser().parse_args
+    assert (parse(["evaluate", "--case", "1"]).model, parse(["evaluate", "--case", "1"]).calibration) == (None, "nominal")
+    before = parse(["--model", "a.xml", "--calibration", "paper", "evaluate", "--case", "1"])
+    assert (before.model, before.calibration) == ("a.xml", "paper")  # not reset by the command's own options
+    after = parse(["replay", "1", "--model", "b.xml", "--calibration", "paper"])
+    assert (after.model, after.calibration) == ("b.xml", "paper")
+    assert parse(["--model", "a.xml", "pareto", "--case", "1", "--model", "b.xml"]).model == "b.xml"  # the later wins
+    # and the model given after the command is the one used
+    tilted = tmp_path / "tilted.xml"
+    tilted.write_text(DEFAULT_MODEL_PATH.read_text().replace('gravity="0 0 -9.81"', 'gravity="0.8 -0.5 -9.7"'))
+    outputs = {}
+    for argv in (["evaluate", "--case", "3"], ["--model", str(tilted), "evaluate", "--case", "3"],
+                 ["evaluate", "--case", "3", "--model", str(tilted)]):
+        code, out, err = run(capsys, *argv)
+        assert code == 0, err
+        outputs[len(outputs)] = out
+    assert outputs[1] == outputs[2] != outputs[0]
+    one_line_error(capsys, "evaluate", "--case", "1", "--model", str(tmp_path), match=f"model {tmp_path} is a directory")
+
+
+@pytest.fixture
+def no_runs(monkeypatch, tmp_path):
+    """Every long run refused (a check that should have stopped the command first, once broken,
+    must not start a main job), in a working folder of the test's own."""
+    import capaman.reproduce
+    import capaman_sim.calibration_report
+    import capaman_sim.simulation.replay
+    import optimize.pareto
+    import optimize.sweep
+    import validate.report
+
+    for module, name in [(validate.report, "run_validation"), (capaman.reproduce, "reproduce"),
+                         (optimize.sweep, "run_sweep"), (optimize.pareto, "pareto_study"),
+                         (capaman_sim.simulation.replay, "replay_trajectory"),
+                         (capaman_sim.simulation.replay, "dynamic_replay"),
+                         (capaman_sim.calibration_report, "calibration_report")]:
+        monkeypatch.setattr(module, name, lambda *a, _name=name, **k: pytest.fail(f"{_name} started"))
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.mark.parametrize("argv", [
+    ["evaluate", "--case", "1", "--json", ""], ["evaluate", "--trajectory", ""], ["--model", "", "evaluate", "--case", "1"],
+    ["replay", "1", "--log", ""], ["replay", "1", "--video", ""], ["replay", "1", "--json", " "],
+    ["render", "1", "--video", ""], ["optimize", "--case", "1", "--out", ""], ["validate", "--out", ""],
+    ["pareto", "--case", "1", "--out", ""], ["reproduce", "--out", ""], ["calibrate", "--json", ""],
+])
+def test_an_empty_path_is_refused(capsys, no_runs, argv):
+    # before, an empty --log or --video silently wrote nothing, --out "" wrote into the working
+    # folder and --json "" ended in a traceback
+    one_line_error(capsys, *argv, match="an empty path")
+
+
+def test_options_that_do_not_apply_are_refused(capsys, tmp_path, no_runs):
+    trajectory = tmp_path / "t.json"
+    assert run(capsys, "evaluate", "--case", "1", "--samples", "11", "--json", trajectory)[0] == 0
+    one_line_error(capsys, "evaluate", "--trajectory", str(trajectory), "--points", "10",
+                   match="--points sets N_p of a case's initial trajectory")
+    one_line_error(capsys, "reproduce", "--cases", "", match="unknown case ''")  # not the paper's five
+
+
+def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsys, tmp_path, no_runs):
+    """The key names a case's result files and report entries: two with one key would overwrite
+    each other (validate then judged only the last, and could exit 0 with a failing one)."""
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "motion.toml").write_text(
+            "start_deg = [50.0, 55.0, 50.0]\nend_deg = [120.0, 115.0, 120.0]\nT0 = 0.3\n")
+    a, b = tmp_path / "a" / "motion.toml", tmp_path / "b" / "motion.toml"
+    both = f"the case file {a} and the case file {b} both have the key 'motion'"
+    for command in (["evaluate", "--case"], ["optimize", "--method", "timescale", "--out", str(tmp_path), "--case"],
+                    ["validate", "--cases"], ["reproduce", "--out", str(tmp_path), "--cases"]):
+        one_line_error(capsys, *command, f"{a},{b}", match=both)
+    one_line_error(capsys, "evaluate", "--case", "1,case1", match="case 1 is given twice")
+    trajectory = tmp_path / "a" / "x.json"
+    assert run(capsys, "evaluate", "--case", "1", "--samples", "11", "--json", trajectory)[0] == 0
+    (tmp_path / "b" / "x.json").write_bytes(trajectory.read_bytes())
+    named = tmp_path / "case1.json"
+    named.write_bytes(trajectory.read_bytes())
+    for argv, match in [
+        (["--trajectory", trajectory, "--trajectory", tmp_path / "b" / "x.json"],
+         f"the trajectory file {trajectory} and the trajectory file {tmp_path / 'b' / 'x.json'} both have the key 'x'"),
+        (["--cases", "1", "--trajectory", named], f"case 1 and the trajectory file {named} both have the key 'case1'"),
+        (["--trajectory", trajectory, "--trajectory", trajectory], f"the trajectory file {trajectory} is given twice"),
+    ]:
+        one_line_error(capsys, "validate", "--out", str(tmp_path / "v"), *map(str, argv), match=match)
+
+
+def test_the_exit_status_follows_all_passed_not_the_lines_that_name_failures(capsys, monkeypatch):
+    """A figure held to a tolerance but missing from the list that names failing figures (as one
+    outside FIGURE_LABELS was) still makes the status 1."""
+    from capaman.cli import EXIT_FIGURE, _verdict_status
+    from validate import verdict
+
+    monkeypatch.setattr(verdict, "failure_lines", lambda v: [])  # a display list that misses the figure
+    failing = verdict.Verdict({"unlabelled_figure": 2.0, "fine": 0.1}, {"unlabelled_figure": 1.0, "fine": 1.0})
+    assert not failing.all_passed
+    assert _verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0}), failing]) == EXIT_FIGURE
+    assert capsys.readouterr().err == "capaman: case 1: figures 'unlabelled_figure' exceed their tolerances\n"
+    assert _verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0})]) == 0

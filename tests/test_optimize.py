@@ -324,7 +324,8 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
 
 def test_optimize_command_bad_input(capsys, tmp_path):
     for argv, message in [
-        (["--weights", "-1", "1"], "non-negative"), (["--weights", "0", "0"], "not both zero"),
+        (["--weights", "-1", "1"], "--weights: -1 is outside the limit 0..1,000,000"),
+        (["--weights", "0", "0"], "not both zero"),
         (["--method", "annealing"], "unknown method"), (["--budget", "0"], "--budget: 0 is outside the limit 1..2,000,000"),
     ]:
         assert main(["optimize", "--case", "1", *argv, "--out", str(tmp_path)]) == 2

@@ -209,7 +209,10 @@ def test_check_writable_refuses_what_cannot_hold_a_file(tmp_path):
         check_writable(tmp_path / "file" / "out.json")
     with pytest.raises(WriteError, match="it is a directory"):
         check_writable(tmp_path)
-    assert check_writable(tmp_path / "new" / "out.json") and leftovers(tmp_path / "new") == []
+    with pytest.raises(WriteError, match=f"the folder {tmp_path / 'new'} does not exist"):
+        check_writable(tmp_path / "new" / "out.json")
+    assert not (tmp_path / "new").exists()
+    assert check_writable(tmp_path / "out.json") and leftovers(tmp_path) == []
 
 
 def test_a_video_that_did_not_get_every_frame_replaces_nothing(model, tmp_path, monkeypatch):
@@ -229,3 +232,109 @@ def test_a_video_that_did_not_get_every_frame_replaces_nothing(model, tmp_path, 
     monkeypatch.undo()
     info = render_states(model, t, qpos, video, fps=30, size=(64, 48))
     assert info["frames"] > 4 and imageio_ffmpeg.count_frames_and_secs(str(video))[0] == info["frames"]
+
+
+def null_device(folder: Path) -> Path:
+    """A character device like /dev/null (major 1, minor 3) in ``folder``: it takes root."""
+    import stat
+
+    path = folder / "null"
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except PermissionError:
+        pytest.skip("making a device node takes root")
+    return path
+
+
+def test_a_link_is_written_through_and_a_device_or_fifo_is_never_replaced(tmp_path, capsys):
+    real, link = tmp_path / "real.json", tmp_path / "link.json"
+    real.write_text('{"old": true}')
+    link.symlink_to(real.name)
+    assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(link)]) == 0
+    assert link.is_symlink() and json.loads(real.read_text())["case"] == 1  # the file the link names is replaced
+    assert leftovers(tmp_path) == []
+    # a document goes straight into a character device or a FIFO, which stay what they are; the
+    # device is a null device of the test's own (never /dev/null: as root, a broken check would
+    # replace the machine's)
+    null = null_device(tmp_path)
+    assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(null)]) == 0
+    assert null.is_char_device()
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    reader = subprocess.Popen(["cat", str(fifo)], stdout=subprocess.PIPE)
+    assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(fifo)]) == 0
+    assert json.loads(reader.communicate(timeout=60)[0])["case"] == 1
+    assert fifo.is_fifo() and leftovers(tmp_path) == []
+    capsys.readouterr()
+    # writers that open a file by name (a log, a video) would seek in it or read it back: refused
+    for option, path in (("--log", null), ("--video", fifo.with_name("pipe.mp4"))):
+        if option == "--video":
+            os.mkfifo(path)
+        assert main(["replay", "3", "--T", "0.1", option, str(path)]) == 2
+        err = capsys.readouterr().err
+        kind = "a character device" if option == "--log" else "a FIFO"
+        assert err == f"capaman: error: cannot write {path}: it is {kind}, not a regular file\n", err
+    with pytest.raises(WriteError, match="it is a FIFO, not a regular file"):
+        with atomic_path(fifo):
+            pytest.fail("a FIFO was given to a writer that opens it by name")
+    loop = tmp_path / "loop.json"
+    loop.symlink_to("loop.json")
+    with pytest.raises(WriteError, match="its symbolic links form a loop"):
+        atomic_write(loop, "{}")
+
+
+def test_a_file_output_needs_its_folder_and_an_output_folder_is_made(tmp_path, capsys):
+    missing = tmp_path / "no" / "such" / "x.json"
+    assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(missing)]) == 2
+    assert capsys.readouterr().err == f"capaman: error: cannot write {missing}: the folder {missing.parent} does not exist\n"
+    assert not (tmp_path / "no").exists()
+    # a folder of results, or the folder of a numbered series of frames, is made
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--budget", "20", "--out", str(tmp_path / "a" / "b")]) == 0
+    assert (tmp_path / "a" / "b" / "case1_timescale_budget20_seed0.json").is_file()
+    assert main(["render", "3", "--T", "0.1", "--speed", "1", "--video", str(tmp_path / "frames" / "f_%02d.png")]) == 0
+    assert (tmp_path / "frames" / "f_00.png").is_file()
+
+
+def test_a_document_with_a_number_json_does_not_have_is_refused_and_nothing_is_written(tmp_path):
+    target = tmp_path / "result.json"
+    target.write_text('{"previous": true}')
+    with pytest.raises(WriteError, match=r"^cannot write .*result.json: energy.absolute = inf is not a finite number$"):
+        fileio.write_json(target, {"energy": {"signed": 0.0, "absolute": float("inf")}})
+    with pytest.raises(WriteError, match=r"samples.1 = nan is not a finite number$"):
+        fileio.write_json(target, {"samples": [1.0, float("nan")]})
+    assert target.read_text() == '{"previous": true}' and leftovers(tmp_path) == []
+    fileio.write_json(target, {"fine": [1.0, 2]})
+    assert json.loads(target.read_text()) == {"fine": [1.0, 2]}
+
+
+@pytest.mark.parametrize("argv,label", [
+    (["evaluate", "--case", "1", "--json", "{model}"], "--json and --model"),  # the default model, never named
+    (["evaluate", "--case", "1", "--json", "{case1}"], "--json and the case file of case 1"),
+    (["evaluate", "--case", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
+    (["replay", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
+    (["replay", "1", "--log", "{case1}"], "--log and the case file of case 1"),
+    (["render", "{custom}", "--video", "{png}"], "--video and the case file of custom"),
+    (["calibrate", "--json", "{model}"], "--json and --model"),
+])
+def test_no_output_overwrites_an_input_the_default_model_and_case_files_included(tmp_path, capsys, monkeypatch,
+                                                                                  argv, label):
+    import shutil
+
+    from capaman_sim import cases
+    from capaman_sim.model import DEFAULT_MODEL_PATH
+
+    # the default model and the package's case files, copied: a broken check overwrites only copies
+    model = tmp_path / "capaman.xml"
+    shutil.copy(DEFAULT_MODEL_PATH, model)
+    monkeypatch.setenv("CAPAMAN_MODEL", str(model))
+    monkeypatch.setattr(cases, "CASE_DIR", Path(shutil.copytree(cases.CASE_DIR, tmp_path / "cases")))
+    custom = tmp_path / "custom.toml"
+    custom.write_text("start_deg = [50.0, 55.0, 50.0]\nend_deg = [120.0, 115.0, 120.0]\nT0 = 0.3\n")
+    png = tmp_path / "custom.png"
+    png.symlink_to(custom.name)  # a video named otherwise, but the same file
+    paths = {"model": model, "case1": cases.CASE_DIR / "case1.toml", "custom": custom, "png": png}
+    before = {name: Path(path).read_bytes() for name, path in paths.items()}
+    assert main([a.format(**paths) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"capaman: error: {label} name the same file "), err
+    assert {name: Path(path).read_bytes() for name, path in paths.items()} == before
