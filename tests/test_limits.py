@@ -47,6 +47,7 @@ def test_the_readme_states_every_limit_with_its_range_and_reason():
     (["play", "x.mcap", "--video", "x.png", "--speed", "1e-9"], "--speed: 1e-9 is outside the limit 0.001..1000"),
     (["optimize", "--case", "1", "--weights", "1e308", "1e308"], "--weights: 1e308 is outside the limit 0..1,000,000"),
     (["optimize", "--case", "1", "--weights", "-1", "1"], "--weights: -1 is outside the limit 0..1,000,000"),
+    (["replay", "1", "--video", "x.png", "--size", "10x640"], "--size: 10x640 is outside the limit 16..4096 px"),
 ])
 def test_command_line_numbers_beyond_their_limits_are_one_line(capsys, argv, match):
     assert main(argv) == 2
