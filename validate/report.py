@@ -12,10 +12,9 @@ Writes into the output folder:
 
 from __future__ import annotations
 
-import json
 
 from capaman_sim.errors import CapamanError
-from capaman_sim.fileio import atomic_write, check_writable_dir
+from capaman_sim.fileio import atomic_write, check_writable_dir, write_json
 from capaman_sim.simulation.replay import replay_trajectory
 
 from .convergence import convergence_study, largest_passing_timestep, observed_orders
@@ -75,7 +74,7 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
         document["cases"][key] = entry_document
         verdicts[key], titles[key] = verdict, title
     document["all_passed"] = all(v.all_passed for v in verdicts.values())
-    atomic_write(out / "validation.json", json.dumps(document, indent=1))
+    write_json(out / "validation.json", document)
     atomic_write(out / "report.md", markdown_report(document, verdicts, titles))
     report(steps, steps, "written")
     return document
