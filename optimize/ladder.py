@@ -36,6 +36,7 @@ MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full probl
 ITERATIONS = (60, 60, 10)  # SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
 FTOL = 1e-10
 FINITE_CAP = 1e3  # f where a candidate leaves the workspace (its gradient is then zero)
+STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
 
 
 class BudgetExhausted(Exception):
@@ -84,6 +85,8 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     # problem as coarse as the first rung has no rung below it and gets the first count)
     counts = iterations[:len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
     for level, maxiter in zip(levels, counts):
+        if tracker.evaluations + STAGE_EVALUATIONS > tracker.budget:
+            break
         start = time.perf_counter()
         calls = objective.calls
         if level == problem.n_points:
@@ -102,23 +105,26 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
         y0 = np.clip(y0, rung.xl, rung.xu)
         lift = (lambda y: y) if M is None else (lambda y: M @ y + m0)
 
+        best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
+
         def fun(y):
-            if tracker.exhausted:
+            if tracker.evaluations + 1 >= tracker.budget:  # one evaluation stays for the stage's score
                 raise BudgetExhausted
             tracker.evaluations += 1
             f, gradient, _, valid = objective(lift(y))
             if not valid:
                 return FINITE_CAP, np.zeros_like(y)
+            if f < best["f"]:
+                best.update(f=f, y=np.array(y, dtype=float))
             return f, gradient if M is None else M.T @ gradient
 
         message, nit = "budget exhausted", 0
-        y = y0
         try:
             found = minimize(fun, y0, jac=True, method="SLSQP", bounds=list(zip(rung.xl, rung.xu)),
                              options={"maxiter": maxiter, "ftol": FTOL})
             y, message, nit = found.x, str(found.message), int(found.nit)
         except BudgetExhausted:
-            pass
+            y = best["y"]
         x = np.clip(lift(y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
         if tracker.best_x is not None:

@@ -83,12 +83,20 @@ class Tracker:
         return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
 
 
-def _check_budget(budget) -> int:
+def run_budget(method: str, budget, minimum: int, needs: str) -> int:
+    """The evaluations a run of ``method`` may make: ``budget`` (its default when None), a whole
+    number within the budget limit and at least the method's ``minimum``, else one line naming
+    the minimum and what ``needs`` it. Every runner keeps to it: its ``evaluations`` never exceed
+    the budget its result is named with."""
     if budget is None:
-        return None
-    if int(budget) <= 0:
-        raise CapamanError(f"the budget must be a positive number of evaluations, got {budget}")
-    return int(check_limit("budget", int(budget), "the budget"))
+        budget = DEFAULT_BUDGETS[method]
+    budget = check_limit("budget", budget, "the budget")
+    if budget != int(budget):
+        raise CapamanError(f"the budget must be a whole number of evaluations, got {budget:g}")
+    if budget < minimum:
+        raise CapamanError(f"a {method} budget of {int(budget)} evaluation{'s' * (budget != 1)} is below its minimum "
+                           f"of {minimum}: {needs}")
+    return int(budget)
 
 
 def check_seed(seed) -> int:
@@ -104,16 +112,23 @@ def _problem(params, case, n_points, weights, measure, samples, T_bounds, rest=D
                              weights=weights, rest=rest, **kwargs)
 
 
-def time_scaling(problem: TrajectoryProblem, tracker: Tracker) -> float:
+SCAN_DURATIONS = 64  # the time scaling's batch scan over the duration bounds
+BRENT_EVALUATIONS = 2  # scipy's bounded Brent evaluates f twice even with maxiter = 1
+TIME_SCALING_EVALUATIONS = SCAN_DURATIONS + BRENT_EVALUATIONS
+TIME_SCALING_NEEDS = f"the time scaling's scan of {SCAN_DURATIONS} durations and {BRENT_EVALUATIONS} steps of Brent's method"
+
+
+def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0) -> float:
     """Best duration (s) for the initial shape: a batch scan over the duration bounds, refined by
-    bounded Brent iterations."""
+    bounded Brent iterations within the tracker's budget less ``reserve`` evaluations (kept for
+    what follows; the budget must hold :data:`TIME_SCALING_EVALUATIONS` + ``reserve``)."""
     lo, hi = problem.T_bounds
-    grid = np.geomspace(lo, hi, 64)
+    grid = np.geomspace(lo, hi, SCAN_DURATIONS)
     genes = np.stack([problem.initial_x(T) for T in grid])
     f = tracker.penalised_f(genes)
     i = int(np.argmin(f))
     bracket = (grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
-    remaining = max(tracker.budget - tracker.evaluations, 1)
+    remaining = max(tracker.budget - tracker.evaluations - reserve, BRENT_EVALUATIONS)
     found = minimize_scalar(lambda T: float(tracker.penalised_f(problem.initial_x(T)[None])[0]),
                             bounds=bracket, method="bounded", options={"maxiter": remaining, "xatol": 1e-6})
     return float(found.x) if found.fun <= f[i] else float(grid[i])
@@ -123,7 +138,8 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
                   seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST):
     seed = check_seed(seed)  # deterministic: recorded only
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
-    tracker = Tracker(problem, _check_budget(budget) or DEFAULT_BUDGETS["timescale"], f"timescale {case.name}", progress)
+    budget = run_budget("timescale", budget, TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS)
+    tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
     return make_result(problem, "timescale", problem.initial_x(T), seed, tracker.evaluations, tracker.wall(),
                        tracker.history, {"budget": tracker.budget})
@@ -135,10 +151,9 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
     from pymoo.optimize import minimize as pymoo_minimize
 
     seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["ga"]
+    budget = run_budget("ga", budget, pop_size, f"one generation of {pop_size} (the GA's budget is population x "
+                        "generations)")
     generations = budget // pop_size
-    if generations < 1:
-        raise CapamanError(f"a GA budget of {budget} evaluations is less than one generation of {pop_size}")
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"ga {case.name}", None)
     start = time.perf_counter()
@@ -194,10 +209,11 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     from threadpoolctl import threadpool_limits
 
     from .gradients import ExactObjective
-    from .ladder import ITERATIONS, climb
+    from .ladder import ITERATIONS, STAGE_EVALUATIONS as LADDER_STAGE_EVALUATIONS, climb
 
     seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["slsqp"]
+    budget = run_budget("slsqp", budget, TIME_SCALING_EVALUATIONS + LADDER_STAGE_EVALUATIONS,
+                        f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score")
     problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"slsqp {case.name}", progress)
     setup = time.perf_counter()
@@ -218,7 +234,7 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     # Every array here is small (at most 600 x 235): BLAS threads cost more than they give, and
     # several times more on a loaded machine (0.5 s a case becomes 3-4 s on two busy cores).
     with threadpool_limits(limits=1, user_api="blas"):
-        T_best = time_scaling(problem, tracker)
+        T_best = time_scaling(problem, tracker, reserve=LADDER_STAGE_EVALUATIONS)
         for k in range(max(int(n_starts), 1)):
             if tracker.exhausted:
                 break
@@ -239,18 +255,20 @@ def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     import cma
 
     seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["cmaes"]
     problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest)
+    popsize = 4 + int(3 * np.log(problem.n_var))  # cma's default population size, made explicit
+    budget = run_budget("cmaes", budget, TIME_SCALING_EVALUATIONS + popsize,
+                        f"{TIME_SCALING_NEEDS}, then one population of {popsize}")
     tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)
-    x0 = problem.initial_x(time_scaling(problem, tracker))
+    x0 = problem.initial_x(time_scaling(problem, tracker, reserve=popsize))
     # cma's own seeding goes through numpy's global generator (not thread-safe) and treats 0 as
     # "from the clock": its samples are drawn from a generator of this run instead
     rng = np.random.default_rng(seed)
-    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": np.nan, "verbose": -9,
+    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": np.nan, "verbose": -9, "popsize": popsize,
                "randn": lambda *shape: rng.standard_normal(shape),
-               "maxfevals": budget, "tolfun": 1e-12, "tolx": 1e-10}
+               "maxfevals": budget - tracker.evaluations, "tolfun": 1e-12, "tolx": 1e-10}
     strategy = cma.CMAEvolutionStrategy(x0, sigma0, options)
-    while not strategy.stop() and not tracker.exhausted:
+    while not strategy.stop() and tracker.evaluations + popsize <= budget:  # whole populations within the budget
         candidates = np.array(strategy.ask())
         strategy.tell(list(candidates), tracker.penalised_f(candidates).tolist())
     if tracker.best_x is None:

@@ -265,8 +265,38 @@ def test_same_seed_same_result(params, cases):
 def test_unknown_method_and_zero_budget(params, cases):
     with pytest.raises(CapamanError, match="unknown method 'annealing'"):
         run_method("annealing", params, cases[0])
-    with pytest.raises(CapamanError, match="budget must be a positive"):
+    with pytest.raises(CapamanError, match="the budget = 0 is outside the limit 1..2,000,000"):
         run_method("slsqp", params, cases[0], budget=0)
+    with pytest.raises(CapamanError, match="the budget must be a whole number of evaluations, got 80.5"):
+        run_method("timescale", params, cases[0], budget=80.5)
+
+
+# the least each method can spend: the time scaling's 64-duration scan and Brent's first two
+# steps; SLSQP one gradient step of its first rung and that stage's score; CMA-ES one population
+# (9 candidates for case 1's 7 genes, 12 for case 3's 19); the GA one generation of 200
+MINIMUM_BUDGETS = {("timescale", 1): 66, ("slsqp", 1): 68, ("cmaes", 1): 75, ("cmaes", 3): 78, ("ga", 1): 200}
+
+
+@pytest.mark.parametrize("method,number", sorted(MINIMUM_BUDGETS))
+def test_a_budget_below_a_methods_minimum_is_refused_and_every_budget_is_kept(params, method, number):
+    from capaman_sim.cases import load_case
+
+    case, minimum = load_case(number), MINIMUM_BUDGETS[method, number]
+    for budget in (1, minimum - 1):
+        with pytest.raises(CapamanError, match=f"a {method} budget of {budget} evaluations? is below its minimum of "
+                                               f"{minimum}: "):
+            run_method(method, params, case, budget=budget)
+    for budget in (minimum, minimum + 7):  # a run named with a budget never spends more
+        result = run_method(method, params, case, budget=budget)
+        assert result.evaluations <= budget and result.settings["budget"] == budget and result.feasible
+
+
+def test_optimize_command_refuses_a_budget_below_the_minimum_in_one_line(capsys, tmp_path):
+    for method, minimum in (("timescale", 66), ("slsqp", 68), ("cmaes", 75)):
+        assert main(["optimize", "--case", "1", "--method", method, "--budget", "1", "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"a {method} budget of 1 evaluation is below its minimum of {minimum}" in err, err
+    assert not list(tmp_path.iterdir())  # nothing named budget1
 
 
 def test_epsilon_constraint_front_lies_below_time_scaling(params, cases):
