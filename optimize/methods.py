@@ -8,7 +8,6 @@
   ``optimize.gradients``), by the resolution ladder of ``optimize.ladder`` (rungs N_p = 8, or 10
   with ``rest="accel"``, then 20, then the 80 points), from the time-scaled initial trajectory,
   with the gene box as its only constraint (it implies the angle bounds: ``optimize.problem``);
-  ``n_starts`` > 1 adds seeded perturbations of that start;
 * ``cmaes``: CMA-ES (the ``cma`` package) on a reduced parameterisation (N_p = 8: six free
   control points per independent leg, and T / T0; N_p = 10 with ``rest="accel"``, which pins
   three control points at each end instead of two, so that the genes are the same six), whole
@@ -19,7 +18,8 @@ and interpolated; with ``rest="accel"``, the N_p = 80 rest-accel spline closest 
 grid) and scored again, reported under ``extra["recovered_n_points_80"]``. Every runner takes
 ``rest`` ("velocity", the paper's zero end rates, or "accel", zero end accelerations as well).
 Every method returns an :class:`~optimize.results.OptimizationResult`; the same seed gives the
-same result.
+same result. Only the GA and CMA-ES draw random numbers (``optimize.SEEDED_METHODS``): time scaling
+and SLSQP are deterministic, check the seed as the others do, and record none.
 """
 
 from __future__ import annotations
@@ -136,12 +136,14 @@ def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0)
 
 def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None,
                   seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST):
-    seed = check_seed(seed)  # deterministic: recorded only
+    """The initial shape with its duration optimised. Deterministic: ``seed`` is checked like every
+    method's but changes nothing, and the result records none."""
+    check_seed(seed)
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     budget = run_budget("timescale", budget, TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS)
     tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
-    return make_result(problem, "timescale", problem.initial_x(T), seed, tracker.evaluations, tracker.wall(),
+    return make_result(problem, "timescale", problem.initial_x(T), None, tracker.evaluations, tracker.wall(),
                        tracker.history, {"budget": tracker.budget})
 
 
@@ -205,13 +207,15 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
 
 
 def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, n_starts=1, rest=DEFAULT_REST):
+              progress=None, T_bounds=None, n_points=None, rest=DEFAULT_REST):
+    """SLSQP by the ladder from the time-scaled initial trajectory. Deterministic: ``seed`` is
+    checked like every method's but changes nothing, and the result records none."""
     from threadpoolctl import threadpool_limits
 
     from .gradients import ExactObjective
     from .ladder import ITERATIONS, STAGE_EVALUATIONS as LADDER_STAGE_EVALUATIONS, climb
 
-    seed = check_seed(seed)
+    check_seed(seed)
     budget = run_budget("slsqp", budget, TIME_SCALING_EVALUATIONS + LADDER_STAGE_EVALUATIONS,
                         f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score")
     problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
@@ -221,31 +225,17 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     objective(problem.initial_x())  # trace and compile, or load from the compilation cache
     setup = time.perf_counter() - setup
     tracker.start += setup  # the optimisation's wall time leaves out the one-off compilation
-    rng = np.random.default_rng(seed)
-
-    def start(rung, perturbed):
-        x = rung.initial_x(T_best)
-        if perturbed:  # a seeded perturbation of the time-scaled initial trajectory
-            x[:-1] += rng.normal(0.0, 0.05, len(x) - 1)
-            x[-1] *= np.exp(rng.normal(0.0, 0.2))
-        return np.clip(x, rung.xl, rung.xu)
-
-    runs = []
     # Every array here is small (at most 600 x 235): BLAS threads cost more than they give, and
     # several times more on a loaded machine (0.5 s a case becomes 3-4 s on two busy cores).
     with threadpool_limits(limits=1, user_api="blas"):
-        T_best = time_scaling(problem, tracker, reserve=LADDER_STAGE_EVALUATIONS)
-        for k in range(max(int(n_starts), 1)):
-            if tracker.exhausted:
-                break
-            stages = climb(problem, objective, tracker, lambda rung: start(rung, k > 0), progress=progress)
-            runs.append({"start": "time-scaled initial trajectory" if k == 0 else "seeded perturbation of it",
-                         "start_T": T_best, "f": stages[-1]["best_f"] if stages else None, "stages": stages})
+        T_start = time_scaling(problem, tracker, reserve=LADDER_STAGE_EVALUATIONS)
+        stages = climb(problem, objective, tracker, lambda rung: rung.initial_x(T_start), progress=progress)
     if tracker.best_x is None:
         raise CapamanError(f"slsqp found no feasible trajectory for {case.name}")
-    extra = {"starts": runs, "setup_seconds": round(setup, 3)}
-    return make_result(problem, "slsqp", tracker.best_x, seed, tracker.evaluations, tracker.wall(), tracker.history,
-                       {"budget": budget, "n_starts": n_starts, "ladder_iterations": list(ITERATIONS),
+    extra = {"start": "time-scaled initial trajectory", "start_T": T_start, "stages": stages,
+             "setup_seconds": round(setup, 3)}
+    return make_result(problem, "slsqp", tracker.best_x, None, tracker.evaluations, tracker.wall(), tracker.history,
+                       {"budget": budget, "ladder_iterations": list(ITERATIONS),
                         "gradient": "exact, reverse mode (JAX) of the one implementation; d|x|/dx = 1 at x = 0",
                         "constraints": "the gene box, which implies the angle bounds on every time grid"}, extra)
 
@@ -285,7 +275,7 @@ RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes"
 
 def run_method(method: str, params, case, seed: int = 0, calibration=None, **kwargs):
     """Run one optimiser by name (``METHODS``); the same ``seed`` (0 .. 2^32 - 1) gives the same
-    result for every method. ``calibration``, the :class:`~capaman_sim.calibration.Calibration`
+    result for every method (the deterministic ones ignore it). ``calibration``, the :class:`~capaman_sim.calibration.Calibration`
     that made ``params``, is recorded in the result's ``settings["calibration"]``."""
     if method not in RUNNERS:
         raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")

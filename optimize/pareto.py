@@ -27,18 +27,6 @@ NSGA_POPULATION = 100
 DEFAULT_DURATIONS = tuple(np.round(np.geomspace(0.15, 1.5, 16), 4))  # s
 
 
-def non_dominated(points: np.ndarray) -> np.ndarray:
-    """Mask of the points (n, 2) not dominated by any other (both objectives minimised), by
-    pymoo's non-dominated sorting."""
-    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
-
-    points = np.asarray(points, dtype=float)
-    keep = np.zeros(len(points), dtype=bool)
-    if len(points):
-        keep[NonDominatedSorting().do(points, only_non_dominated_front=True)] = True
-    return keep
-
-
 def hypervolume(points, reference=REFERENCE_POINT) -> float:
     """Area dominated by ``points`` (n, 2) and bounded by ``reference`` (pymoo's HV)."""
     from pymoo.indicators.hv import HV

@@ -1,7 +1,8 @@
 """Optimisation results: one JSON file per run, readable as a trajectory file.
 
 Keys (README "Result files"): ``case`` (number or null), ``case_key`` (the case's stable name),
-``case_definition`` (the whole case, as a case file's keys), ``method``, ``seed``, ``weights`` [K1, K2], ``T`` (s),
+``case_definition`` (the whole case, as a case file's keys), ``method``, ``seed`` (null for the
+deterministic methods, timescale and slsqp), ``weights`` [K1, K2], ``T`` (s),
 ``objective`` (f), ``energy`` (every measure, J; ``copper`` in N^2 m^2 s), ``energy_measure``,
 ``E0`` (J), ``T0`` (s), ``n_points``, ``control_points`` (3 lists of N_p + 2, rad),
 ``rest`` (the end condition: "velocity", zero end rates, or "accel", zero end rates and
@@ -11,8 +12,8 @@ calibration record, :mod:`capaman_sim.calibration`), ``versions`` and ``history`
 (``[evaluations, best f, wall seconds]`` rows), plus ``extra`` (method-specific figures).
 
 A result's file name (:func:`result_name`) holds the case key, the method, every setting that
-changes the result and is not at its default, and the seed, so that runs of one case with other
-settings never overwrite each other.
+changes the result and is not at its default, and the seed of a method that draws random numbers,
+so that runs of one case with other settings never overwrite each other.
 """
 
 from __future__ import annotations
@@ -28,9 +29,11 @@ from capaman_sim.fileio import atomic_write
 from capaman_sim.trajectory import CubicBSplineTrajectory
 from capaman_sim.versions import versions
 
+from . import SEEDED_METHODS
+
 # The settings that change a result, each with its part of a file name (None at its default). A
 # setting at its default adds nothing, so the default run of a case keeps the plain name
-# ``case1_slsqp_seed0.json``. A new option that changes results adds its line here, and its value
+# ``case1_slsqp.json``. A new option that changes results adds its line here, and its value
 # reaches result_name through the job's settings (optimize.sweep.job_result_name).
 NAME_PARTS = {
     "rest": lambda value, case: "restaccel" if value == "accel" else None,
@@ -59,17 +62,20 @@ def settings_suffix(case, settings: dict | None) -> str:
 
 def result_name(case, method: str, seed: int, settings: dict | None = None) -> str:
     """The file name of a result: ``<case key>_<method>``, the settings not at their default
-    (:func:`settings_suffix`), ``_seed<S>.json``: ``case1_slsqp_seed0.json``,
-    ``case4_slsqp_restaccel_seed0.json``, ``case1_slsqp_w0-1_Ecopper_budget500_seed0.json``,
-    ``case1_ga_calpaper_seed0.json``."""
-    return f"{case.key}_{method}{settings_suffix(case, settings)}_seed{seed}.json"
+    (:func:`settings_suffix`), and ``_seed<S>`` for a method a seed changes
+    (:data:`~optimize.SEEDED_METHODS`), ``.json``: ``case1_slsqp.json``, ``case1_cmaes_seed0.json``,
+    ``case4_slsqp_restaccel.json``, ``case1_timescale_w0-1_Ecopper_budget500.json``,
+    ``case1_ga_calpaper_seed0.json``. A deterministic method's runs with other seeds are one
+    result, so they share one name."""
+    seed_part = f"_seed{seed}" if method in SEEDED_METHODS else ""
+    return f"{case.key}_{method}{settings_suffix(case, settings)}{seed_part}.json"
 
 
 @dataclass
 class OptimizationResult:
     case: int | None  # the case's number (None for a case file without one)
     method: str
-    seed: int | None
+    seed: int | None  # None for a deterministic method (timescale, slsqp)
     weights: tuple
     T: float
     objective: float

@@ -15,6 +15,7 @@ from capaman_sim.cases import load_case
 from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
 from capaman_sim.recording.portable_model import load_attached_model, model_differences, portable_mjcf
+from optimize import SEEDED_METHODS
 from optimize.results import result_name
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -128,13 +129,14 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
                           "--budget", "400", "--out", out)
     assert code == 0, err
     files = sorted(p.name for p in out.iterdir())
-    assert len(files) == 20 and all(name.endswith("_calpaper_seed0.json") for name in files), files
+    assert len(files) == 20 and all(name.endswith("_calpaper_seed0.json" if name.split("_")[1] in SEEDED_METHODS
+                                                  else "_calpaper.json") for name in files), files
     for name in files:
         document = json.loads((out / name).read_text())
         assert document["settings"]["calibration"] == record.to_json()
         case = load_case(document["case"])
         assert document["E0"] == pytest.approx(initial_energy_at(calibrated, case), rel=1e-12)
-    result = out / "case2_slsqp_budget400_calpaper_seed0.json"
+    result = out / "case2_slsqp_budget400_calpaper.json"
     code, text, err = run(capsys, "--calibration", "paper", "evaluate", "--trajectory", result, "--json", tmp_path / "e.json")
     assert code == 0 and "warning" not in err and "calibration paper" in text
     evaluated = json.loads((tmp_path / "e.json").read_text())
@@ -195,6 +197,7 @@ def test_result_names_and_records(cases):
     assert result_name(cases[0], "ga", 0, {"calibration": "paper"}) == "case1_ga_calpaper_seed0.json"
     assert result_name(cases[0], "ga", 3, {"rest": "accel", "calibration": {"name": "paper"}}) == \
         "case1_ga_restaccel_calpaper_seed3.json"
+    assert result_name(cases[0], "slsqp", 3, {"calibration": "paper"}) == "case1_slsqp_calpaper.json"  # deterministic
     record = Calibration("paper", 1.5, (0.0, 0.0, -1.5), 900.0)
     assert Calibration.from_json(json.loads(json.dumps(record.to_json()))) == record
     for bad in ({"name": "moon", "gravity": 1.6, "gravity_vector": [0, 0, -1.6]}, {"name": "paper"},

@@ -43,7 +43,7 @@ def test_a_case_file_without_number_optimises_and_its_result_evaluates_and_repla
     code, text, err = run(capsys, "optimize", "--case", unnumbered, "--method", "timescale", "--out", out)
     assert code == 0, err
     assert "my_motion  timescale" in text and "Beside the paper" not in text  # only E0: nothing to compare
-    result = out / "my_motion_timescale_seed0.json"
+    result = out / "my_motion_timescale.json"
     document = json.loads(result.read_text())
     assert document["case"] is None and document["case_key"] == "my_motion"
     assert document["case_definition"]["start_deg"] == [50.0, 55.0, 50.0]
@@ -60,12 +60,12 @@ def test_a_result_of_a_case_file_numbered_7_is_evaluated_and_validated_back(caps
     seven.write_text("number = 7\n" + CUSTOM)
     code, _, err = run(capsys, "optimize", "--case", seven, "--method", "timescale", "--out", tmp_path)
     assert code == 0, err
-    result = tmp_path / "case7_timescale_seed0.json"
+    result = tmp_path / "case7_timescale.json"
     code, text, err = run(capsys, "evaluate", "--trajectory", result)
     assert code == 0 and "unknown case" not in err, err
     code, text, err = run(capsys, "validate", "--trajectory", result, "--no-convergence", "--out", tmp_path / "v")
     assert code == 0, err
-    assert (tmp_path / "v" / "case7_timescale_seed0_torque.png").is_file()
+    assert (tmp_path / "v" / "case7_timescale_torque.png").is_file()
     # the case's bounds are those of its definition: a result that leaves them is refused
     document = json.loads(result.read_text())
     document["case_definition"]["end_deg"] = [110.0, 110.0, 110.0]
@@ -78,13 +78,14 @@ def test_settings_that_change_the_result_name_its_file(capsys, tmp_path):
     for weights in (("1", "0"), ("0", "1"), ("0.8", "0.2")):
         assert run(capsys, "optimize", "--case", "1", "--method", "timescale", "--weights", *weights,
                    "--out", tmp_path)[0] == 0
-    assert run(capsys, "optimize", "--case", "1", "--method", "timescale", "--energy", "copper", "--budget", "50",
+    assert run(capsys, "optimize", "--case", "1", "--method", "timescale", "--energy", "copper", "--budget", "80",
                "--seed", "3", "--out", tmp_path)[0] == 0
     names = sorted(p.name for p in tmp_path.glob("*.json"))
-    # the case's own weights (0.8 0.2) are its default: the plain name
-    assert names == ["case1_timescale_Ecopper_budget50_seed3.json", "case1_timescale_seed0.json",
-                     "case1_timescale_w0-1_seed0.json", "case1_timescale_w1-0_seed0.json"]
-    assert json.loads((tmp_path / "case1_timescale_w0-1_seed0.json").read_text())["weights"] == [0.0, 1.0]
+    # the case's own weights (0.8 0.2) are its default: the plain name; time scaling is
+    # deterministic: no seed in its names
+    assert names == ["case1_timescale.json", "case1_timescale_Ecopper_budget80.json",
+                     "case1_timescale_w0-1.json", "case1_timescale_w1-0.json"]
+    assert json.loads((tmp_path / "case1_timescale_w0-1.json").read_text())["weights"] == [0.0, 1.0]
 
 
 def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch):
@@ -158,8 +159,8 @@ def test_a_sweep_on_a_multi_process_dask_cluster_writes_its_results_at_the_clien
             results = run_sweep(jobs, dask_address=cluster.scheduler_address)
     assert len(pids) == 2 and os.getpid() not in pids
     assert [r["objective"] for r in results] == inline
-    assert sorted(p.name for p in (client_dir / "results").iterdir()) == ["case1_timescale_budget80_seed0.json",
-                                                                          "case5_timescale_budget80_seed0.json"]
+    assert sorted(p.name for p in (client_dir / "results").iterdir()) == ["case1_timescale_budget80.json",
+                                                                          "case5_timescale_budget80.json"]
     assert not (worker_dir / "results").exists()
 
 

@@ -10,7 +10,7 @@ from capaman_sim.errors import CapamanError
 from capaman_sim.trajectory import CubicBSplineTrajectory, check_bounds
 from optimize import gaot
 from optimize.methods import Tracker, finite_difference_gradient, run_cmaes, run_ga, run_method, run_slsqp, run_timescale
-from optimize.pareto import epsilon_constraint, hypervolume, non_dominated
+from optimize.pareto import epsilon_constraint, hypervolume
 from optimize.problem import TrajectoryProblem, check_weights
 
 
@@ -262,6 +262,22 @@ def test_same_seed_same_result(params, cases):
     assert a.objective == b.objective and a.T == b.T
 
 
+def test_deterministic_methods_record_and_name_no_seed(params, cases, capsys, tmp_path):
+    # time scaling and SLSQP draw no random numbers: another seed is the same run, one result
+    # under one name; the GA and CMA-ES name theirs
+    for method in ("timescale", "slsqp"):
+        first, again = (run_method(method, params, cases[0], seed=seed, budget=200) for seed in (0, 7))
+        np.testing.assert_array_equal(first.control_points, again.control_points)
+        assert first.seed is None and again.seed is None
+    for method in ("timescale", "slsqp", "cmaes"):
+        assert main(["optimize", "--case", "1", "--method", method, "--seed", "5", "--budget", "200",
+                     "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    names = sorted(p.name for p in tmp_path.glob("*.json"))
+    assert names == ["case1_cmaes_budget200_seed5.json", "case1_slsqp_budget200.json", "case1_timescale_budget200.json"]
+    assert [json.loads((tmp_path / name).read_text())["seed"] for name in names] == [5, None, None]
+
+
 def test_unknown_method_and_zero_budget(params, cases):
     with pytest.raises(CapamanError, match="unknown method 'annealing'"):
         run_method("annealing", params, cases[0])
@@ -289,6 +305,9 @@ def test_a_budget_below_a_methods_minimum_is_refused_and_every_budget_is_kept(pa
     for budget in (minimum, minimum + 7):  # a run named with a budget never spends more
         result = run_method(method, params, case, budget=budget)
         assert result.evaluations <= budget and result.settings["budget"] == budget and result.feasible
+        if budget == minimum:  # and the minimum is what it needs: all of it spent, SLSQP's first stage run
+            assert result.evaluations == minimum
+            assert method != "slsqp" or result.extra["stages"][0]["objective_calls"] >= 1
 
 
 def test_optimize_command_refuses_a_budget_below_the_minimum_in_one_line(capsys, tmp_path):
@@ -308,12 +327,11 @@ def test_epsilon_constraint_front_lies_below_time_scaling(params, cases):
     assert np.all(np.diff(front["E"]) < 0)  # more time, less energy
 
 
-def test_hypervolume_and_dominance():
+def test_hypervolume_of_known_point_sets():
     assert hypervolume([[1.0, 1.0]], (2.0, 4.0)) == pytest.approx(3.0)
     # [1, 2] x [3, 4] plus [1.5, 2] x [1, 4], minus their overlap [1.5, 2] x [3, 4]
     assert hypervolume([[1.0, 3.0], [1.5, 1.0]], (2.0, 4.0)) == pytest.approx(1.0 + 1.5 - 0.5)
     assert hypervolume([[3.0, 1.0]], (2.0, 4.0)) == 0.0
-    assert non_dominated(np.array([[1, 2], [2, 1], [2, 2]])).tolist() == [True, True, False]
 
 
 def test_sweep_on_processes_matches_inline():
@@ -330,7 +348,7 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     assert main(["optimize", "--case", "4", "--method", "slsqp", "--budget", "1500", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "slsqp" in out and "Beside the paper" in out
-    path = tmp_path / "case4_slsqp_budget1500_seed0.json"  # a budget not at its default names the file
+    path = tmp_path / "case4_slsqp_budget1500.json"  # a budget not at its default names the file
     document = json.loads(path.read_text())
     for key in ("case", "method", "seed", "weights", "T", "objective", "energy", "E0", "T0", "control_points",
                 "settings", "versions", "history"):

@@ -10,6 +10,7 @@ from mcap.reader import make_reader
 
 from capaman.cli import main
 from capaman_sim.recording.logs import STEP_TOPICS, TOPICS
+from optimize import SEEDED_METHODS
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -139,7 +140,8 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
         assert row["validation"]["all_passed"]
         for method, link in row["results"].items():
             document = json.loads((out / link).read_text())
-            assert link.endswith("_calpaper_seed0.json") and document["settings"]["calibration"] == table["calibration"]
+            ending = "_calpaper_seed0.json" if method in SEEDED_METHODS else "_calpaper.json"
+            assert link.endswith(ending) and document["settings"]["calibration"] == table["calibration"]
             assert document["objective"] == row["methods"][method]["f"]
     report = (out / "report.md").read_text()
     section = report[report.index("## The paper's table on a model calibrated"):report.index("## Cross-validation")]
