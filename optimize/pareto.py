@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from capaman_sim.cases import CASE_DIR
+from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import save_figure
 
 from .methods import REDUCED_POINTS, Tracker, check_seed, finite_difference_gradient
@@ -103,6 +104,8 @@ def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=RE
     start = time.perf_counter()
     result = pymoo_minimize(ParetoProblem(problem), NSGA2(pop_size=pop_size, sampling=np.vstack([seeded, random])),
                             ("n_gen", generations), seed=seed, verbose=False, callback=Generations())
+    if result.F is None:  # pymoo's answer when no candidate met the constraint
+        raise CapamanError(f"NSGA-II found no trajectory of {case.name} within its angle bounds")
     F = np.atleast_2d(result.F)
     order = np.argsort(F[:, 1])
     return {"E": (F[order, 0] * problem.E0).tolist(), "T": (F[order, 1] * problem.T0).tolist(),

@@ -56,6 +56,12 @@ DEFAULT_SAMPLES = 201
 DEFAULT_T_BOUNDS = (0.1, 3.0)  # s
 VIOLATION_TOL = 1e-12  # rad: round-off allowed where the trajectory starts and ends on a bound
 PENALTY = 100.0  # per radian of bound violation, for the optimisers that rank infeasible candidates
+# The smallest E0 that eq. 13 divides by, as a fraction of tau_ref x 1 rad (J; tau_ref^2 x 1 s for
+# the copper measure), tau_ref = m_moving |g| b the model's torque scale. A case that does not
+# move has an E0 of pure round-off (1e-14 tau_ref rad measured), and K1 E / E0 would divide
+# round-off by round-off; the floor is 1e8 times that, so f carries under 1e-8 relative round-off
+# from E0, and 1/17,000 of the work tau_ref does over one degree, so any real motion passes.
+E0_FLOOR = 1e-6
 
 
 def check_weights(weights) -> tuple:
@@ -67,6 +73,28 @@ def check_weights(weights) -> tuple:
     if not (np.isfinite(k1) and np.isfinite(k2)) or k1 < 0 or k2 < 0 or k1 + k2 == 0:
         raise CapamanError(f"weights K1 K2 must be non-negative and not both zero, got {k1:g} {k2:g}")
     return k1, k2
+
+
+def e0_floor(params, measure: str) -> tuple[float, str]:
+    """The smallest E0 eq. 13 may divide by (:data:`E0_FLOOR` of the model's reference work) and
+    its unit."""
+    tau_ref = params.torque_scale
+    if measure == "copper":
+        return E0_FLOOR * tau_ref**2, "N^2 m^2 s"
+    return E0_FLOOR * tau_ref, "J"
+
+
+def check_e0(params, case: Case, E0: float, measure: str) -> float:
+    """``E0`` if eq. 13 can divide by it: finite and at least :func:`e0_floor`; else one line (a
+    case that does not move, or a signed work that cancels)."""
+    floor, unit = e0_floor(params, measure)
+    if not (np.isfinite(E0) and E0 >= floor):
+        why = ("signed work cancels where a motion ends at its start height" if measure == "signed"
+               else "a case that does not move")
+        raise CapamanError(f"{case.name}: the initial trajectory's {measure} energy E0 = {E0:.3g} {unit} is below "
+                           f"{floor:.3g} {unit} ({E0_FLOOR:g} tau_ref x 1 {'s' if measure == 'copper' else 'rad'}), "
+                           f"too small for eq. 13 to divide by ({why})")
+    return E0
 
 
 def leg_groups(case: Case) -> list[list[int]]:
@@ -132,8 +160,7 @@ class TrajectoryProblem:
         self.xl = np.concatenate([np.full(self.n_free, lower[g[0]]) for g in self.groups] + [[lo / self.T0]])
         self.xu = np.concatenate([np.full(self.n_free, upper[g[0]]) for g in self.groups] + [[hi / self.T0]])
         self.E0 = initial_energy(params, case, self.samples, self.measure, DEFAULT_POINTS)
-        if not np.isfinite(self.E0) or self.E0 <= 0:
-            raise CapamanError(f"{case.name}: the initial trajectory's energy E0 = {self.E0} cannot normalise eq. 13")
+        check_e0(params, case, self.E0, self.measure)
         self._basis = basis_matrix(self.n_points, self.samples, 0)
 
     # -- parameterisation -----------------------------------------------------------------
@@ -250,7 +277,9 @@ class PymooProblem(Problem):
 
 
 class ParetoProblem(Problem):
-    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0)."""
+    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0): the
+    violation beyond :data:`VIOLATION_TOL`, the round-off :attr:`Evaluation.feasible` allows too
+    (a leg that holds still sits exactly on both its bounds)."""
 
     def __init__(self, problem: TrajectoryProblem):
         super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
@@ -260,4 +289,4 @@ class ParetoProblem(Problem):
         e = self.inner.evaluate(x)
         energy = np.where(np.isfinite(e.energy), e.energy, 1e6 * self.inner.E0)
         out["F"] = np.column_stack([energy / self.inner.E0, e.T / self.inner.T0])
-        out["G"] = np.where(np.isfinite(e.energy), e.violation, 1.0)[:, None]
+        out["G"] = np.where(np.isfinite(e.energy), e.violation - VIOLATION_TOL, 1.0)[:, None]
