@@ -202,8 +202,9 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
         knots = np.linspace(0.0, T, DEFAULT_POINTS)
         genes = problem.encode(CubicBSplineTrajectory.from_points(trajectory(knots).T, T))
     scores = problem.evaluate(genes[None])
-    return {"n_points": DEFAULT_POINTS, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
-            "T": T, "bound_violation_rad": float(scores.violation[0])}
+    finite = lambda value: float(value) if np.isfinite(value) else None  # noqa: E731  (strict JSON)
+    return {"n_points": DEFAULT_POINTS, "objective": finite(scores.objective[0]), "energy": finite(scores.energy[0]),
+            "T": T, "bound_violation_rad": float(scores.violation[0]), "feasible": bool(scores.feasible[0])}
 
 
 def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,

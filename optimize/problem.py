@@ -65,13 +65,16 @@ E0_FLOOR = 1e-6
 
 
 def check_weights(weights) -> tuple:
-    """(K1, K2) if both are finite, non-negative and not both zero; else a one-line error."""
+    """(K1, K2) if both are finite, non-negative, not both zero and K1 + K2 is finite; else a
+    one-line error."""
     try:
         k1, k2 = (float(w) for w in weights)
     except (TypeError, ValueError):
         raise CapamanError(f"weights must be two numbers K1 K2, got {weights!r}") from None
     if not (np.isfinite(k1) and np.isfinite(k2)) or k1 < 0 or k2 < 0 or k1 + k2 == 0:
         raise CapamanError(f"weights K1 K2 must be non-negative and not both zero, got {k1:g} {k2:g}")
+    if not np.isfinite(k1 + k2):  # f of the initial trajectory itself, K1 + K2, would be inf
+        raise CapamanError(f"weights K1 K2 = {k1:g} {k2:g} overflow f = K1 E/E0 + K2 T/T0 (K1 + K2 is not finite)")
     return k1, k2
 
 
@@ -258,7 +261,9 @@ class TrajectoryProblem:
         violation = self.bound_violation(x)
         T = trajectories.duration
         k1, k2 = self.weights
-        return Evaluation(f=k1 * energy / self.E0 + k2 * T / self.T0, energy=energy, T=T, violation=violation)
+        with np.errstate(over="ignore"):  # huge weights: f = inf, ranked last, never a result (make_result)
+            f = k1 * energy / self.E0 + k2 * T / self.T0
+        return Evaluation(f=f, energy=energy, T=T, violation=violation)
 
     def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
         """:meth:`Evaluation.penalised` of the candidates ``x``."""

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import evaluate_trajectory
 from capaman_sim.fileio import atomic_write
 from capaman_sim.trajectory import CubicBSplineTrajectory
@@ -119,8 +120,28 @@ class OptimizationResult:
 
 
 def save_document(path, document: dict) -> Path:
-    """Write a result document to ``path`` atomically (a ``path`` key, if any, is not saved)."""
-    return atomic_write(path, json.dumps({k: v for k, v in document.items() if k != "path"}, indent=1))
+    """Write a result document to ``path`` atomically (a ``path`` key, if any, is not saved). Strict
+    JSON: a number that is not finite, which the package's own readers refuse, is one line naming
+    where it is, and nothing is written."""
+    document = {k: v for k, v in document.items() if k != "path"}
+    try:
+        text = json.dumps(document, indent=1, allow_nan=False)
+    except ValueError:
+        raise CapamanError(f"{path}: not written, the result holds a number that is not finite at "
+                           f"{non_finite_key(document)}") from None
+    return atomic_write(path, text)
+
+
+def non_finite_key(value, where: str = "") -> str | None:
+    """The first key path (``extra.stages[0].f``) of ``value`` that holds inf or NaN, or None."""
+    if isinstance(value, float):
+        return None if np.isfinite(value) else (where or "the top level")
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, (list, tuple)) else ()
+    for key, item in items:
+        found = non_finite_key(item, f"{where}[{key}]" if isinstance(key, int) else f"{where}.{key}".lstrip("."))
+        if found:
+            return found
+    return None
 
 
 def make_result(problem, method: str, x, seed, evaluations: int, wall_time: float, history: list,
@@ -128,18 +149,23 @@ def make_result(problem, method: str, x, seed, evaluations: int, wall_time: floa
     """Score the genes ``x`` of ``problem`` with every energy measure and package the run."""
     x = np.asarray(x, dtype=float)
     scores = problem.evaluate(x[None])
+    case_method = f"{problem.case.name} {method}"
+    if not scores.feasible[0]:
+        raise CapamanError(f"{case_method}: its best trajectory is not feasible (E = {scores.energy[0]:.6g}, bound "
+                           f"violation {scores.violation[0]:.3g} rad): no result")
+    if not np.isfinite(scores.objective[0]):
+        raise CapamanError(f"{case_method}: f of eq. 13 = {scores.objective[0]} is not finite (weights K1 K2 = "
+                           f"{problem.weights[0]:g} {problem.weights[1]:g}): no result")
     trajectory = problem.decode(x)
-    evaluation = evaluate_trajectory(problem.params, trajectory, problem.samples) \
-        if np.isfinite(scores.energy[0]) else None
-    energy = evaluation.energy if evaluation is not None else {}
+    evaluation = evaluate_trajectory(problem.params, trajectory, problem.samples)
     settings = dict(settings, samples=problem.samples, n_points=problem.n_points,
                     T_bounds=list(problem.T_bounds), energy_measure=problem.measure, rest=problem.rest)
     return OptimizationResult(
         case=problem.case.number, method=method, seed=seed, weights=tuple(problem.weights),
-        T=float(trajectory.duration), objective=float(scores.objective[0]), energy=energy,
+        T=float(trajectory.duration), objective=float(scores.objective[0]), energy=evaluation.energy,
         energy_measure=problem.measure, E0=problem.E0, T0=problem.T0,
         control_points=trajectory.control_points,
-        peak_torque=evaluation.peak_torque.tolist() if evaluation is not None else [],
+        peak_torque=evaluation.peak_torque.tolist(),
         evaluations=int(evaluations), wall_time=float(wall_time), feasible=bool(scores.feasible[0]),
         settings=settings, history=history, extra=extra or {}, rest=problem.rest, case_key=problem.case.key,
         case_definition=problem.case.to_dict())

@@ -370,6 +370,37 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     assert again["energy"]["absolute"] == pytest.approx(energy, rel=1e-11)
 
 
+def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cases, capsys, tmp_path):
+    from optimize.results import make_result, save_document
+
+    for weights in ((1e308, 1e308), (1.7e308, 1.7e308)):  # K1 + K2, f of the initial trajectory, is inf
+        with pytest.raises(CapamanError, match="overflow f = K1 E/E0 \\+ K2 T/T0"):
+            check_weights(weights)
+        assert main(["optimize", "--case", "1", "--method", "timescale", "--weights", *map(str, weights),
+                     "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "weights" in err, err
+    # K1 + K2 finite, but f of a short motion is not: no result of it
+    problem = TrajectoryProblem(params, cases[0], weights=(1e308, 0.5e308))
+    with pytest.raises(CapamanError, match="case 1 timescale: f of eq. 13 = inf is not finite"):
+        make_result(problem, "timescale", problem.initial_x(0.1), None, 1, 0.0, [], {})
+    outside = problem.initial_x()
+    outside[10] = problem.xu[10] + 0.5  # a control point beyond the angle bounds
+    with pytest.raises(CapamanError, match="case 1 timescale: its best trajectory is not feasible"):
+        make_result(problem, "timescale", outside, None, 1, 0.0, [], {})
+    # a result document is strict JSON: a number that is not finite is refused where it is, nothing written
+    good = make_result(problem, "timescale", problem.initial_x(), None, 1, 0.0, [], {}).to_json()
+    for key, bad, where in (("objective", float("inf"), "objective"),
+                            ("extra", {"stages": [{"f": float("nan")}]}, "extra.stages[0].f")):
+        path = tmp_path / f"bad_{key}.json"
+        with pytest.raises(CapamanError) as refused:
+            save_document(path, dict(good, **{key: bad}))
+        assert str(refused.value).endswith(f"not written, the result holds a number that is not finite at {where}")
+        assert not path.exists()
+    assert not list(tmp_path.iterdir())
+    json.loads(save_document(tmp_path / "good.json", good).read_text(), parse_constant=pytest.fail)
+
+
 def test_optimize_command_bad_input(capsys, tmp_path):
     for argv, message in [
         (["--weights", "-1", "1"], "non-negative"), (["--weights", "0", "0"], "not both zero"),
