@@ -385,7 +385,7 @@ def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cas
     with pytest.raises(CapamanError, match="case 1 timescale: f of eq. 13 = inf is not finite"):
         make_result(problem, "timescale", problem.initial_x(0.1), None, 1, 0.0, [], {})
     outside = problem.initial_x()
-    outside[10] = problem.xu[10] + 0.5  # a control point beyond the angle bounds
+    outside[0] = problem.xl[0] - 0.2  # the first free control point below the start angle, the lower bound
     with pytest.raises(CapamanError, match="case 1 timescale: its best trajectory is not feasible"):
         make_result(problem, "timescale", outside, None, 1, 0.0, [], {})
     # a result document is strict JSON: a number that is not finite is refused where it is, nothing written
