@@ -85,7 +85,7 @@ def job_result_name(job: dict, case=None) -> str:
 
 def _save(job: dict, document: dict) -> dict:
     """Save a job's result into its ``out`` folder, here (the client), and note where."""
-    if job.get("out"):
+    if job.get("out") is not None:
         path = Path(job["out"]) / job_result_name(job)
         save_document(path, document)
         document["path"] = str(path)
@@ -122,7 +122,11 @@ def run_sweep(jobs: list[dict], workers: int | None = None, dask_address: str | 
               job_progress=None) -> list[dict]:
     """Results of ``jobs`` in their order; ``progress(done, total, job, result)`` after each.
     ``job_progress(text)`` receives the optimisers' own progress lines when jobs run in this
-    process (``workers=1``)."""
+    process (``workers=1``). A job's ``out`` (None: not saved) must name a folder: an empty one is
+    refused before anything runs."""
+    for job in jobs:
+        if job.get("out") is not None and not str(job["out"]).strip():
+            raise CapamanError(f"the output folder is empty ({job['out']!r}): name a folder for the results")
     with executor_for(workers, dask_address) as executor:
         if executor is None:
             results = []

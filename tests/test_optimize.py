@@ -401,6 +401,20 @@ def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cas
     json.loads(save_document(tmp_path / "good.json", good).read_text(), parse_constant=pytest.fail)
 
 
+def test_an_empty_output_folder_is_refused_before_any_run(capsys, tmp_path, monkeypatch):
+    from optimize.sweep import run_sweep
+
+    monkeypatch.chdir(tmp_path)  # an empty folder must not mean "here", nor "nowhere"
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", ""]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("capaman: error: ") and err.count("\n") == 1 and "empty" in err and not out, err
+    ran = []
+    with pytest.raises(CapamanError, match="the output folder is empty"):
+        run_sweep([{"case": 1, "method": "timescale", "out": str(tmp_path)}, {"case": 1, "method": "timescale", "out": " "}],
+                  progress=lambda *args: ran.append(args))
+    assert not ran and not list(tmp_path.iterdir())
+
+
 def test_optimize_command_bad_input(capsys, tmp_path):
     for argv, message in [
         (["--weights", "-1", "1"], "non-negative"), (["--weights", "0", "0"], "not both zero"),
