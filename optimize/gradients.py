@@ -19,6 +19,7 @@ inside the functions that need it, so nothing else pays for importing JAX.
   ``$XDG_CACHE_HOME/capaman/jax``, else ``~/.cache/capaman/jax``), unless the program has set a
   cache directory of its own. A cold compilation of the value and gradient costs 4-11 s on a
   loaded two-core machine; from the cache a new process is ready in about 1 s (trace, lower, load).
+  A cache path that cannot be a writable folder is one warning line, and the run compiles without it.
 * **Kinks.** The absolute work integrates |tau_k alpha_dot_k|, which has no derivative where one
   sample's power is exactly zero (a crank at rest for an instant; on the symmetric initial
   trajectories of cases 1, 3 and 4 the middle sample sits there). The objective is kept exactly
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import time
 import weakref
 from pathlib import Path
@@ -60,15 +62,36 @@ def cache_directory() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "capaman" / "jax"
 
 
+def cache_problem(directory: Path) -> str | None:
+    """Why ``directory`` cannot hold the compilation cache (made if missing), or None if it can."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        return "it is a file, not a folder"
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    if not os.access(directory, os.W_OK | os.X_OK):
+        return "it is not writable"
+    return None
+
+
 def _configure() -> None:
     """Point JAX's persistent compilation cache at :func:`cache_directory` (once, before the first
-    compilation; a cache directory the program chose itself is kept), caching every entry."""
+    compilation; a cache directory the program chose itself is kept), caching every entry. A
+    directory that cannot hold it (a file, not writable) is one warning line on stderr, and the
+    run compiles without the cache: JAX would warn at every entry it fails to read or write."""
     if _SETUP["configured"]:
         return
     if not jax.config.jax_compilation_cache_dir:
-        jax.config.update("jax_compilation_cache_dir", str(cache_directory()))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        directory = cache_directory()
+        problem = cache_problem(directory)
+        if problem is None:
+            jax.config.update("jax_compilation_cache_dir", str(directory))
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+            jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        else:
+            print(f"capaman: warning: the JAX compilation cache {directory} cannot be used ({problem}; set "
+                  "$CAPAMAN_JAX_CACHE to a folder): compiling without it", file=sys.stderr)
     _SETUP["configured"] = True
 
 

@@ -224,3 +224,19 @@ def test_the_compilation_cache_is_set_before_the_first_compilation_and_not_in_th
     gradients.ExactObjective(problems[2])
     where = jax.config.jax_compilation_cache_dir
     assert where and ROOT not in __import__("pathlib").Path(where).resolve().parents
+
+
+def test_a_compilation_cache_that_cannot_be_a_folder_is_one_warning_line_and_the_run_goes_on(tmp_path):
+    # JAX itself would warn, in several lines, at every entry it fails to read or write
+    cache = tmp_path / "cache"
+    cache.write_text("not a folder")
+    code = ("from capaman_sim.cases import load_case; from capaman_sim.model import RobotParameters; "
+            "from optimize.gradients import batch_energy; t = load_case(1).initial_trajectory(n_points=8); "
+            "print(batch_energy(RobotParameters.load(), t.control_points[None], [t.duration], 5, 'absolute')[0])")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                            env={**__import__("os").environ, "CAPAMAN_JAX_CACHE": str(cache)})
+    assert result.returncode == 0, result.stderr
+    assert 0.5 < float(result.stdout) < 5  # case 1's initial trajectory: a joule or so, on 5 samples
+    assert result.stderr == (f"capaman: warning: the JAX compilation cache {cache} cannot be used (it is a file, not "
+                             "a folder; set $CAPAMAN_JAX_CACHE to a folder): compiling without it\n"), result.stderr
+    assert cache.read_text() == "not a folder"
