@@ -554,7 +554,7 @@ def _bounds_hold(result, case, data) -> bool:
     """Whether an optimum keeps the case's angle bounds on a grid ten times finer than the
     optimiser's (the reason added to ``data["problems"]`` when not)."""
     try:
-        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["samples"])
+        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["search_samples"])
         return True
     except CapamanError as exc:
         data.setdefault("problems", []).append(f"{case.name} {result.method} (rest {result.rest}): {exc}")

@@ -192,7 +192,7 @@ def finite_difference_gradient(function, x, step: float = 1e-6):
 
 def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, measure, samples, T_bounds):
     """The reduced optimum with N_p = 80 (sampled at the 80 knots and interpolated, or under
-    rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores."""
+    rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores on the check grid."""
     trajectory = problem_reduced.decode(x)
     T = float(trajectory.duration)
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest)
@@ -201,10 +201,12 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
     else:
         knots = np.linspace(0.0, T, DEFAULT_POINTS)
         genes = problem.encode(CubicBSplineTrajectory.from_points(trajectory(knots).T, T))
-    scores = problem.evaluate(genes[None])
+    checked = problem.checked()  # scored as results are, on the check grid
+    scores = checked.evaluate(genes[None])
     finite = lambda value: float(value) if np.isfinite(value) else None  # noqa: E731  (strict JSON)
     return {"n_points": DEFAULT_POINTS, "objective": finite(scores.objective[0]), "energy": finite(scores.energy[0]),
-            "T": T, "bound_violation_rad": float(scores.violation[0]), "feasible": bool(scores.feasible[0])}
+            "T": T, "bound_violation_rad": float(scores.violation[0]), "feasible": bool(scores.feasible[0]),
+            "samples": checked.samples}
 
 
 def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,

@@ -6,6 +6,11 @@
 * NSGA-II (pymoo) on (E / E0, T / T0) with the angle bounds as a constraint, for comparison;
 * the hypervolume of each front on the normalised objectives (E / E0, T / T0) with the fixed
   reference point ``REFERENCE_POINT`` = (2, 4): points beyond it do not count.
+
+Every point of both fronts, the time-scaling curve and E0 are reported on the check grid, 20
+times finer than the one the optimisers search on (``optimize.problem``, "The check grid"): on
+its own grid the front's long-duration minima lie below the work against gravity, a strict lower
+bound.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from scipy.optimize import minimize
 
 from capaman_sim.cases import CASE_DIR
 from capaman_sim.errors import CapamanError
+from capaman_sim.limits import check_limit
 from capaman_sim.fileio import save_figure
 
 from .methods import REDUCED_POINTS, Tracker, check_seed, finite_difference_gradient
@@ -39,17 +45,33 @@ def hypervolume(points, reference=REFERENCE_POINT) -> float:
     return float(HV(ref_point=np.asarray(reference, dtype=float))(points[inside]))
 
 
+class _DurationSpent(Exception):
+    """Raised inside one duration's SLSQP when its share of the front's budget is spent."""
+
+
+def front_minimum_budget(problem: TrajectoryProblem, durations) -> tuple[int, str]:
+    """The least budget (evaluations per front) a front of ``problem`` over ``durations`` can
+    keep, and what needs it: one NSGA-II generation, and one central-difference gradient of the
+    shape genes at every duration of the epsilon-constraint front."""
+    gradient = 2 * (problem.n_var - 1) + 1
+    minimum = max(NSGA_POPULATION, len(durations) * gradient)
+    return minimum, (f"one NSGA-II generation of {NSGA_POPULATION}, and one gradient ({gradient} evaluations) at each "
+                     f"of the {len(durations)} durations of the epsilon-constraint front")
+
+
 def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absolute", samples=DEFAULT_SAMPLES,
                        n_points=REDUCED_POINTS, progress=None, budget=None) -> dict:
-    """Minimum energy at each fixed duration (s). Returns T, E (J), the genes and evaluations.
-    ``budget``, if given, is the number of objective evaluations to spend over all durations
-    (shared equally, as SLSQP iterations of one central-difference gradient each; line searches
-    may add a few); otherwise each duration's SLSQP runs up to 200 iterations. ``progress(done, total, text)``,
-    if given, is called as each duration starts."""
+    """Minimum energy at each fixed duration (s). Returns T, E (J) and E0 on the check grid
+    (:meth:`~optimize.problem.TrajectoryProblem.checked`; ``search``: on the optimiser's grid),
+    the genes and evaluations. ``budget``, if given, is the number of objective evaluations to
+    spend over all durations, shared equally and kept (a duration's SLSQP stops where its share
+    ends, with the best point it evaluated); otherwise each duration's SLSQP runs up to 200
+    iterations. ``progress(done, total, text)``, if given, is called as each duration starts."""
     durations = np.asarray(sorted(durations), dtype=float)
     bounds = (min(durations.min(), case.T0) * 0.999, max(durations.max(), case.T0) * 1.001)
     problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
                                 weights=(1.0, 0.0), T_bounds=bounds)
+    share = None if budget is None else _front_budget(problem, durations, budget) // len(durations)
     tracker = Tracker(problem, 10**9, f"pareto {case.name}")
     G, g = problem.linear_bound_constraints()
     shape_bounds = list(zip(problem.xl[:-1], problem.xu[:-1]))
@@ -57,20 +79,30 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
     shape = problem.initial_x()[:-1]
     energies, genes = [], []
     # one SLSQP iteration costs a gradient: 2 n + 1 evaluations of the n shape genes
-    iterations = 200 if budget is None else max(1, int(budget) // len(durations) // (2 * len(shape) + 1))
+    iterations = 200 if share is None else share // (2 * len(shape) + 1)
     for k, T in enumerate(durations):
         if progress is not None:
             progress(k, len(durations), f"duration {k + 1} of {len(durations)}, T = {T:g} s")
         ratio = T / problem.T0  # the duration gene, T / T0, held fixed
+        spent, best = tracker.evaluations, {"f": np.inf, "shape": shape}
 
         def energy_at_fixed_duration(shapes):
-            return tracker.penalised_f(np.column_stack([shapes, np.full(len(shapes), ratio)]))
+            if share is not None and tracker.evaluations + len(shapes) > spent + share:
+                raise _DurationSpent
+            f = tracker.penalised_f(np.column_stack([shapes, np.full(len(shapes), ratio)]))
+            i = int(np.argmin(f))
+            if f[i] < best["f"]:
+                best.update(f=f[i], shape=shapes[i].copy())
+            return f
 
         constraint = {"type": "ineq", "fun": lambda s: G[:, :-1] @ s + G[:, -1] * ratio + g, "jac": lambda s: G[:, :-1]}
-        found = minimize(lambda s: finite_difference_gradient(energy_at_fixed_duration, s), shape, jac=True,
-                         method="SLSQP", bounds=shape_bounds, constraints=[constraint],
-                         options={"maxiter": iterations, "ftol": 1e-10})
-        candidate = np.append(found.x, ratio)
+        try:
+            found = minimize(lambda s: finite_difference_gradient(energy_at_fixed_duration, s), shape, jac=True,
+                             method="SLSQP", bounds=shape_bounds, constraints=[constraint],
+                             options={"maxiter": iterations, "ftol": 1e-10}).x
+        except _DurationSpent:
+            found = best["shape"]
+        candidate = np.append(found, ratio)
         scores = problem.evaluate(candidate[None])
         if not scores.feasible[0]:  # keep the warm start rather than an infeasible point
             candidate = np.append(shape, ratio)
@@ -78,13 +110,28 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
         shape = candidate[:-1]
         energies.append(float(scores.energy[0]))
         genes.append(candidate.tolist())
-    return {"T": durations.tolist(), "E": energies, "genes": genes, "evaluations": tracker.evaluations,
-            "wall_time": time.perf_counter() - start, "E0": problem.E0, "T0": problem.T0, "n_points": n_points}
+    checked = problem.checked()  # every point scored again, E0 too, on the check grid
+    return {"T": durations.tolist(), "E": checked.evaluate(np.array(genes)).energy.tolist(), "genes": genes,
+            "evaluations": tracker.evaluations, "wall_time": time.perf_counter() - start, "E0": checked.E0,
+            "T0": problem.T0, "n_points": n_points, "samples": checked.samples,
+            "search": {"samples": problem.samples, "E": energies, "E0": problem.E0}}
+
+
+def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
+    """``budget`` if a front of ``problem`` over ``durations`` can keep it (:func:`front_minimum_budget`),
+    else one line stating the minimum."""
+    budget = check_limit("budget", budget, "the budget")
+    minimum, needs = front_minimum_budget(problem, durations)
+    if budget < minimum:
+        raise CapamanError(f"a pareto budget of {int(budget)} evaluation{'s' * (budget != 1)} per front is below its "
+                           f"minimum of {minimum} for {problem.case.name}: {needs}")
+    return int(budget)
 
 
 def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=REDUCED_POINTS, pop_size=100,
           generations=100, seed=0, T_bounds=(0.1, 3.0), progress=None) -> dict:
-    """NSGA-II front on (E / E0, T / T0); the initial population holds the time-scaled initial
+    """NSGA-II front on (E / E0, T / T0), its E and E0 reported on the check grid as
+    :func:`epsilon_constraint`'s; the initial population holds the time-scaled initial
     trajectory over the duration range besides random candidates. ``progress(done, total,
     text)``, if given, is called after each generation."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -106,22 +153,28 @@ def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=RE
                             ("n_gen", generations), seed=seed, verbose=False, callback=Generations())
     if result.F is None:  # pymoo's answer when no candidate met the constraint
         raise CapamanError(f"NSGA-II found no trajectory of {case.name} within its angle bounds")
-    F = np.atleast_2d(result.F)
+    F, X = np.atleast_2d(result.F), np.atleast_2d(result.X)
     order = np.argsort(F[:, 1])
-    return {"E": (F[order, 0] * problem.E0).tolist(), "T": (F[order, 1] * problem.T0).tolist(),
+    checked = problem.checked()  # every point scored again, E0 too, on the check grid
+    return {"E": checked.evaluate(X[order]).energy.tolist(), "T": (F[order, 1] * problem.T0).tolist(),
             "evaluations": int(result.algorithm.evaluator.n_eval), "wall_time": time.perf_counter() - start,
-            "E0": problem.E0, "T0": problem.T0, "seed": seed, "pop_size": pop_size, "generations": generations}
+            "E0": checked.E0, "T0": problem.T0, "samples": checked.samples, "seed": seed, "pop_size": pop_size,
+            "generations": generations,
+            "search": {"samples": problem.samples, "E": (F[order, 0] * problem.E0).tolist(), "E0": problem.E0}}
 
 
 def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed=0, durations=DEFAULT_DURATIONS,
                  progress=None, nsga_generations=100, budget=None) -> dict:
     """Both fronts, their hypervolumes and the time-scaling curve of the initial trajectory.
-    ``budget``, if given, is each front's number of objective evaluations (NSGA-II: that many
-    over its population of 100, so ``budget // 100`` generations instead of
-    ``nsga_generations``). ``progress(done, total, text)``, if given, follows the durations of
+    ``budget``, if given, is each front's number of objective evaluations, kept (NSGA-II: that
+    many over its population of 100, so ``budget // 100`` generations instead of
+    ``nsga_generations``), and at least :func:`front_minimum_budget`. ``progress(done, total, text)``, if given, follows the durations of
     the epsilon-constraint front and then the NSGA-II generations."""
     seed = check_seed(seed)
-    generations = nsga_generations if budget is None else max(1, int(budget) // NSGA_POPULATION)
+    if budget is not None:  # both fronts keep it: refused at once if either cannot
+        budget = _front_budget(TrajectoryProblem(params, case, n_points=REDUCED_POINTS, samples=samples,
+                                                 measure=measure, weights=(1.0, 0.0)), durations, budget)
+    generations = nsga_generations if budget is None else budget // NSGA_POPULATION
     steps = len(durations) + generations
     report = None if progress is None else (lambda done, total, text: progress(done, steps, text))
     eps = epsilon_constraint(params, case, durations, measure, samples, progress=report, budget=budget)
@@ -130,7 +183,7 @@ def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed
                   progress=shifted)
     scaling_problem = TrajectoryProblem(params, case, samples=samples, measure=measure, weights=(1.0, 0.0),
                                         T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001))
-    scaled = scaling_problem.evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
+    scaled = scaling_problem.checked().evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
     E0, T0 = eps["E0"], eps["T0"]
     normalise = lambda T, E: np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])  # noqa: E731
     return {
@@ -212,7 +265,8 @@ def front_marks(params, case, study: dict, ours) -> dict:
         paper = other.paper_optimum
         if paper is None:
             continue
-        E0 = study["E0"] if other is case else initial_energy(params, other, DEFAULT_SAMPLES, measure)
+        E0 = study["E0"] if other is case else initial_energy(params, other, study["epsilon_constraint"]["samples"],
+                                                               measure)
         marks[f"paper, {other.name} (K1/K2 = {other.weights[0]:g}/{other.weights[1]:g}): T_opt, E_opt/E0 x our E0"] = \
             (paper["T_opt"], paper["E_opt"] / paper["E0"] * E0)
     return marks

@@ -37,6 +37,17 @@ once, with the same two coefficients).
 
 Time scaling makes the parameterisation cheap: all evaluations use the normalised grid
 s = t / T, whose basis matrices are computed once (``capaman_sim.trajectory.basis_matrix``).
+
+**The check grid.** The optimisers search on ``samples`` points (201), where the trapezoidal rule
+falls short of the absolute work: on a smooth integrand f its error is -(h^2 / 12) (f'(T) - f'(0)),
+and |tau alpha_dot| climbs steeply from zero at an optimum's start and falls back at its stop, so
+E comes out low there (0.6-0.7 % at SLSQP's full-resolution optima, 3.1 % at its energy-only optimum
+at T = 3 s) and an optimiser drifts towards the shapes where it does; the energy-time front's
+long-duration minima came out below the work against gravity, a strict lower bound. Every result
+and every front point is therefore scored again, by the same trapezoidal rule, on a grid
+:data:`CHECK_FACTOR` times finer (:meth:`TrajectoryProblem.checked`: 4,001 samples), E0 too, and
+that is the E and f reported; the optimiser's own figures are kept beside them. The objective the
+optimisers minimise is unchanged (``docs/energy-and-optimisation.md`` gives the errors measured).
 """
 
 from __future__ import annotations
@@ -50,9 +61,15 @@ from capaman_sim.cases import Case
 from capaman_sim.energy import check_measure
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import initial_energy, trajectory_energy
+from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest
 
 DEFAULT_SAMPLES = 201
+# The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
+# trapezoidal rule still leaves a front's minimum at 1.5 s (case 1, warm-started at 0.8 s) 7.6e-7 J
+# below the work against gravity, a strict lower bound it lies 5.7e-6 J above; at 20 its error
+# there is 1.6e-6 J, and at most 1.1e-5 of E on every optimiser's optimum of the five cases
+CHECK_FACTOR = 20
 DEFAULT_T_BOUNDS = (0.1, 3.0)  # s
 VIOLATION_TOL = 1e-12  # rad: round-off allowed where the trajectory starts and ends on a bound
 PENALTY = 100.0  # per radian of bound violation, for the optimisers that rank infeasible candidates
@@ -76,6 +93,15 @@ def check_weights(weights) -> tuple:
     if not np.isfinite(k1 + k2):  # f of the initial trajectory itself, K1 + K2, would be inf
         raise CapamanError(f"weights K1 K2 = {k1:g} {k2:g} overflow f = K1 E/E0 + K2 T/T0 (K1 + K2 is not finite)")
     return k1, k2
+
+
+def check_samples(samples: int, n_points: int = DEFAULT_POINTS) -> int:
+    """The check grid of an optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as
+    fine, 20 (S - 1) + 1 points (4,001 for 201, every point of the optimiser's grid among them),
+    within the samples and grid limits (:mod:`capaman_sim.limits`; at them as fine as they allow,
+    never coarser than the optimiser's). ``n_points``: the N_p of the splines scored (E0's is 80)."""
+    finest = min(LIMITS["samples"].high, LIMITS["grid"].high // (max(int(n_points), DEFAULT_POINTS) + 2))
+    return max(int(samples), min(CHECK_FACTOR * (int(samples) - 1) + 1, int(finest)))
 
 
 def e0_floor(params, measure: str) -> tuple[float, str]:
@@ -268,6 +294,16 @@ class TrajectoryProblem:
     def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
         """:meth:`Evaluation.penalised` of the candidates ``x``."""
         return self.evaluate(x).penalised(penalty)
+
+    def checked(self) -> "TrajectoryProblem":
+        """This problem on its check grid (:func:`check_samples`), E0 included: what every result
+        and front reports (module docstring, "The check grid")."""
+        if not hasattr(self, "_checked"):
+            fine = check_samples(self.samples, self.n_points)
+            self._checked = self if fine == self.samples else TrajectoryProblem(
+                self.params, self.case, n_points=self.n_points, samples=fine, measure=self.measure,
+                weights=self.weights, T_bounds=self.T_bounds, rest=self.rest)
+        return self._checked
 
 
 class PymooProblem(Problem):

@@ -4,12 +4,16 @@ Keys (README "Result files"): ``case`` (number or null), ``case_key`` (the case'
 ``case_definition`` (the whole case, as a case file's keys), ``method``, ``seed`` (null for the
 deterministic methods, timescale and slsqp), ``weights`` [K1, K2], ``T`` (s),
 ``objective`` (f), ``energy`` (every measure, J; ``copper`` in N^2 m^2 s), ``energy_measure``,
-``E0`` (J), ``T0`` (s), ``n_points``, ``control_points`` (3 lists of N_p + 2, rad),
+``E0`` (J), ``T0`` (s) -- E, E0 and f on the check grid, 20 times finer than the optimiser's
+(``settings.samples`` points; :meth:`~optimize.problem.TrajectoryProblem.checked`) --, ``search``
+(``samples``, ``objective``, ``energy``, ``E0`` on the grid the optimiser searched on, and
+``energy_error``, its E less the check grid's), ``n_points``, ``control_points`` (3 lists of N_p + 2, rad),
 ``rest`` (the end condition: "velocity", zero end rates, or "accel", zero end rates and
 accelerations), ``peak_torque`` (N m per leg), ``evaluations``, ``wall_time`` (s), ``feasible``, ``settings``
-(including ``samples``, the time grid E was computed on, and ``calibration``, the model's
-calibration record, :mod:`capaman_sim.calibration`), ``versions`` and ``history``
-(``[evaluations, best f, wall seconds]`` rows), plus ``extra`` (method-specific figures).
+(including ``samples``, the time grid E was computed on, ``search_samples``, the optimiser's, and
+``calibration``, the model's calibration record, :mod:`capaman_sim.calibration`), ``versions`` and
+``history`` (``[evaluations, best f on the optimiser's grid, wall seconds]`` rows), plus ``extra``
+(method-specific figures).
 
 A result's file name (:func:`result_name`) holds the case key, the method, every setting that
 changes the result and is not at its default, and the seed of a method that draws random numbers,
@@ -96,6 +100,7 @@ class OptimizationResult:
     rest: str = "velocity"
     case_key: str = ""
     case_definition: dict = field(default_factory=dict)  # the case file's keys (Case.to_dict)
+    search: dict = field(default_factory=dict)  # f, E, E0 on the optimiser's own grid, and E's error there
 
     @property
     def trajectory(self) -> CubicBSplineTrajectory:
@@ -112,7 +117,7 @@ class OptimizationResult:
                 "energy_measure": self.energy_measure, "E0": self.E0, "T0": self.T0,
                 "peak_torque": self.peak_torque, "evaluations": self.evaluations,
                 "wall_time": self.wall_time, "feasible": self.feasible, "settings": self.settings,
-                "versions": self.versions, "history": self.history, "extra": self.extra}
+                "search": self.search, "versions": self.versions, "history": self.history, "extra": self.extra}
 
     def save(self, path) -> Path:
         """Write the result JSON to ``path`` atomically (a previous file is never lost)."""
@@ -146,26 +151,34 @@ def non_finite_key(value, where: str = "") -> str | None:
 
 def make_result(problem, method: str, x, seed, evaluations: int, wall_time: float, history: list,
                 settings: dict, extra: dict | None = None) -> OptimizationResult:
-    """Score the genes ``x`` of ``problem`` with every energy measure and package the run."""
+    """Package the run whose best genes are ``x`` of ``problem``: E in every measure, E0 and f of
+    eq. 13 on the problem's check grid (:meth:`~optimize.problem.TrajectoryProblem.checked`, 20
+    times finer than the grid the optimiser searched on), with the optimiser's own figures under
+    ``search``. A trajectory that leaves the angle bounds on either grid, or whose f is not finite,
+    is no result (one line)."""
     x = np.asarray(x, dtype=float)
-    scores = problem.evaluate(x[None])
+    checked = problem.checked()
+    scores, check = problem.evaluate(x[None]), checked.evaluate(x[None])
     case_method = f"{problem.case.name} {method}"
-    if not scores.feasible[0]:
-        raise CapamanError(f"{case_method}: its best trajectory is not feasible (E = {scores.energy[0]:.6g}, bound "
-                           f"violation {scores.violation[0]:.3g} rad): no result")
-    if not np.isfinite(scores.objective[0]):
-        raise CapamanError(f"{case_method}: f of eq. 13 = {scores.objective[0]} is not finite (weights K1 K2 = "
+    for grid, on in ((problem, scores), (checked, check)):
+        if not on.feasible[0]:
+            raise CapamanError(f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
+                               f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad): no result")
+    if not (np.isfinite(check.objective[0]) and np.isfinite(scores.objective[0])):
+        raise CapamanError(f"{case_method}: f of eq. 13 = {check.objective[0]} is not finite (weights K1 K2 = "
                            f"{problem.weights[0]:g} {problem.weights[1]:g}): no result")
     trajectory = problem.decode(x)
-    evaluation = evaluate_trajectory(problem.params, trajectory, problem.samples)
-    settings = dict(settings, samples=problem.samples, n_points=problem.n_points,
+    evaluation = evaluate_trajectory(problem.params, trajectory, checked.samples)
+    settings = dict(settings, samples=checked.samples, search_samples=problem.samples, n_points=problem.n_points,
                     T_bounds=list(problem.T_bounds), energy_measure=problem.measure, rest=problem.rest)
+    search = {"samples": problem.samples, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
+              "E0": problem.E0, "energy_error": float(scores.energy[0]) - evaluation.energy[problem.measure]}
     return OptimizationResult(
         case=problem.case.number, method=method, seed=seed, weights=tuple(problem.weights),
-        T=float(trajectory.duration), objective=float(scores.objective[0]), energy=evaluation.energy,
-        energy_measure=problem.measure, E0=problem.E0, T0=problem.T0,
+        T=float(trajectory.duration), objective=float(check.objective[0]), energy=evaluation.energy,
+        energy_measure=problem.measure, E0=checked.E0, T0=problem.T0,
         control_points=trajectory.control_points,
         peak_torque=evaluation.peak_torque.tolist(),
-        evaluations=int(evaluations), wall_time=float(wall_time), feasible=bool(scores.feasible[0]),
+        evaluations=int(evaluations), wall_time=float(wall_time), feasible=True,
         settings=settings, history=history, extra=extra or {}, rest=problem.rest, case_key=problem.case.key,
-        case_definition=problem.case.to_dict())
+        case_definition=problem.case.to_dict(), search=search)

@@ -135,7 +135,8 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
         document = json.loads((out / name).read_text())
         assert document["settings"]["calibration"] == record.to_json()
         case = load_case(document["case"])
-        assert document["E0"] == pytest.approx(initial_energy_at(calibrated, case), rel=1e-12)
+        # E0 on the optimisers' grid, where the fit computes it (the result's own E0 is on its check grid)
+        assert document["search"]["E0"] == pytest.approx(initial_energy_at(calibrated, case), rel=1e-12)
     result = out / "case2_slsqp_budget400_calpaper.json"
     code, text, err = run(capsys, "--calibration", "paper", "evaluate", "--trajectory", result, "--json", tmp_path / "e.json")
     assert code == 0 and "warning" not in err and "calibration paper" in text
@@ -189,7 +190,7 @@ def test_a_job_applies_its_recorded_calibration_without_fitting_again(params, ca
     recorded = Calibration("paper", 2.0, (0.0, 0.0, -2.0), 1.0)  # not what the fit gives: applied as recorded
     document = run_job({"case": "1", "method": "timescale", "calibration": recorded.to_json()})
     assert document["settings"]["calibration"] == recorded.to_json()
-    assert document["E0"] == pytest.approx(initial_energy_at(with_gravity(params, 2.0), cases[0]), rel=1e-12)
+    assert document["search"]["E0"] == pytest.approx(initial_energy_at(with_gravity(params, 2.0), cases[0]), rel=1e-12)
 
 
 def test_result_names_and_records(cases):

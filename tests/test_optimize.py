@@ -149,7 +149,9 @@ def test_ga_is_reproducible(params, cases):
     again = run_ga(params, cases[0], budget=2000, seed=7)
     assert first.objective == again.objective
     np.testing.assert_array_equal(first.control_points, again.control_points)
-    assert first.objective <= 1.0 and first.settings["budget"] == 2000 == 200 * first.settings["generations"]
+    # elitist: never worse than its start on the grid it searches (on the check grid it may be, by
+    # the quadrature error it drifted into)
+    assert first.search["objective"] <= 1.0 and first.settings["budget"] == 2000 == 200 * first.settings["generations"]
     assert 0 < first.evaluations < 2000  # only the individuals a generation changed are evaluated
 
 
@@ -250,7 +252,7 @@ def test_better_optimisers_beat_the_ga_and_the_time_scaling_baseline(params, cas
     for result in (ga, scaling, slsqp, cmaes):
         assert result.feasible
         # the bounds hold on a grid ten times finer than the optimiser's
-        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["samples"])
+        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["search_samples"])
     assert slsqp.n_points == 80  # the full problem, by the ladder
     recovered = cmaes.extra["recovered_n_points_80"]
     assert recovered["objective"] == pytest.approx(cmaes.objective, rel=1e-3)
@@ -354,6 +356,11 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
                 "settings", "versions", "history"):
         assert key in document
     assert document["rest"] == "velocity"
+    # E, E0 and f on the check grid, 20 times finer than the 201 samples searched on, whose own
+    # figures come beside them: there the optimum's E reads low
+    assert document["settings"]["samples"] == 4001 and document["settings"]["search_samples"] == 201
+    assert document["search"]["samples"] == 201 and document["search"]["energy_error"] < 0
+    assert document["search"]["energy"] - document["energy"]["absolute"] == document["search"]["energy_error"]
     # the stored E, against the absolute work of MuJoCo's torques on the stored grid, and f of eq. 13
     trajectory = CubicBSplineTrajectory.from_dict(document)
     samples = document["settings"]["samples"]

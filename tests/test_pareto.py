@@ -6,7 +6,8 @@ import pytest
 from capaman.cli import main
 from capaman_sim.cases import load_case
 from capaman_sim.errors import CapamanError
-from optimize.pareto import nsga2
+from optimize.methods import run_slsqp
+from optimize.pareto import epsilon_constraint, nsga2
 from optimize.problem import E0_FLOOR, TrajectoryProblem
 
 STILL = "start_deg = [70.0, 70.0, 70.0]\nend_deg = [70.0, 70.0, 70.0]\nT0 = 0.5\n"
@@ -56,3 +57,45 @@ def test_a_case_with_a_leg_that_holds_still_gets_a_front(params, tmp_path):
     path.write_text(ONE_LEG_STILL)
     front = nsga2(params, load_case(path), pop_size=20, generations=2)
     assert len(front["E"]) >= 1 and np.all(np.isfinite(front["E"]))
+
+
+def gravity_floor(model, params, case, top_deg: float = 90.0) -> float:
+    """The least absolute work (J) of any rest-to-rest motion of ``case`` whose cranks, all equal,
+    pass ``top_deg`` where the potential energy is highest: the work of any part of a motion is at
+    least its change of potential energy, so ``2 V(top) - V(start) - V(end)``. V is MuJoCo's
+    (``mj_energyPos``) at poses whose loops MuJoCo closes itself: nothing of the analytic model."""
+    from capaman_sim.simulation.assembly import close_loops, mechanical_energy
+
+    def potential(alpha):
+        qpos = close_loops(model, params, alpha)
+        return float(mechanical_energy(model, qpos, np.zeros(model.nv))[0])
+
+    return 2 * potential(np.radians([top_deg] * 3)) - potential(case.start) - potential(case.end)
+
+
+def test_no_reported_energy_lies_below_the_work_against_gravity(model, params, cases):
+    # cases 1 and 4: all legs 50 -> 130 deg, the platform rises to its top at 90 deg and falls back
+    floor = gravity_floor(model, params, cases[0])
+    assert floor == pytest.approx(0.859192, abs=1e-6)  # 2 (V(90) - V(50)): 59 % of case 1's E0
+    # the front's minimum at T = 1.5 s (warm-started at 0.8 s) lies 5.7e-6 J above the floor; on
+    # the optimiser's 201 samples it reads 6.3e-4 J below it, on 2,001 still 7.6e-7 J below
+    front = epsilon_constraint(params, cases[0], durations=(0.8, 1.5))
+    assert min(front["E"]) >= floor - 1e-12, (front["E"], floor)
+    long = run_slsqp(params, cases[0], weights=(1.0, 0.0))  # energy alone: the longest duration allowed
+    assert long.T > 2.9 and long.energy["absolute"] >= floor - 1e-12, (long.energy["absolute"], floor)
+    assert long.objective == pytest.approx(long.energy["absolute"] / long.E0, rel=1e-12)
+
+
+def test_a_front_keeps_its_budget_and_refuses_one_below_its_minimum(params, cases, capsys, tmp_path):
+    from optimize.pareto import pareto_study
+
+    # case 1: one NSGA-II generation of 100, one gradient of its 6 shape genes (13 evaluations)
+    # at each of the 16 default durations: 208
+    err = one_line_error(capsys, "pareto", "--case", "1", "--budget", "207", "--out", tmp_path)
+    assert "a pareto budget of 207 evaluations per front is below its minimum of 208 for case 1: " in err
+    assert not list(tmp_path.iterdir())
+    with pytest.raises(CapamanError, match="below its minimum of 100 for case 1: one NSGA-II generation of 100"):
+        pareto_study(params, cases[0], durations=(0.3, 0.6), budget=99)
+    for budget in (100, 160):
+        study = pareto_study(params, cases[0], durations=(0.3, 0.6), budget=budget)
+        assert study["epsilon_constraint"]["evaluations"] <= budget and study["nsga2"]["evaluations"] <= budget
