@@ -81,8 +81,10 @@ def test_no_reported_energy_lies_below_the_work_against_gravity(model, params, c
     # the optimiser's 201 samples it reads 6.3e-4 J below it, on 2,001 still 7.6e-7 J below
     front = epsilon_constraint(params, cases[0], durations=(0.8, 1.5))
     assert min(front["E"]) >= floor - 1e-12, (front["E"], floor)
+    assert front["search"]["E"][-1] < floor  # what the optimiser's own grid makes of the 1.5 s minimum
     long = run_slsqp(params, cases[0], weights=(1.0, 0.0))  # energy alone: the longest duration allowed
     assert long.T > 2.9 and long.energy["absolute"] >= floor - 1e-12, (long.energy["absolute"], floor)
+    assert long.search["energy"] < floor
     assert long.objective == pytest.approx(long.energy["absolute"] / long.E0, rel=1e-12)
 
 
