@@ -133,7 +133,8 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
                        "f": f_stage, "best_f": tracker.best_f, "seconds": round(time.perf_counter() - start, 4),
                        "message": message})
         if progress is not None:
-            progress(f"{tracker.label}: rung N_p = {level}, f = {tracker.best_f:.6f}")
+            progress(f"{tracker.label}: rung N_p = {level}, f = {tracker.best_f:.6f} on the {problem.samples} samples "
+                     "searched")
         if tracker.exhausted:
             break
     return stages

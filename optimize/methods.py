@@ -78,7 +78,8 @@ class Tracker:
         self.history.append([self.evaluations, self.best_f, round(self.wall(), 4)])
         if self.progress is not None and self.wall() - self._last_report > 0.5:
             self._last_report = self.wall()
-            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f}")
+            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f} on the "
+                          f"{self.problem.samples} samples searched")
         penalised = scores.penalised(PENALTY)
         return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
 
@@ -166,7 +167,8 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
             tracker.history.append([algorithm.evaluator.n_eval, best, round(time.perf_counter() - start, 4)])
             if progress is not None and (algorithm.n_iter % 10 == 0 or algorithm.n_iter == generations):
                 progress(f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
-                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f}")
+                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f} on the {problem.samples} "
+                         "samples searched")
 
     algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x())
     result = pymoo_minimize(PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed,
