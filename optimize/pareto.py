@@ -23,10 +23,9 @@ from scipy.optimize import minimize
 
 from capaman_sim.cases import CASE_DIR
 from capaman_sim.errors import CapamanError
-from capaman_sim.limits import check_limit
 from capaman_sim.fileio import save_figure
 
-from .methods import REDUCED_POINTS, Tracker, check_seed, finite_difference_gradient
+from .methods import REDUCED_POINTS, Tracker, check_seed, finite_difference_gradient, run_budget
 from .problem import DEFAULT_SAMPLES, ParetoProblem, TrajectoryProblem
 
 REFERENCE_POINT = (2.0, 4.0)  # (E / E0, T / T0)
@@ -118,14 +117,10 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
 
 
 def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
-    """``budget`` if a front of ``problem`` over ``durations`` can keep it (:func:`front_minimum_budget`),
-    else one line stating the minimum."""
-    budget = check_limit("budget", budget, "the budget")
+    """``budget`` (evaluations per front) if a front of ``problem`` over ``durations`` can keep it
+    (:func:`front_minimum_budget`), else one line stating the minimum."""
     minimum, needs = front_minimum_budget(problem, durations)
-    if budget < minimum:
-        raise CapamanError(f"a pareto budget of {int(budget)} evaluation{'s' * (budget != 1)} per front is below its "
-                           f"minimum of {minimum} for {problem.case.name}: {needs}")
-    return int(budget)
+    return run_budget("pareto", budget, minimum, f"per front for {problem.case.name}, {needs}")
 
 
 def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=REDUCED_POINTS, pop_size=100,
@@ -168,8 +163,9 @@ def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed
     """Both fronts, their hypervolumes and the time-scaling curve of the initial trajectory.
     ``budget``, if given, is each front's number of objective evaluations, kept (NSGA-II: that
     many over its population of 100, so ``budget // 100`` generations instead of
-    ``nsga_generations``), and at least :func:`front_minimum_budget`. ``progress(done, total, text)``, if given, follows the durations of
-    the epsilon-constraint front and then the NSGA-II generations."""
+    ``nsga_generations``), and at least :func:`front_minimum_budget`. ``progress(done, total,
+    text)``, if given, follows the durations of the epsilon-constraint front and then the NSGA-II
+    generations."""
     seed = check_seed(seed)
     if budget is not None:  # both fronts keep it: refused at once if either cannot
         budget = _front_budget(TrajectoryProblem(params, case, n_points=REDUCED_POINTS, samples=samples,

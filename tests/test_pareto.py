@@ -94,9 +94,9 @@ def test_a_front_keeps_its_budget_and_refuses_one_below_its_minimum(params, case
     # case 1: one NSGA-II generation of 100, one gradient of its 6 shape genes (13 evaluations)
     # at each of the 16 default durations: 208
     err = one_line_error(capsys, "pareto", "--case", "1", "--budget", "207", "--out", tmp_path)
-    assert "a pareto budget of 207 evaluations per front is below its minimum of 208 for case 1: " in err
+    assert "a pareto budget of 207 evaluations is below its minimum of 208: per front for case 1, one NSGA-II" in err
     assert not list(tmp_path.iterdir())
-    with pytest.raises(CapamanError, match="below its minimum of 100 for case 1: one NSGA-II generation of 100"):
+    with pytest.raises(CapamanError, match="below its minimum of 100: per front for case 1, one NSGA-II generation"):
         pareto_study(params, cases[0], durations=(0.3, 0.6), budget=99)
     for budget in (100, 160):
         study = pareto_study(params, cases[0], durations=(0.3, 0.6), budget=budget)
