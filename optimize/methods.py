@@ -8,7 +8,6 @@
   ``optimize.gradients``), by the resolution ladder of ``optimize.ladder`` (rungs N_p = 8, or 10
   with ``rest="accel"``, then 20, then the 80 points), from the time-scaled initial trajectory,
   with the gene box as its only constraint (it implies the angle bounds: ``optimize.problem``);
-  ``n_starts`` > 1 adds seeded perturbations of that start;
 * ``cmaes``: CMA-ES (the ``cma`` package) on a reduced parameterisation (N_p = 8: six free
   control points per independent leg, and T / T0; N_p = 10 with ``rest="accel"``, which pins
   three control points at each end instead of two, so that the genes are the same six), whole
@@ -19,7 +18,8 @@ and interpolated; with ``rest="accel"``, the N_p = 80 rest-accel spline closest 
 grid) and scored again, reported under ``extra["recovered_n_points_80"]``. Every runner takes
 ``rest`` ("velocity", the paper's zero end rates, or "accel", zero end accelerations as well).
 Every method returns an :class:`~optimize.results.OptimizationResult`; the same seed gives the
-same result.
+same result. Only the GA and CMA-ES draw random numbers (``optimize.SEEDED_METHODS``): time scaling
+and SLSQP are deterministic, check the seed as the others do, and record none.
 """
 
 from __future__ import annotations
@@ -78,17 +78,26 @@ class Tracker:
         self.history.append([self.evaluations, self.best_f, round(self.wall(), 4)])
         if self.progress is not None and self.wall() - self._last_report > 0.5:
             self._last_report = self.wall()
-            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f}")
+            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f} on the "
+                          f"{self.problem.samples} samples searched")
         penalised = scores.penalised(PENALTY)
         return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
 
 
-def _check_budget(budget) -> int:
+def run_budget(method: str, budget, minimum: int, needs: str) -> int:
+    """The evaluations a run of ``method`` may make: ``budget`` (its default when None), a whole
+    number within the budget limit and at least the method's ``minimum``, else one line naming
+    the minimum and what ``needs`` it. Every runner keeps to it: its ``evaluations`` never exceed
+    the budget its result is named with."""
     if budget is None:
-        return None
-    if int(budget) <= 0:
-        raise CapamanError(f"the budget must be a positive number of evaluations, got {budget}")
-    return int(check_limit("budget", int(budget), "the budget"))
+        budget = DEFAULT_BUDGETS[method]
+    budget = check_limit("budget", budget, "the budget")
+    if budget != int(budget):
+        raise CapamanError(f"the budget must be a whole number of evaluations, got {budget:g}")
+    if budget < minimum:
+        raise CapamanError(f"a {method} budget of {int(budget)} evaluation{'s' * (budget != 1)} is below its minimum "
+                           f"of {minimum}: {needs}")
+    return int(budget)
 
 
 def check_seed(seed) -> int:
@@ -104,16 +113,23 @@ def _problem(params, case, n_points, weights, measure, samples, T_bounds, rest=D
                              weights=weights, rest=rest, **kwargs)
 
 
-def time_scaling(problem: TrajectoryProblem, tracker: Tracker) -> float:
+SCAN_DURATIONS = 64  # the time scaling's batch scan over the duration bounds
+BRENT_EVALUATIONS = 2  # scipy's bounded Brent evaluates f twice even with maxiter = 1
+TIME_SCALING_EVALUATIONS = SCAN_DURATIONS + BRENT_EVALUATIONS
+TIME_SCALING_NEEDS = f"the time scaling's scan of {SCAN_DURATIONS} durations and {BRENT_EVALUATIONS} steps of Brent's method"
+
+
+def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0) -> float:
     """Best duration (s) for the initial shape: a batch scan over the duration bounds, refined by
-    bounded Brent iterations."""
+    bounded Brent iterations within the tracker's budget less ``reserve`` evaluations (kept for
+    what follows; the budget must hold :data:`TIME_SCALING_EVALUATIONS` + ``reserve``)."""
     lo, hi = problem.T_bounds
-    grid = np.geomspace(lo, hi, 64)
+    grid = np.geomspace(lo, hi, SCAN_DURATIONS)
     genes = np.stack([problem.initial_x(T) for T in grid])
     f = tracker.penalised_f(genes)
     i = int(np.argmin(f))
     bracket = (grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
-    remaining = max(tracker.budget - tracker.evaluations, 1)
+    remaining = max(tracker.budget - tracker.evaluations - reserve, BRENT_EVALUATIONS)
     found = minimize_scalar(lambda T: float(tracker.penalised_f(problem.initial_x(T)[None])[0]),
                             bounds=bracket, method="bounded", options={"maxiter": remaining, "xatol": 1e-6})
     return float(found.x) if found.fun <= f[i] else float(grid[i])
@@ -121,11 +137,14 @@ def time_scaling(problem: TrajectoryProblem, tracker: Tracker) -> float:
 
 def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None,
                   seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST):
-    seed = check_seed(seed)  # deterministic: recorded only
+    """The initial shape with its duration optimised. Deterministic: ``seed`` is checked like every
+    method's but changes nothing, and the result records none."""
+    check_seed(seed)
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
-    tracker = Tracker(problem, _check_budget(budget) or DEFAULT_BUDGETS["timescale"], f"timescale {case.name}", progress)
+    budget = run_budget("timescale", budget, TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS)
+    tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
-    return make_result(problem, "timescale", problem.initial_x(T), seed, tracker.evaluations, tracker.wall(),
+    return make_result(problem, "timescale", problem.initial_x(T), None, tracker.evaluations, tracker.wall(),
                        tracker.history, {"budget": tracker.budget})
 
 
@@ -135,10 +154,9 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
     from pymoo.optimize import minimize as pymoo_minimize
 
     seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["ga"]
+    budget = run_budget("ga", budget, pop_size, f"one generation of {pop_size} (the GA's budget is population x "
+                        "generations)")
     generations = budget // pop_size
-    if generations < 1:
-        raise CapamanError(f"a GA budget of {budget} evaluations is less than one generation of {pop_size}")
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"ga {case.name}", None)
     start = time.perf_counter()
@@ -149,7 +167,8 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
             tracker.history.append([algorithm.evaluator.n_eval, best, round(time.perf_counter() - start, 4)])
             if progress is not None and (algorithm.n_iter % 10 == 0 or algorithm.n_iter == generations):
                 progress(f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
-                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f}")
+                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f} on the {problem.samples} "
+                         "samples searched")
 
     algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x())
     result = pymoo_minimize(PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed,
@@ -175,7 +194,7 @@ def finite_difference_gradient(function, x, step: float = 1e-6):
 
 def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, measure, samples, T_bounds):
     """The reduced optimum with N_p = 80 (sampled at the 80 knots and interpolated, or under
-    rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores."""
+    rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores on the check grid."""
     trajectory = problem_reduced.decode(x)
     T = float(trajectory.duration)
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest)
@@ -184,20 +203,26 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
     else:
         knots = np.linspace(0.0, T, DEFAULT_POINTS)
         genes = problem.encode(CubicBSplineTrajectory.from_points(trajectory(knots).T, T))
-    scores = problem.evaluate(genes[None])
-    return {"n_points": DEFAULT_POINTS, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
-            "T": T, "bound_violation_rad": float(scores.violation[0])}
+    checked = problem.checked()  # scored as results are, on the check grid
+    scores = checked.evaluate(genes[None])
+    finite = lambda value: float(value) if np.isfinite(value) else None  # noqa: E731  (strict JSON)
+    return {"n_points": DEFAULT_POINTS, "objective": finite(scores.objective[0]), "energy": finite(scores.energy[0]),
+            "T": T, "bound_violation_rad": float(scores.violation[0]), "feasible": bool(scores.feasible[0]),
+            "samples": checked.samples}
 
 
 def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, n_starts=1, rest=DEFAULT_REST):
+              progress=None, T_bounds=None, n_points=None, rest=DEFAULT_REST):
+    """SLSQP by the ladder from the time-scaled initial trajectory. Deterministic: ``seed`` is
+    checked like every method's but changes nothing, and the result records none."""
     from threadpoolctl import threadpool_limits
 
     from .gradients import ExactObjective
-    from .ladder import ITERATIONS, climb
+    from .ladder import ITERATIONS, STAGE_EVALUATIONS as LADDER_STAGE_EVALUATIONS, climb
 
-    seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["slsqp"]
+    check_seed(seed)
+    budget = run_budget("slsqp", budget, TIME_SCALING_EVALUATIONS + LADDER_STAGE_EVALUATIONS,
+                        f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score")
     problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"slsqp {case.name}", progress)
     setup = time.perf_counter()
@@ -205,31 +230,17 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     objective(problem.initial_x())  # trace and compile, or load from the compilation cache
     setup = time.perf_counter() - setup
     tracker.start += setup  # the optimisation's wall time leaves out the one-off compilation
-    rng = np.random.default_rng(seed)
-
-    def start(rung, perturbed):
-        x = rung.initial_x(T_best)
-        if perturbed:  # a seeded perturbation of the time-scaled initial trajectory
-            x[:-1] += rng.normal(0.0, 0.05, len(x) - 1)
-            x[-1] *= np.exp(rng.normal(0.0, 0.2))
-        return np.clip(x, rung.xl, rung.xu)
-
-    runs = []
     # Every array here is small (at most 600 x 235): BLAS threads cost more than they give, and
     # several times more on a loaded machine (0.5 s a case becomes 3-4 s on two busy cores).
     with threadpool_limits(limits=1, user_api="blas"):
-        T_best = time_scaling(problem, tracker)
-        for k in range(max(int(n_starts), 1)):
-            if tracker.exhausted:
-                break
-            stages = climb(problem, objective, tracker, lambda rung: start(rung, k > 0), progress=progress)
-            runs.append({"start": "time-scaled initial trajectory" if k == 0 else "seeded perturbation of it",
-                         "start_T": T_best, "f": stages[-1]["best_f"] if stages else None, "stages": stages})
+        T_start = time_scaling(problem, tracker, reserve=LADDER_STAGE_EVALUATIONS)
+        stages = climb(problem, objective, tracker, lambda rung: rung.initial_x(T_start), progress=progress)
     if tracker.best_x is None:
         raise CapamanError(f"slsqp found no feasible trajectory for {case.name}")
-    extra = {"starts": runs, "setup_seconds": round(setup, 3)}
-    return make_result(problem, "slsqp", tracker.best_x, seed, tracker.evaluations, tracker.wall(), tracker.history,
-                       {"budget": budget, "n_starts": n_starts, "ladder_iterations": list(ITERATIONS),
+    extra = {"start": "time-scaled initial trajectory", "start_T": T_start, "stages": stages,
+             "setup_seconds": round(setup, 3)}
+    return make_result(problem, "slsqp", tracker.best_x, None, tracker.evaluations, tracker.wall(), tracker.history,
+                       {"budget": budget, "ladder_iterations": list(ITERATIONS),
                         "gradient": "exact, reverse mode (JAX) of the one implementation; d|x|/dx = 1 at x = 0",
                         "constraints": "the gene box, which implies the angle bounds on every time grid"}, extra)
 
@@ -239,18 +250,20 @@ def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     import cma
 
     seed = check_seed(seed)
-    budget = _check_budget(budget) or DEFAULT_BUDGETS["cmaes"]
     problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest)
+    popsize = 4 + int(3 * np.log(problem.n_var))  # cma's default population size, made explicit
+    budget = run_budget("cmaes", budget, TIME_SCALING_EVALUATIONS + popsize,
+                        f"{TIME_SCALING_NEEDS}, then one population of {popsize}")
     tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)
-    x0 = problem.initial_x(time_scaling(problem, tracker))
+    x0 = problem.initial_x(time_scaling(problem, tracker, reserve=popsize))
     # cma's own seeding goes through numpy's global generator (not thread-safe) and treats 0 as
     # "from the clock": its samples are drawn from a generator of this run instead
     rng = np.random.default_rng(seed)
-    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": np.nan, "verbose": -9,
+    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": np.nan, "verbose": -9, "popsize": popsize,
                "randn": lambda *shape: rng.standard_normal(shape),
-               "maxfevals": budget, "tolfun": 1e-12, "tolx": 1e-10}
+               "maxfevals": budget - tracker.evaluations, "tolfun": 1e-12, "tolx": 1e-10}
     strategy = cma.CMAEvolutionStrategy(x0, sigma0, options)
-    while not strategy.stop() and not tracker.exhausted:
+    while not strategy.stop() and tracker.evaluations + popsize <= budget:  # whole populations within the budget
         candidates = np.array(strategy.ask())
         strategy.tell(list(candidates), tracker.penalised_f(candidates).tolist())
     if tracker.best_x is None:
@@ -267,7 +280,7 @@ RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes"
 
 def run_method(method: str, params, case, seed: int = 0, calibration=None, **kwargs):
     """Run one optimiser by name (``METHODS``); the same ``seed`` (0 .. 2^32 - 1) gives the same
-    result for every method. ``calibration``, the :class:`~capaman_sim.calibration.Calibration`
+    result for every method (the deterministic ones ignore it). ``calibration``, the :class:`~capaman_sim.calibration.Calibration`
     that made ``params``, is recorded in the result's ``settings["calibration"]``."""
     if method not in RUNNERS:
         raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")

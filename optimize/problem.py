@@ -37,6 +37,17 @@ once, with the same two coefficients).
 
 Time scaling makes the parameterisation cheap: all evaluations use the normalised grid
 s = t / T, whose basis matrices are computed once (``capaman_sim.trajectory.basis_matrix``).
+
+**The check grid.** The optimisers search on ``samples`` points (201), where the trapezoidal rule
+falls short of the absolute work: on a smooth integrand f its error is -(h^2 / 12) (f'(T) - f'(0)),
+and |tau alpha_dot| climbs steeply from zero at an optimum's start and falls back at its stop, so
+E comes out low there (0.6-0.7 % at SLSQP's full-resolution optima, 3.1 % at its energy-only optimum
+at T = 3 s) and an optimiser drifts towards the shapes where it does; the energy-time front's
+long-duration minima came out below the work against gravity, a strict lower bound. Every result
+and every front point is therefore scored again, by the same trapezoidal rule, on a grid
+:data:`CHECK_FACTOR` times finer (:meth:`TrajectoryProblem.checked`: 4,001 samples), E0 too, and
+that is the E and f reported; the optimiser's own figures are kept beside them. The objective the
+optimisers minimise is unchanged (``docs/energy-and-optimisation.md`` gives the errors measured).
 """
 
 from __future__ import annotations
@@ -50,23 +61,69 @@ from capaman_sim.cases import Case
 from capaman_sim.energy import check_measure
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import initial_energy, trajectory_energy
+from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest
 
 DEFAULT_SAMPLES = 201
+# The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
+# trapezoidal rule still leaves a front's minimum at 1.5 s (case 1, warm-started at 0.8 s) 7.6e-7 J
+# below the work against gravity, a strict lower bound it lies 5.7e-6 J above; at 20 its error
+# there is 1.6e-6 J, and at most 1.1e-5 of E on every optimiser's optimum of the five cases
+CHECK_FACTOR = 20
 DEFAULT_T_BOUNDS = (0.1, 3.0)  # s
 VIOLATION_TOL = 1e-12  # rad: round-off allowed where the trajectory starts and ends on a bound
 PENALTY = 100.0  # per radian of bound violation, for the optimisers that rank infeasible candidates
+# The smallest E0 that eq. 13 divides by, as a fraction of tau_ref x 1 rad (J; tau_ref^2 x 1 s for
+# the copper measure), tau_ref = m_moving |g| b the model's torque scale. A case that does not
+# move has an E0 of pure round-off (1e-14 tau_ref rad measured), and K1 E / E0 would divide
+# round-off by round-off; the floor is 1e8 times that, so f carries under 1e-8 relative round-off
+# from E0, and 1/17,000 of the work tau_ref does over one degree, so any real motion passes.
+E0_FLOOR = 1e-6
 
 
 def check_weights(weights) -> tuple:
-    """(K1, K2) if both are finite, non-negative and not both zero; else a one-line error."""
+    """(K1, K2) if both are finite, non-negative, not both zero and K1 + K2 is finite; else a
+    one-line error."""
     try:
         k1, k2 = (float(w) for w in weights)
     except (TypeError, ValueError):
         raise CapamanError(f"weights must be two numbers K1 K2, got {weights!r}") from None
     if not (np.isfinite(k1) and np.isfinite(k2)) or k1 < 0 or k2 < 0 or k1 + k2 == 0:
         raise CapamanError(f"weights K1 K2 must be non-negative and not both zero, got {k1:g} {k2:g}")
+    if not np.isfinite(k1 + k2):  # f of the initial trajectory itself, K1 + K2, would be inf
+        raise CapamanError(f"weights K1 K2 = {k1:g} {k2:g} overflow f = K1 E/E0 + K2 T/T0 (K1 + K2 is not finite)")
     return k1, k2
+
+
+def check_samples(samples: int, n_points: int = DEFAULT_POINTS) -> int:
+    """The check grid of an optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as
+    fine, 20 (S - 1) + 1 points (4,001 for 201, every point of the optimiser's grid among them),
+    within the samples and grid limits (:mod:`capaman_sim.limits`; at them as fine as they allow,
+    never coarser than the optimiser's). ``n_points``: the N_p of the splines scored (E0's is 80)."""
+    finest = min(LIMITS["samples"].high, LIMITS["grid"].high // (max(int(n_points), DEFAULT_POINTS) + 2))
+    return max(int(samples), min(CHECK_FACTOR * (int(samples) - 1) + 1, int(finest)))
+
+
+def e0_floor(params, measure: str) -> tuple[float, str]:
+    """The smallest E0 eq. 13 may divide by (:data:`E0_FLOOR` of the model's reference work) and
+    its unit."""
+    tau_ref = params.torque_scale
+    if measure == "copper":
+        return E0_FLOOR * tau_ref**2, "N^2 m^2 s"
+    return E0_FLOOR * tau_ref, "J"
+
+
+def check_e0(params, case: Case, E0: float, measure: str) -> float:
+    """``E0`` if eq. 13 can divide by it: finite and at least :func:`e0_floor`; else one line (a
+    case that does not move, or a signed work that cancels)."""
+    floor, unit = e0_floor(params, measure)
+    if not (np.isfinite(E0) and E0 >= floor):
+        why = ("signed work cancels where a motion ends at its start height" if measure == "signed"
+               else "a case that does not move")
+        raise CapamanError(f"{case.name}: the initial trajectory's {measure} energy E0 = {E0:.3g} {unit} is below "
+                           f"{floor:.3g} {unit} ({E0_FLOOR:g} tau_ref x 1 {'s' if measure == 'copper' else 'rad'}), "
+                           f"too small for eq. 13 to divide by ({why})")
+    return E0
 
 
 def leg_groups(case: Case) -> list[list[int]]:
@@ -132,8 +189,7 @@ class TrajectoryProblem:
         self.xl = np.concatenate([np.full(self.n_free, lower[g[0]]) for g in self.groups] + [[lo / self.T0]])
         self.xu = np.concatenate([np.full(self.n_free, upper[g[0]]) for g in self.groups] + [[hi / self.T0]])
         self.E0 = initial_energy(params, case, self.samples, self.measure, DEFAULT_POINTS)
-        if not np.isfinite(self.E0) or self.E0 <= 0:
-            raise CapamanError(f"{case.name}: the initial trajectory's energy E0 = {self.E0} cannot normalise eq. 13")
+        check_e0(params, case, self.E0, self.measure)
         self._basis = basis_matrix(self.n_points, self.samples, 0)
 
     # -- parameterisation -----------------------------------------------------------------
@@ -231,11 +287,23 @@ class TrajectoryProblem:
         violation = self.bound_violation(x)
         T = trajectories.duration
         k1, k2 = self.weights
-        return Evaluation(f=k1 * energy / self.E0 + k2 * T / self.T0, energy=energy, T=T, violation=violation)
+        with np.errstate(over="ignore"):  # huge weights: f = inf, ranked last, never a result (make_result)
+            f = k1 * energy / self.E0 + k2 * T / self.T0
+        return Evaluation(f=f, energy=energy, T=T, violation=violation)
 
     def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
         """:meth:`Evaluation.penalised` of the candidates ``x``."""
         return self.evaluate(x).penalised(penalty)
+
+    def checked(self) -> "TrajectoryProblem":
+        """This problem on its check grid (:func:`check_samples`), E0 included: what every result
+        and front reports (module docstring, "The check grid")."""
+        if not hasattr(self, "_checked"):
+            fine = check_samples(self.samples, self.n_points)
+            self._checked = self if fine == self.samples else TrajectoryProblem(
+                self.params, self.case, n_points=self.n_points, samples=fine, measure=self.measure,
+                weights=self.weights, T_bounds=self.T_bounds, rest=self.rest)
+        return self._checked
 
 
 class PymooProblem(Problem):
@@ -250,7 +318,9 @@ class PymooProblem(Problem):
 
 
 class ParetoProblem(Problem):
-    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0)."""
+    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0): the
+    violation beyond :data:`VIOLATION_TOL`, the round-off :attr:`Evaluation.feasible` allows too
+    (a leg that holds still sits exactly on both its bounds)."""
 
     def __init__(self, problem: TrajectoryProblem):
         super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
@@ -260,4 +330,4 @@ class ParetoProblem(Problem):
         e = self.inner.evaluate(x)
         energy = np.where(np.isfinite(e.energy), e.energy, 1e6 * self.inner.E0)
         out["F"] = np.column_stack([energy / self.inner.E0, e.T / self.inner.T0])
-        out["G"] = np.where(np.isfinite(e.energy), e.violation, 1.0)[:, None]
+        out["G"] = np.where(np.isfinite(e.energy), e.violation - VIOLATION_TOL, 1.0)[:, None]

@@ -10,7 +10,7 @@ from capaman_sim.errors import CapamanError
 from capaman_sim.trajectory import CubicBSplineTrajectory, check_bounds
 from optimize import gaot
 from optimize.methods import Tracker, finite_difference_gradient, run_cmaes, run_ga, run_method, run_slsqp, run_timescale
-from optimize.pareto import epsilon_constraint, hypervolume, non_dominated
+from optimize.pareto import epsilon_constraint, hypervolume
 from optimize.problem import TrajectoryProblem, check_weights
 
 
@@ -149,7 +149,9 @@ def test_ga_is_reproducible(params, cases):
     again = run_ga(params, cases[0], budget=2000, seed=7)
     assert first.objective == again.objective
     np.testing.assert_array_equal(first.control_points, again.control_points)
-    assert first.objective <= 1.0 and first.settings["budget"] == 2000 == 200 * first.settings["generations"]
+    # elitist: never worse than its start on the grid it searches (on the check grid it may be, by
+    # the quadrature error it drifted into)
+    assert first.search["objective"] <= 1.0 and first.settings["budget"] == 2000 == 200 * first.settings["generations"]
     assert 0 < first.evaluations < 2000  # only the individuals a generation changed are evaluated
 
 
@@ -250,7 +252,7 @@ def test_better_optimisers_beat_the_ga_and_the_time_scaling_baseline(params, cas
     for result in (ga, scaling, slsqp, cmaes):
         assert result.feasible
         # the bounds hold on a grid ten times finer than the optimiser's
-        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["samples"])
+        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["search_samples"])
     assert slsqp.n_points == 80  # the full problem, by the ladder
     recovered = cmaes.extra["recovered_n_points_80"]
     assert recovered["objective"] == pytest.approx(cmaes.objective, rel=1e-3)
@@ -262,11 +264,60 @@ def test_same_seed_same_result(params, cases):
     assert a.objective == b.objective and a.T == b.T
 
 
+def test_deterministic_methods_record_and_name_no_seed(params, cases, capsys, tmp_path):
+    # time scaling and SLSQP draw no random numbers: another seed is the same run, one result
+    # under one name; the GA and CMA-ES name theirs
+    for method in ("timescale", "slsqp"):
+        first, again = (run_method(method, params, cases[0], seed=seed, budget=200) for seed in (0, 7))
+        np.testing.assert_array_equal(first.control_points, again.control_points)
+        assert first.seed is None and again.seed is None
+    for method in ("timescale", "slsqp", "cmaes"):
+        assert main(["optimize", "--case", "1", "--method", method, "--seed", "5", "--budget", "200",
+                     "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    names = sorted(p.name for p in tmp_path.glob("*.json"))
+    assert names == ["case1_cmaes_budget200_seed5.json", "case1_slsqp_budget200.json", "case1_timescale_budget200.json"]
+    assert [json.loads((tmp_path / name).read_text())["seed"] for name in names] == [5, None, None]
+
+
 def test_unknown_method_and_zero_budget(params, cases):
     with pytest.raises(CapamanError, match="unknown method 'annealing'"):
         run_method("annealing", params, cases[0])
-    with pytest.raises(CapamanError, match="budget must be a positive"):
+    with pytest.raises(CapamanError, match="the budget = 0 is outside the limit 1..2,000,000"):
         run_method("slsqp", params, cases[0], budget=0)
+    with pytest.raises(CapamanError, match="the budget must be a whole number of evaluations, got 80.5"):
+        run_method("timescale", params, cases[0], budget=80.5)
+
+
+# the least each method can spend: the time scaling's 64-duration scan and Brent's first two
+# steps; SLSQP one gradient step of its first rung and that stage's score; CMA-ES one population
+# (9 candidates for case 1's 7 genes, 12 for case 3's 19); the GA one generation of 200
+MINIMUM_BUDGETS = {("timescale", 1): 66, ("slsqp", 1): 68, ("cmaes", 1): 75, ("cmaes", 3): 78, ("ga", 1): 200}
+
+
+@pytest.mark.parametrize("method,number", sorted(MINIMUM_BUDGETS))
+def test_a_budget_below_a_methods_minimum_is_refused_and_every_budget_is_kept(params, method, number):
+    from capaman_sim.cases import load_case
+
+    case, minimum = load_case(number), MINIMUM_BUDGETS[method, number]
+    for budget in (1, minimum - 1):
+        with pytest.raises(CapamanError, match=f"a {method} budget of {budget} evaluations? is below its minimum of "
+                                               f"{minimum}: "):
+            run_method(method, params, case, budget=budget)
+    for budget in (minimum, minimum + 7):  # a run named with a budget never spends more
+        result = run_method(method, params, case, budget=budget)
+        assert result.evaluations <= budget and result.settings["budget"] == budget and result.feasible
+        if budget == minimum:  # and the minimum is what it needs: all of it spent, SLSQP's first stage run
+            assert result.evaluations == minimum
+            assert method != "slsqp" or result.extra["stages"][0]["objective_calls"] >= 1
+
+
+def test_optimize_command_refuses_a_budget_below_the_minimum_in_one_line(capsys, tmp_path):
+    for method, minimum in (("timescale", 66), ("slsqp", 68), ("cmaes", 75)):
+        assert main(["optimize", "--case", "1", "--method", method, "--budget", "1", "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"a {method} budget of 1 evaluation is below its minimum of {minimum}" in err, err
+    assert not list(tmp_path.iterdir())  # nothing named budget1
 
 
 def test_epsilon_constraint_front_lies_below_time_scaling(params, cases):
@@ -278,12 +329,11 @@ def test_epsilon_constraint_front_lies_below_time_scaling(params, cases):
     assert np.all(np.diff(front["E"]) < 0)  # more time, less energy
 
 
-def test_hypervolume_and_dominance():
+def test_hypervolume_of_known_point_sets():
     assert hypervolume([[1.0, 1.0]], (2.0, 4.0)) == pytest.approx(3.0)
     # [1, 2] x [3, 4] plus [1.5, 2] x [1, 4], minus their overlap [1.5, 2] x [3, 4]
     assert hypervolume([[1.0, 3.0], [1.5, 1.0]], (2.0, 4.0)) == pytest.approx(1.0 + 1.5 - 0.5)
     assert hypervolume([[3.0, 1.0]], (2.0, 4.0)) == 0.0
-    assert non_dominated(np.array([[1, 2], [2, 1], [2, 2]])).tolist() == [True, True, False]
 
 
 def test_sweep_on_processes_matches_inline():
@@ -300,12 +350,17 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     assert main(["optimize", "--case", "4", "--method", "slsqp", "--budget", "1500", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "slsqp" in out and "Beside the paper" in out
-    path = tmp_path / "case4_slsqp_budget1500_seed0.json"  # a budget not at its default names the file
+    path = tmp_path / "case4_slsqp_budget1500.json"  # a budget not at its default names the file
     document = json.loads(path.read_text())
     for key in ("case", "method", "seed", "weights", "T", "objective", "energy", "E0", "T0", "control_points",
                 "settings", "versions", "history"):
         assert key in document
     assert document["rest"] == "velocity"
+    # E, E0 and f on the check grid, 20 times finer than the 201 samples searched on, whose own
+    # figures come beside them: there the optimum's E reads low
+    assert document["settings"]["samples"] == 4001 and document["settings"]["search_samples"] == 201
+    assert document["search"]["samples"] == 201 and document["search"]["energy_error"] < 0
+    assert document["search"]["energy"] - document["energy"]["absolute"] == document["search"]["energy_error"]
     # the stored E, against the absolute work of MuJoCo's torques on the stored grid, and f of eq. 13
     trajectory = CubicBSplineTrajectory.from_dict(document)
     samples = document["settings"]["samples"]
@@ -320,6 +375,51 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     again = json.loads(evaluated.read_text())
     assert again["T"] == document["T"] and len(again["samples"]) == samples
     assert again["energy"]["absolute"] == pytest.approx(energy, rel=1e-11)
+
+
+def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cases, capsys, tmp_path):
+    from optimize.results import make_result, save_document
+
+    for weights in ((1e308, 1e308), (1.7e308, 1.7e308)):  # K1 + K2, f of the initial trajectory, is inf
+        with pytest.raises(CapamanError, match="overflow f = K1 E/E0 \\+ K2 T/T0"):
+            check_weights(weights)
+        assert main(["optimize", "--case", "1", "--method", "timescale", "--weights", *map(str, weights),
+                     "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "weights" in err, err
+    # K1 + K2 finite, but f of a short motion is not: no result of it
+    problem = TrajectoryProblem(params, cases[0], weights=(1e308, 0.5e308))
+    with pytest.raises(CapamanError, match="case 1 timescale: f of eq. 13 = inf is not finite"):
+        make_result(problem, "timescale", problem.initial_x(0.1), None, 1, 0.0, [], {})
+    outside = problem.initial_x()
+    outside[0] = problem.xl[0] - 0.2  # the first free control point below the start angle, the lower bound
+    with pytest.raises(CapamanError, match="case 1 timescale: its best trajectory is not feasible"):
+        make_result(problem, "timescale", outside, None, 1, 0.0, [], {})
+    # a result document is strict JSON: a number that is not finite is refused where it is, nothing written
+    good = make_result(problem, "timescale", problem.initial_x(), None, 1, 0.0, [], {}).to_json()
+    for key, bad, where in (("objective", float("inf"), "objective"),
+                            ("extra", {"stages": [{"f": float("nan")}]}, "extra.stages[0].f")):
+        path = tmp_path / f"bad_{key}.json"
+        with pytest.raises(CapamanError) as refused:
+            save_document(path, dict(good, **{key: bad}))
+        assert str(refused.value).endswith(f"not written, the result holds a number that is not finite at {where}")
+        assert not path.exists()
+    assert not list(tmp_path.iterdir())
+    json.loads(save_document(tmp_path / "good.json", good).read_text(), parse_constant=pytest.fail)
+
+
+def test_an_empty_output_folder_is_refused_before_any_run(capsys, tmp_path, monkeypatch):
+    from optimize.sweep import run_sweep
+
+    monkeypatch.chdir(tmp_path)  # an empty folder must not mean "here", nor "nowhere"
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", ""]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("capaman: error: ") and err.count("\n") == 1 and "empty" in err and not out, err
+    ran = []
+    with pytest.raises(CapamanError, match="the output folder is empty"):
+        run_sweep([{"case": 1, "method": "timescale", "out": str(tmp_path)}, {"case": 1, "method": "timescale", "out": " "}],
+                  progress=lambda *args: ran.append(args))
+    assert not ran and not list(tmp_path.iterdir())
 
 
 def test_optimize_command_bad_input(capsys, tmp_path):
