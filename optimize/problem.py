@@ -61,7 +61,7 @@ from capaman_sim.cases import Case
 from capaman_sim.energy import check_measure
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import initial_energy, trajectory_energy
-from capaman_sim.limits import LIMITS, check_limit
+from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest
 
 DEFAULT_SAMPLES = 201
@@ -82,8 +82,8 @@ E0_FLOOR = 1e-6
 
 
 def check_weights(weights) -> tuple:
-    """(K1, K2) if both are finite, non-negative, not both zero, K1 + K2 is finite and each is
-    within the ``weights`` limit; else a one-line error."""
+    """(K1, K2) if both are finite, non-negative, not both zero and K1 + K2 is finite; else a
+    one-line error."""
     try:
         k1, k2 = (float(w) for w in weights)
     except (TypeError, ValueError):
@@ -92,8 +92,6 @@ def check_weights(weights) -> tuple:
         raise CapamanError(f"weights K1 K2 must be non-negative and not both zero, got {k1:g} {k2:g}")
     if not np.isfinite(k1 + k2):  # f of the initial trajectory itself, K1 + K2, would be inf
         raise CapamanError(f"weights K1 K2 = {k1:g} {k2:g} overflow f = K1 E/E0 + K2 T/T0 (K1 + K2 is not finite)")
-    for k in (k1, k2):
-        check_limit("weights", k, "a weight")
     return k1, k2
 
 
