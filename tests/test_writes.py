@@ -289,8 +289,8 @@ def test_a_file_output_needs_its_folder_and_an_output_folder_is_made(tmp_path, c
     assert capsys.readouterr().err == f"capaman: error: cannot write {missing}: the folder {missing.parent} does not exist\n"
     assert not (tmp_path / "no").exists()
     # a folder of results, or the folder of a numbered series of frames, is made
-    assert main(["optimize", "--case", "1", "--method", "timescale", "--budget", "20", "--out", str(tmp_path / "a" / "b")]) == 0
-    assert (tmp_path / "a" / "b" / "case1_timescale_budget20_seed0.json").is_file()
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(tmp_path / "a" / "b")]) == 0
+    assert (tmp_path / "a" / "b" / "case1_timescale.json").is_file()
     assert main(["render", "3", "--T", "0.1", "--speed", "1", "--video", str(tmp_path / "frames" / "f_%02d.png")]) == 0
     assert (tmp_path / "frames" / "f_00.png").is_file()
 
