@@ -1,6 +1,8 @@
 """Replay speed: simulated seconds per wall second of the recorded dynamic replay (settling
 included, with the model's integrator: RK4, controls set at every stage), beside the raw mj_step
-rate of the same model with nothing recorded, and the inverse replay's samples per second.
+rate of the same model with nothing recorded (its servos holding the keyframe's pose: a target of
+0 rad would throw the model off at once and time MuJoCo's reset instead), and the inverse replay's
+samples per second.
 
     python3 benchmarks/replay_rate.py [--case 4] [--repeat 3]
 
@@ -43,8 +45,11 @@ def main():
     sim = servo_model(model, params, "feedback", DEFAULT_GAINS["feedback"], h, None)
     data = mujoco.MjData(sim)
 
+    cranks = [sim.jnt_qposadr[sim.actuator_trnid[a, 0]] for a in params.layout.actuators]
+
     def raw():
         mujoco.mj_resetDataKeyframe(sim, data, 0)
+        data.ctrl[params.layout.actuators] = data.qpos[cranks]  # the servos hold the keyframe's pose
         for _ in range(steps + int(round(settle / h))):
             mujoco.mj_step(sim, data)
 
