@@ -522,6 +522,9 @@ def paper_calibration_markdown(data: dict, verdicts: dict, full_resolution: dict
               "(the GA with seed 0, GAOT's 200 x 200).", "", "```"]
     lines += table["lines"] + ["```", ""]
     lines += ga_paragraph(table) + [""]
+    lines += ["Results on the calibrated model: " + "; ".join(
+        f"{c['name']} " + ", ".join(f"[{m}]({path})" for m, path in c["results"].items())
+        for c in table["cases"].values()) + ".", ""]
     keys = [f"{k}_calpaper" for k in table["cases"]]
     lines += ["Each case's validated calibrated optimum (the best on the reduced basis), replayed in MuJoCo on the calibrated model:", ""]
     lines += figure_table({k: verdicts[k] for k in keys},

@@ -38,7 +38,7 @@ LIMITS = {
     "steps": Limit(1, 200_000, "steps", "(T + settle) / dt: 6.7x the largest real run (3 s at 0.1 ms); at the "
                    "limit a replay of all modes takes 1 min and 1.1 GB here, its log 0.2 GB, playing that back 1.3 GB"),
     "points": Limit(4, 500, "points", "N_p: 6x the paper's 80; the interpolation inverse takes 0.2 s at 500"),
-    "samples": Limit(2, 20_001, "samples", "10x the check grid of 2,001; 0.15 s per evaluation at the limit"),
+    "samples": Limit(2, 20_001, "samples", "5x the optimisers' check grid of 4,001; 0.15 s per evaluation at the limit"),
     "grid": Limit(1, 10_000_000, "samples x (N_p + 2)", "one basis matrix at most 76 MiB (three are cached "
                   "per grid)"),
     "fps": Limit(1.0, 240.0, "frames/s", "default 30"),
@@ -65,11 +65,11 @@ LIMITS = {
     "log_message_bytes": Limit(0, 4 << 20, "bytes", "one message; a step's messages are about 1.3 kB, the scene "
                                "holding every geom a few tens of kB"),
     "log_messages": Limit(0, 1_000_000, "messages", "5 topics at the step limit"),
-    "log_attachment_bytes": Limit(0, 32 << 20, "bytes", "one attachment: the MJCF (12 kB) or one mesh or "
+    "log_attachment_bytes": Limit(0, 32 << 20, "bytes", "one attachment: the MJCF (7 kB) or one mesh or "
                                   "texture"),
     "mjcf_chars": Limit(0, 1 << 20, "characters", "a log's MJCF; models/capaman.xml has 12 k"),
-    "mjcf_elements": Limit(0, 10_000, "elements", "a log's MJCF; models/capaman.xml has 99"),
-    "mjcf_depth": Limit(0, 64, "levels", "nesting of a log's MJCF; models/capaman.xml nests 9 deep"),
+    "mjcf_elements": Limit(0, 10_000, "elements", "a log's MJCF; models/capaman.xml has 101"),
+    "mjcf_depth": Limit(0, 64, "levels", "nesting of a log's MJCF; models/capaman.xml nests 7 deep"),
     "mjcf_assets_bytes": Limit(0, 64 << 20, "bytes", "all meshes and textures a log's model carries"),
     "texture_pixels": Limit(0, 1 << 22, "pixels", "one texture of a log's model (4 Mpx); a 30,000 px "
                             "square one takes 5 GB to compile"),

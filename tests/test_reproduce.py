@@ -31,6 +31,9 @@ def test_report_compares_with_the_paper_and_links_every_file(reproduced):
         case = data["cases"][f"case{n}"]
         for link in [case["log"], case["video"], *case["figures"].values(), *case["results"].values()]:
             assert f"]({link})" in report and (out / link).is_file(), link
+    for case in data["paper_calibration"]["cases"].values():  # the calibrated table's results too
+        for link in case["results"].values():
+            assert f"]({link})" in report and (out / link).is_file(), link
     assert "ten times finer" in report and all(data["bounds_on_finer_grid"].values())
     assert "pareto_case1.png" in report and (out / "figures" / "pareto_case1.png").is_file()
     assert '"mujoco"' in report  # settings and versions

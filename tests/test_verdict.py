@@ -39,7 +39,7 @@ def test_a_held_figure_without_a_label_fails_and_is_shown_everywhere():
     assert not verdict.all_passed
     assert verdict.failed == ["feedback_rms_rel", "not_labelled"]  # label order, then the rest
     lines = failure_lines(verdict)
-    assert len(lines) == 2 and lines[1].startswith("figure 'not_labelled' = 2 exceeds its tolerance 1e+00")
+    assert len(lines) == 2 and lines[1].startswith("figure 'not_labelled' = 2.00e+00 exceeds its tolerance 1e+00")
     table = format_verdict("title", verdict).splitlines()
     assert [line.split() for line in table if "not_labelled" in line] == [["not_labelled", "2.00e+00", "1e+00", "NO"]]
     assert table[-1] == "  SOME FIGURES EXCEED THEIR TOLERANCE"
@@ -91,3 +91,25 @@ def assert_tables_are_whole(markdown: str) -> int:
             header, tables = table_cells(line), tables + 1
         assert table_cells(line) == header, line
     return tables
+
+
+def test_a_failing_figure_never_reads_as_its_tolerance():
+    # 1.00004e-2 fails 1e-2; shown in three digits it would read 1.00e-02, like the tolerance itself
+    verdict = made_up_verdict(feedback_rms_rel=(1.00004e-2, 1e-2))
+    assert verdict.failed == ["feedback_rms_rel"]
+    table = "\n".join(figure_table({"k": verdict}, {"k": "case"}))
+    printed = format_verdict("case", verdict)
+    line = failure_lines(verdict)[0]
+    for text in (table, printed, line):
+        assert "1.00004e-02" in text and "1.00e-02" not in text, text
+    passing = made_up_verdict(feedback_rms_rel=(0.99996e-2, 1e-2))
+    assert "1.00e-02 ✓" in "\n".join(figure_table({"k": passing}, {"k": "case"}))  # a pass keeps three digits
+
+
+def test_a_plan_without_a_start_step_is_not_told_to_use_rest_accel():
+    # a failing feedback figure with a start window: the hint offers --rest accel; without one (the
+    # plan has zero end accelerations already) it offers a smoother trajectory instead
+    stepped = made_up_verdict(feedback_rms_rel=(0.02, 1e-2))
+    at_rest = made_up_verdict(feedback_rms_rel=(0.02, 1e-2)).with_figure("start_window", 0.0)
+    assert "--rest accel" in failure_lines(stepped)[0]
+    assert "--rest accel" not in failure_lines(at_rest)[0] and "smoother" in failure_lines(at_rest)[0]

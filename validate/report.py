@@ -19,7 +19,7 @@ from capaman_sim.simulation.replay import replay_trajectory
 
 from .convergence import convergence_study, largest_passing_timestep, observed_orders
 from .figures import plot_convergence, plot_torques
-from .verdict import TOLERANCES, Verdict, check_outlasts_window, judge, shown_figures
+from .verdict import TOLERANCES, Verdict, check_outlasts_window, judge, shown_figures, shown_value
 
 
 def run_validation(model, params, entries, out_dir, convergence=True, progress=None, model_path=None,
@@ -105,8 +105,8 @@ def cell_text(text: str) -> str:
 def _cell(verdict: Verdict, key: str) -> str:
     if key not in verdict.figures:
         return ""
-    text = f"{verdict.figures[key]:.2e}"
     passed = verdict.passed
+    text = shown_value(verdict.figures[key], verdict.tolerances.get(key), passed.get(key))
     if key in passed:
         text += " ✓" if passed[key] else " **✗**"
     return text

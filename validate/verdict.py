@@ -351,11 +351,28 @@ def shown_figures(verdicts) -> list[tuple[str, str, str]]:
             + [(key, "", key) for key in held if key not in labels])
 
 
+# for a plan that already starts without a step in acceleration (no start window, e.g. --rest accel)
+AT_REST_HINTS = {key: "the servo cannot follow the plan closely enough, although it starts and stops without a step "
+                      "in acceleration: a smoother, slower trajectory (fewer control points, e.g. the reduced basis "
+                      "of --method cmaes)" for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")}
+
+
+def shown_value(value: float, limit: float | None = None, passed: bool | None = None) -> str:
+    """``value`` in three significant digits, or as many more as it takes for a failing figure
+    not to read as its tolerance (1.0004e-02 against 1e-02, not 1.00e-02)."""
+    for digits in range(2, 16):
+        text = f"{value:.{digits}e}"
+        if passed is not False or limit is None or float(text) > limit:
+            return text
+    return repr(value)
+
+
 def failure_lines(verdict: Verdict) -> list[str]:
     """One line per failing figure: its name, value and tolerance, and what a user can try."""
     labels = {key: f" ({run}: {label})" for key, run, label in FIGURE_LABELS}
-    return [f"figure '{key}'{labels.get(key, '')} = {verdict.figures[key]:.3g} exceeds its tolerance "
-            f"{verdict.tolerances[key]:.0e}: {FAILURE_HINTS.get(key, 'see validate/verdict.py')}"
+    hints = {**FAILURE_HINTS, **(AT_REST_HINTS if verdict.figures.get("start_window", 1.0) == 0 else {})}
+    return [f"figure '{key}'{labels.get(key, '')} = {shown_value(verdict.figures[key], verdict.tolerances[key], False)}"
+            f" exceeds its tolerance {verdict.tolerances[key]:.0e}: {hints.get(key, 'see validate/verdict.py')}"
             for key in verdict.failed]
 
 
@@ -366,7 +383,8 @@ def format_verdict(title: str, verdict: Verdict) -> str:
     for key, run, label in shown_figures([verdict]):
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
         ok = ("yes" if passed[key] else "NO") if key in passed else ""
-        lines.append(f"  {run:<15}{label:<48}{figures[key]:10.2e}  {limit:>9}  {ok}")
+        value = shown_value(figures[key], tolerances.get(key), passed.get(key))
+        lines.append(f"  {run:<15}{label:<48}{value:>10}  {limit:>9}  {ok}")
     e_an, e_fb = figures["energy_analytic"], figures["energy_feedback"]
     lines.append(f"  absolute energy: analytic {e_an['absolute']:.6g} J, simulated {e_fb['absolute']:.6g} J; "
                  f"signed: {e_an['signed']:.4g} J vs {e_fb['signed']:.4g} J")

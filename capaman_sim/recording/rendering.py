@@ -251,7 +251,9 @@ class FrameRenderer:
         try:
             self.renderer = mujoco.Renderer(model, height, width)
         except gl_errors() as exc:  # EGL and OSMesa failures surface as several exception types
-            raise RenderingUnavailable(f"offscreen rendering is unavailable: {' '.join(str(exc).split())}") from None
+            raise RenderingUnavailable(f"offscreen rendering is unavailable: {' '.join(str(exc).split())} (set "
+                                       "MUJOCO_GL=egl or osmesa before mujoco is imported, or call "
+                                       "capaman_sim.recording.gl.select_backend() first)") from None
         self.data = mujoco.MjData(model)
         self.camera = camera or framed_camera(model, model.qpos0, (width, height))
         self.platform = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "platform")
