@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import signal
 import sys
@@ -76,6 +77,15 @@ def _path(text: str) -> str:
     """A file or folder path (an argparse type): an empty one names nothing and is refused."""
     if not text.strip():
         raise argparse.ArgumentTypeError("an empty path")
+    return text
+
+
+def _file_path(text: str) -> str:
+    """An output file's path (an argparse type): not empty, and not a folder's name (a trailing
+    separator would be dropped by ``pathlib`` and the file written beside it, or over a file)."""
+    text = _path(text)
+    if text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"'{text}' names a folder (it ends in '/'), not a file")
     return text
 
 
@@ -685,7 +695,7 @@ def _version() -> str:
 def _add_video_options(parser, required: bool = False) -> None:
     # the defaults are capaman_sim.recording.rendering's, written out: importing it here would
     # import mujoco before the OpenGL backend is chosen
-    parser.add_argument("--video", type=_path, required=required, metavar="OUT",
+    parser.add_argument("--video", type=_file_path, required=required, metavar="OUT",
                         help="write a video: OUT.mp4, OUT.gif, OUT.png (one still, the end pose) or a numbered "
                              "pattern such as frames/f_%%04d.png (every frame)" + ("" if required else " (default none)"))
     parser.add_argument("--speed", type=_limited(_number, "speed"), default=None, metavar="FRACTION",
@@ -732,7 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
     _rest_option(ev)
     ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
                     help="the energy measure to mark (all are printed; default %(default)s)")
-    ev.add_argument("--json", type=_path, help="write per-sample results to this JSON file")
+    ev.add_argument("--json", type=_file_path, help="write per-sample results to this JSON file")
     ev.set_defaults(run=cmd_evaluate)
 
     rp = add_command("replay", help="replay a trajectory in MuJoCo and compare with the analytic torques")
@@ -740,8 +750,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--dt", type=_limited(_seconds, "dt"), default=None, help="simulation timestep in seconds (default: the model's)")
     rp.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
     _rest_option(rp)
-    rp.add_argument("--json", type=_path, help="write per-step results and the summary to this JSON file")
-    rp.add_argument("--log", type=_path, help="write an MCAP log of the feedback-alone run (Foxglove)")
+    rp.add_argument("--json", type=_file_path, help="write per-step results and the summary to this JSON file")
+    rp.add_argument("--log", type=_file_path, help="write an MCAP log of the feedback-alone run (Foxglove)")
     _add_video_options(rp)
     rp.set_defaults(run=cmd_replay)
 
@@ -803,7 +813,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ca = add_command("calibrate", help="fit the model's effective gravity to the paper's own numbers; unit "
                                           "hypotheses; case 3's directions")
-    ca.add_argument("--json", type=_path, help="write the whole fit, every table and figure, to this JSON file")
+    ca.add_argument("--json", type=_file_path, help="write the whole fit, every table and figure, to this JSON file")
     ca.set_defaults(run=cmd_calibrate)
     return parser
 

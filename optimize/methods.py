@@ -119,6 +119,36 @@ TIME_SCALING_EVALUATIONS = SCAN_DURATIONS + BRENT_EVALUATIONS
 TIME_SCALING_NEEDS = f"the time scaling's scan of {SCAN_DURATIONS} durations and {BRENT_EVALUATIONS} steps of Brent's method"
 
 
+def cmaes_population(n_var: int) -> int:
+    """cma's default population size for ``n_var`` genes, made explicit."""
+    return 4 + int(3 * np.log(n_var))
+
+
+def minimum_budget(method: str, n_var: int | None = None, pop_size: int = GA_POPULATION) -> tuple[int, str]:
+    """The fewest evaluations a run of ``method`` can keep to, and what needs them. ``n_var``,
+    the genes of the run's problem, sizes CMA-ES's population (needed for ``cmaes`` only)."""
+    from .ladder import STAGE_EVALUATIONS
+
+    if method == "timescale":
+        return TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS
+    if method == "ga":
+        return pop_size, f"one generation of {pop_size} (the GA's budget is population x generations)"
+    if method == "slsqp":
+        return TIME_SCALING_EVALUATIONS + STAGE_EVALUATIONS, f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score"
+    if method == "cmaes":
+        popsize = cmaes_population(n_var)
+        return TIME_SCALING_EVALUATIONS + popsize, f"{TIME_SCALING_NEEDS}, then one population of {popsize}"
+    raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")
+
+
+def check_budget(method: str, params, case, budget, rest: str = DEFAULT_REST) -> int:
+    """:func:`run_budget` of a run of ``method`` on ``case`` with its default settings, before
+    it starts: a sweep checks every job's budget this way before running any."""
+    n_var = (TrajectoryProblem(params, case, n_points=reduced_points(rest), rest=rest).n_var
+             if method == "cmaes" else None)
+    return run_budget(method, budget, *minimum_budget(method, n_var))
+
+
 def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0) -> float:
     """Best duration (s) for the initial shape: a batch scan over the duration bounds, refined by
     bounded Brent iterations within the tracker's budget less ``reserve`` evaluations (kept for
@@ -141,7 +171,7 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
     method's but changes nothing, and the result records none."""
     check_seed(seed)
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
-    budget = run_budget("timescale", budget, TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS)
+    budget = run_budget("timescale", budget, *minimum_budget("timescale"))
     tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
     return make_result(problem, "timescale", problem.initial_x(T), None, tracker.evaluations, tracker.wall(),
@@ -154,8 +184,7 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
     from pymoo.optimize import minimize as pymoo_minimize
 
     seed = check_seed(seed)
-    budget = run_budget("ga", budget, pop_size, f"one generation of {pop_size} (the GA's budget is population x "
-                        "generations)")
+    budget = run_budget("ga", budget, *minimum_budget("ga", pop_size=pop_size))
     generations = budget // pop_size
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"ga {case.name}", None)
@@ -221,8 +250,7 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     from .ladder import ITERATIONS, STAGE_EVALUATIONS as LADDER_STAGE_EVALUATIONS, climb
 
     check_seed(seed)
-    budget = run_budget("slsqp", budget, TIME_SCALING_EVALUATIONS + LADDER_STAGE_EVALUATIONS,
-                        f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score")
+    budget = run_budget("slsqp", budget, *minimum_budget("slsqp"))
     problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
     tracker = Tracker(problem, budget, f"slsqp {case.name}", progress)
     setup = time.perf_counter()
@@ -251,9 +279,8 @@ def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
 
     seed = check_seed(seed)
     problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest)
-    popsize = 4 + int(3 * np.log(problem.n_var))  # cma's default population size, made explicit
-    budget = run_budget("cmaes", budget, TIME_SCALING_EVALUATIONS + popsize,
-                        f"{TIME_SCALING_NEEDS}, then one population of {popsize}")
+    popsize = cmaes_population(problem.n_var)
+    budget = run_budget("cmaes", budget, *minimum_budget("cmaes", problem.n_var))
     tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)
     x0 = problem.initial_x(time_scaling(problem, tracker, reserve=popsize))
     # cma's own seeding goes through numpy's global generator (not thread-safe) and treats 0 as

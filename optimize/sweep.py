@@ -20,8 +20,9 @@ from capaman_sim.cases import case_from_dict, load_case
 from capaman_sim.errors import CapamanError, ModelError, one_line
 from capaman_sim.fileio import same_file
 from capaman_sim.model import RobotParameters, default_model_path
+from capaman_sim.trajectory import DEFAULT_REST
 
-from .methods import DEFAULT_BUDGETS, run_method
+from .methods import DEFAULT_BUDGETS, check_budget, run_method
 from .problem import DEFAULT_SAMPLES
 from .results import NAME_PARTS, result_name, save_document
 
@@ -118,6 +119,20 @@ def executor_for(workers: int | None = None, dask_address: str | None = None):
             yield pool
 
 
+def check_budgets(jobs: list[dict]) -> None:
+    """Refuse, before any job runs, a job whose explicit budget is below its method's minimum
+    (one line, :func:`optimize.methods.check_budget`), so that a sweep never stops half-way with
+    some results written."""
+    robots = {}
+    for job in jobs:
+        if job.get("budget") is None:
+            continue  # a method's default budget is far above its minimum
+        key = (job.get("model"), repr(job.get("calibration")), hash(job.get("model_xml")))
+        if key not in robots:
+            robots[key] = _job_parameters(job)
+        check_budget(job["method"], robots[key], job_case(job), job["budget"], job.get("rest") or DEFAULT_REST)
+
+
 def run_sweep(jobs: list[dict], workers: int | None = None, dask_address: str | None = None, progress=None,
               job_progress=None) -> list[dict]:
     """Results of ``jobs`` in their order; ``progress(done, total, job, result)`` after each.
@@ -127,6 +142,7 @@ def run_sweep(jobs: list[dict], workers: int | None = None, dask_address: str | 
     for job in jobs:
         if job.get("out") is not None and not str(job["out"]).strip():
             raise CapamanError(f"the output folder is empty ({job['out']!r}): name a folder for the results")
+    check_budgets(jobs)
     with executor_for(workers, dask_address) as executor:
         if executor is None:
             results = []

@@ -435,3 +435,14 @@ def test_optimize_command_bad_input(capsys, tmp_path):
     infeasible.write_text("start_deg = [5.0, 90.0, 90.0]\nend_deg = [90.0, 90.0, 90.0]\nT0 = 1.0\n")
     assert main(["optimize", "--case", str(infeasible), "--out", str(tmp_path)]) == 2
     assert "crank range" in capsys.readouterr().err
+
+
+def test_a_sweep_checks_every_budget_before_any_run(tmp_path, capsys):
+    # --method all at 100 evaluations: time scaling could run, the GA cannot (one generation is 200);
+    # nothing runs, nothing is written, and the one line names the GA's minimum
+    for argv in (["--case", "1", "--method", "all", "--budget", "100"], ["--case", "all", "--method", "cmaes", "--budget", "76"]):
+        out = tmp_path / argv[3]
+        assert main(["optimize", *argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "is below its minimum" in err, err
+        assert not out.exists() or not any(out.iterdir())

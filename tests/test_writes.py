@@ -338,3 +338,15 @@ def test_no_output_overwrites_an_input_the_default_model_and_case_files_included
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"capaman: error: {label} name the same file "), err
     assert {name: Path(path).read_bytes() for name, path in paths.items()} == before
+
+
+def test_a_file_output_named_as_a_folder_is_refused(tmp_path, capsys, monkeypatch):
+    # pathlib drops a trailing '/': 'min.json/' would be written as min.json, over that file
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "min.json").write_text("keep")
+    for option, path in (("--json", "missing/"), ("--json", "min.json/"), ("--log", "missing/")):
+        command = ["replay", "1", "--T", "0.05"] if option == "--log" else ["evaluate", "--case", "1", "--samples", "11"]
+        assert main([*command, option, path]) == 2
+        assert capsys.readouterr().err.endswith(f"'{path}' names a folder (it ends in '/'), not a file (see 'capaman "
+                                                f"{command[0]} --help')\n")
+    assert (tmp_path / "min.json").read_text() == "keep" and not (tmp_path / "missing").exists()
