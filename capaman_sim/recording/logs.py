@@ -47,6 +47,7 @@ import contextlib
 import json
 import logging
 import re
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,6 +64,21 @@ from .scene import TF_RATE, body_name, frame_transforms, scene_update, tf_stride
 MODEL_ATTACHMENT = "capaman.xml"
 TRAJECTORY_ATTACHMENT = "trajectory.json"
 METADATA_NAME = "capaman"
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Ctrl-C and SIGTERM held back (POSIX) while the block runs, delivered when it ends."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 STATUS_NAME = "capaman_status"  # the last metadata record: complete, stopped_by, steps
 JOINT_FIELDS = ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", "alpha_dot_sim",
                 "tau_analytic", "tau_inverse", "tau_sim")
@@ -239,7 +255,15 @@ class ReplayLog:
     def write_steps(self, t, qpos, qvel, joints: dict, energy: dict, loop_violation) -> None:
         """Messages of a block of steps: t (n,), qpos (n, nq), qvel (n, nv); ``joints`` maps
         :data:`JOINT_FIELDS` to (n, 3) arrays, ``energy`` :data:`ENERGY_FIELDS` to (n,) arrays.
-        /tf goes at every ``tf_stride``-th step counted over the whole run, and at the last."""
+        /tf goes at every ``tf_stride``-th step counted over the whole run, and at the last.
+        Ctrl-C and SIGTERM wait for the block to be written: a step is in the log whole, on every
+        topic, and counted in ``capaman_status`` (a signal between two messages of a step left
+        the count one short of the state messages)."""
+        with _signals_held():
+            self._write_block(t, qpos, qvel, joints, energy, loop_violation)
+        self._raise_if_failed()
+
+    def _write_block(self, t, qpos, qvel, joints: dict, energy: dict, loop_violation) -> None:
         for i in range(len(t)):
             ns, ti = self.log_time(t[i]), float(t[i])
             if self.steps % self.tf_stride == 0:
@@ -255,7 +279,6 @@ class ReplayLog:
             self.json_channels["/capaman/state"].log({"t": ti, "qpos": qpos[i].tolist(),
                                                       "qvel": qvel[i].tolist()}, log_time=ns)
             self.steps += 1
-        self._raise_if_failed()
 
     def _raise_if_failed(self) -> None:
         """The SDK never raises from a channel: a write that failed (a full disk) is only logged."""
