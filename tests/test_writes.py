@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from capaman.cli import main
@@ -350,3 +351,50 @@ def test_a_file_output_named_as_a_folder_is_refused(tmp_path, capsys, monkeypatc
         assert capsys.readouterr().err.endswith(f"'{path}' names a folder (it ends in '/'), not a file (see 'capaman "
                                                 f"{command[0]} --help')\n")
     assert (tmp_path / "min.json").read_text() == "keep" and not (tmp_path / "missing").exists()
+
+
+def test_a_signal_in_the_middle_of_a_step_waits_for_the_block(tmp_path):
+    # SIGTERM arrives after a step's joints message and before its energy and state messages: the
+    # block is written whole first, so every per-step topic holds as many messages as the status counts
+    import mujoco
+
+    from capaman_sim.fileio import Terminated
+    from capaman_sim.model import default_model_path, load_model
+    from capaman_sim.recording.logs import ENERGY_FIELDS, JOINT_FIELDS, ReplayLog
+
+    class SignalOnRead(dict):
+        """An energy block that sends this process SIGTERM when step 3's first value is read."""
+        def __getitem__(self, name):
+            column = dict.__getitem__(self, name)
+            return SignalingColumn(column)
+
+    class SignalingColumn:
+        def __init__(self, column):
+            self.column = column
+
+        def __getitem__(self, i):
+            if i == 3:
+                os.kill(os.getpid(), signal.SIGTERM)
+            return self.column[i]
+
+    def raise_terminated(signum, frame):
+        raise Terminated()
+
+    model = load_model()
+    n = 8
+    t = np.arange(n) * model.opt.timestep
+    qpos, qvel = np.tile(model.qpos0, (n, 1)), np.zeros((n, model.nv))
+    joints = {name: np.zeros((n, 3)) for name in JOINT_FIELDS}
+    energy = SignalOnRead({name: np.zeros(n) for name in ENERGY_FIELDS})
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        with pytest.raises(Terminated):
+            with ReplayLog(tmp_path / "held.mcap", model, default_model_path().read_text(), {}, {}) as log:
+                log.write_steps(t, qpos, qvel, joints, energy, np.zeros(n))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    contents = read_log(tmp_path / "held.mcap")
+    status = contents.metadata[STATUS_NAME]
+    assert status["stopped_by"] == "SIGTERM" and int(status["steps"]) == n
+    for topic in ("/capaman/joints", "/capaman/energy", "/capaman/state"):
+        assert contents.counts[topic] == n, (topic, contents.counts)

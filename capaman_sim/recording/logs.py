@@ -48,6 +48,7 @@ import json
 import logging
 import re
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,15 +69,22 @@ METADATA_NAME = "capaman"
 
 @contextlib.contextmanager
 def _signals_held():
-    """Ctrl-C and SIGTERM held back (POSIX) while the block runs, delivered when it ends."""
-    if not hasattr(signal, "pthread_sigmask"):
+    """Ctrl-C and SIGTERM held back while the block runs and handed, when it ends, to the handlers
+    that were set before. Python runs signal handlers in the main thread only, so only there is
+    anything held (a thread mask would not do: another thread, the MCAP writer's, takes the signal)."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    caught = []
+    previous = {number: signal.signal(number, lambda signum, frame: caught.append(signum))
+                for number in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+        if caught:
+            signal.raise_signal(caught[0])
 
 
 STATUS_NAME = "capaman_status"  # the last metadata record: complete, stopped_by, steps
