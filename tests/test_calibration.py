@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from capaman.cli import build_parser, main
+from capaman.cli import build_parser
 from capaman_sim.calibration import (CALIBRATIONS, Calibration, calibrated_model, calibrated_parameters, fit_gravity,
                                      initial_energy_at, paper_calibration_of, with_gravity)
 from capaman_sim.cases import load_case
@@ -17,6 +17,7 @@ from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
 from capaman_sim.recording.portable_model import load_attached_model, model_differences, portable_mjcf
 from optimize import SEEDED_METHODS
 from optimize.results import result_name
+from cli_run import run
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -24,13 +25,6 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 @pytest.fixture(scope="module")
 def paper():
     return calibrated_parameters(None, "paper")
-
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in out + err
-    return code, out, err
 
 
 def test_the_calibrated_model_is_the_model_file_with_its_gravity_set_and_nothing_else(model, params, paper):

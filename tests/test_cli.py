@@ -10,12 +10,7 @@ import pytest
 
 from capaman.cli import main
 from capaman_sim.model import DEFAULT_MODEL_PATH
-
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
+from cli_run import one_line_error, run
 
 
 def test_evaluate_prints_the_table_and_writes_the_documented_json(capsys, tmp_path):
@@ -55,13 +50,6 @@ def test_time_scaling_and_all_cases(capsys, tmp_path):
             np.testing.assert_allclose(a["alpha"], b["alpha"], rtol=0, atol=1e-13)
             np.testing.assert_allclose(a["alpha_dot"], np.array(b["alpha_dot"]) * case.T0 / 0.6, rtol=0, atol=1e-11)
         assert fast_or_slow["energy"]["signed"] == pytest.approx(own["energy"]["signed"], abs=1e-3 * own["energy"]["absolute"])
-
-
-def one_line_error(capsys, *argv, match):
-    code, out, err = run(capsys, *map(str, argv))
-    assert code == 2
-    assert err.count("\n") == 1 and err.startswith("capaman: error: ") and match in err, err
-    return err
 
 
 def test_bad_inputs_give_one_line_errors(capsys, tmp_path):

@@ -9,9 +9,9 @@ import threading
 
 import pytest
 
-from capaman.cli import main
 from capaman_sim.cases import load_case
 from optimize.methods import run_method
+from cli_run import run
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -29,13 +29,6 @@ def unnumbered(tmp_path):
     path = tmp_path / "my_motion.toml"
     path.write_text(CUSTOM + "[paper]\nE0 = 600.0\n")  # no number; a [paper] table with only E0
     return path
-
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in out + err
-    return code, out, err
 
 
 def test_a_case_file_without_number_optimises_and_its_result_evaluates_and_replays_back(capsys, tmp_path, unnumbered):

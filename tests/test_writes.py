@@ -356,8 +356,6 @@ def test_a_file_output_named_as_a_folder_is_refused(tmp_path, capsys, monkeypatc
 def test_a_signal_in_the_middle_of_a_step_waits_for_the_block(tmp_path):
     # SIGTERM arrives after a step's joints message and before its energy and state messages: the
     # block is written whole first, so every per-step topic holds as many messages as the status counts
-    import mujoco
-
     from capaman_sim.fileio import Terminated
     from capaman_sim.model import default_model_path, load_model
     from capaman_sim.recording.logs import ENERGY_FIELDS, JOINT_FIELDS, ReplayLog
