@@ -131,7 +131,8 @@ class Verdict:
     def failed(self) -> list[str]:
         """Every held figure beyond its tolerance: those with a label in :data:`FIGURE_LABELS`
         order, then any other in the order it was held (a figure without a label still fails)."""
-        return [key for key in _in_label_order(self.tolerances) if not self.passed[key]]
+        passed = self.passed
+        return [key for key in _in_label_order(self.tolerances) if not passed[key]]
 
     def with_figure(self, key: str, value: float, tolerance: float | None = None) -> "Verdict":
         """This verdict with one more figure (held to ``tolerance`` if given)."""

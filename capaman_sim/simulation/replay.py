@@ -271,7 +271,6 @@ class DynamicReplay:
     alpha: np.ndarray  # (n, 3) simulated crank angles at t_n, rad
     alpha_dot: np.ndarray  # (n, 3) rad/s
     tau: np.ndarray  # (n, 3) crank torque the actuators applied at the state of t_n, N m
-    tau_feedforward: np.ndarray  # (n, 3) analytic part of it (zero in feedback mode), N m
     loop_violation: np.ndarray  # (n,) largest connect error at t_n, m
     energy: np.ndarray  # (n,) MuJoCo's kinetic + potential energy at t_n, J
     qpos: np.ndarray  # (n, nq)
@@ -387,7 +386,6 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     elif plan.trajectory is not trajectory or plan.timestep != timestep or len(plan.t) != steps:
         raise CapamanError("the planned motion handed to dynamic_replay is not sampled for this run's timestep")
     rows = plan.stage_controls(mode, gains)  # rows 2n, 2n + 1, 2n + 2 serve step n
-    tau_ff = np.zeros_like(plan.tau) if mode == "feedback" else plan.tau
 
     zero = np.zeros(3)
     start = plan.alpha[0]
@@ -460,7 +458,7 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     replay = DynamicReplay(
         mode=mode, timestep=timestep, gains=gains, t=t[keep], alpha_plan=plan.alpha[keep],
         alpha=qpos_log[keep][:, layout.crank_qpos], alpha_dot=qvel_log[keep][:, layout.crank_dof],
-        tau=tau_log[keep], tau_feedforward=tau_ff[keep],
+        tau=tau_log[keep],
         loop_violation=_violation(loop_log[keep]), energy=energy_log[keep].sum(axis=1),
         qpos=qpos_log[keep], qvel=qvel_log[keep], complete=failure is None,
         settings={"mode": mode, "timestep": timestep, "kp": gains.kp, "kv": gains.kv, "settle": settle,
