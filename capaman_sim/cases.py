@@ -8,7 +8,6 @@ appear); :class:`Case` holds them in radians. See ``capaman_sim/cases/case1.toml
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CaseError, CapamanError
-from .limits import check_limit
+from .limits import check_limit, is_finite_number
 from .trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, check_rest, rest_accel_control_points,
                          rest_to_rest_points)
 
@@ -103,16 +102,12 @@ class Case:
         return CubicBSplineTrajectory.from_points(rest_to_rest_points(self.start, self.end, n_points), duration)
 
 
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _vector(data: dict, key: str, where: str) -> np.ndarray:
     if key not in data:
         raise CaseError(f"{where}: missing key '{key}'")
     value = data[key]
     if (not isinstance(value, list) or len(value) != 3
-            or not all(_is_number(x) and abs(x) <= MAX_ANGLE_DEG for x in value)):
+            or not all(is_finite_number(x) and abs(x) <= MAX_ANGLE_DEG for x in value)):
         raise CaseError(f"{where}: '{key}' must be a list of 3 angles in degrees within +-{MAX_ANGLE_DEG:g}, "
                         f"got {repr(value)[:80]}")
     return np.radians(np.array(value, dtype=float))
@@ -144,7 +139,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
     start, end = _vector(data, "start_deg", where), _vector(data, "end_deg", where)
     weights = data.get("weights", [0.8, 0.2])
     if (not isinstance(weights, list) or len(weights) != 2
-            or not all(_is_number(w) and w >= 0 for w in weights) or sum(weights) == 0):
+            or not all(is_finite_number(w) and w >= 0 for w in weights) or sum(weights) == 0):
         raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {weights!r}")
     try:
         for w in weights:
@@ -152,7 +147,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
     except CapamanError as exc:
         raise CaseError(str(exc)) from None
     T0 = data.get("T0")
-    if not _is_number(T0) or T0 <= 0:
+    if not is_finite_number(T0) or T0 <= 0:
         raise CaseError(f"{where}: 'T0' must be a positive duration in seconds, got {T0!r}")
     try:
         check_limit("T", T0, f"{where}: 'T0'")
@@ -172,7 +167,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
     for name, value in paper.items():
         if name not in PAPER_FIGURES:
             raise CaseError(f"{where}: [paper] unknown key '{str(name)[:40]}' (it holds {', '.join(PAPER_FIGURES)})")
-        if not _is_number(value) or value <= 0:
+        if not is_finite_number(value) or value <= 0:
             raise CaseError(f"{where}: [paper] {name} must be a positive number, got {value!r}")
     title = data.get("title", "")
     if not isinstance(title, str):

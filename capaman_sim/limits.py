@@ -97,6 +97,16 @@ def limit_text(name: str) -> str:
     return f"{_format(limit.low)}..{_format(limit.high)} {limit.unit}".rstrip()
 
 
+def is_finite_number(x) -> bool:
+    """A finite int or float as JSON or TOML gives it, not a boolean (true is 1 to Python)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def limit_high(name: str) -> int:
+    """The upper end of limit ``name`` as a whole number (a size, a count)."""
+    return int(LIMITS[name].high)
+
+
 def check_limit(name: str, value, what: str | None = None):
     """``value`` if it is a finite number within limit ``name``, else :class:`LimitError` naming
     ``what`` (default: the limit's name), the value and the range. Works for ints of any size."""

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import CapamanError
-from ..limits import LIMITS
+from ..limits import limit_high
 
 MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_TAIL = 9 + 20 + len(MAGIC)  # a Footer record (opcode, length, 8 + 8 + 4 bytes) then the magic
@@ -64,10 +64,6 @@ class McapContents:
     decompressed_bytes: int = 0
     truncated: bool = False
     end: str = ""  # where a truncated file ends, in words
-
-
-def _limit(name: str) -> int:
-    return int(LIMITS[name].high)
 
 
 def _parse(cls, body: bytes, *args):
@@ -133,11 +129,11 @@ class _Walk:
     def message(self, body: bytes, length: int, where: str) -> None:
         from mcap.records import Message
 
-        if length - 22 > _limit("log_message_bytes"):
+        if length - 22 > limit_high("log_message_bytes"):
             raise LogTooLarge(f"{self.path}: a message of {length - 22:,} bytes {where}, more than the limit of "
-                              f"{_limit('log_message_bytes'):,}")
-        if self.contents.messages >= _limit("log_messages"):
-            raise LogTooLarge(f"{self.path}: more than {_limit('log_messages'):,} messages")
+                              f"{limit_high('log_message_bytes'):,}")
+        if self.contents.messages >= limit_high("log_messages"):
+            raise LogTooLarge(f"{self.path}: more than {limit_high('log_messages'):,} messages")
         message = _parse(Message, body, length)
         channel = self.contents.channels.get(message.channel_id)
         if channel is None:
@@ -200,9 +196,9 @@ class _Walk:
             if offset + 9 + length > size:  # a cut file or a writer that stopped; with a footer, a lie
                 unfinished = "unfinished " if length == _UNFINISHED else ""
                 return self.truncated(f"inside the {unfinished}{name} record at byte {offset:,}", ends_complete, offset)
-            if length > _limit("log_record_bytes"):
+            if length > limit_high("log_record_bytes"):
                 raise LogTooLarge(f"{path}: the {name} record at byte {offset:,} has {length:,} bytes, more than the "
-                                  f"limit of {_limit('log_record_bytes'):,}")
+                                  f"limit of {limit_high('log_record_bytes'):,}")
             body = stream.read(length)
             if len(body) < length:  # the file shrank while being read
                 return self.truncated(f"inside the {name} record at byte {offset:,}", ends_complete, offset)
@@ -253,20 +249,20 @@ class _Walk:
         if stored and zlib.crc32(body[:-4]) != stored:
             raise LogCorrupt(f"{self.path} is corrupt: the attachment {attachment.name[:60]!r} at byte {offset:,} "
                              "fails its CRC")
-        if len(attachment.data) > _limit("log_attachment_bytes"):
+        if len(attachment.data) > limit_high("log_attachment_bytes"):
             raise LogTooLarge(f"{self.path}: the attachment {attachment.name[:60]!r} has {len(attachment.data):,} bytes, "
-                              f"more than the limit of {_limit('log_attachment_bytes'):,}")
+                              f"more than the limit of {limit_high('log_attachment_bytes'):,}")
         if attachment.name in self.contents.attachments:
             raise LogCorrupt(f"{self.path} is corrupt: two attachments are named {attachment.name[:60]!r}")
         self.contents.attachments[attachment.name] = attachment.data
 
     def chunk(self, chunk, offset: int) -> None:
         where = f"{self.path} is corrupt: the chunk at byte {offset:,}"
-        if chunk.uncompressed_size > _limit("log_chunk_bytes"):
+        if chunk.uncompressed_size > limit_high("log_chunk_bytes"):
             raise LogTooLarge(f"{self.path}: the chunk at byte {offset:,} declares {chunk.uncompressed_size:,} bytes "
-                              f"uncompressed, more than the limit of {_limit('log_chunk_bytes'):,}")
-        if self.contents.decompressed_bytes + chunk.uncompressed_size > _limit("log_total_bytes"):
-            raise LogTooLarge(f"{self.path}: more than {_limit('log_total_bytes'):,} bytes of messages")
+                              f"uncompressed, more than the limit of {limit_high('log_chunk_bytes'):,}")
+        if self.contents.decompressed_bytes + chunk.uncompressed_size > limit_high("log_total_bytes"):
+            raise LogTooLarge(f"{self.path}: more than {limit_high('log_total_bytes'):,} bytes of messages")
         records = _decompress(chunk, chunk.uncompressed_size, where)
         if chunk.uncompressed_crc and zlib.crc32(records) != chunk.uncompressed_crc:
             raise LogCorrupt(f"{where} fails its CRC")
@@ -299,8 +295,8 @@ def read_mcap(path, on_message) -> McapContents:
             import os
 
             size = os.fstat(stream.fileno()).st_size
-            if size > _limit("log_bytes"):
-                raise LogTooLarge(f"{path} has {size:,} bytes, more than the limit of {_limit('log_bytes'):,}")
+            if size > limit_high("log_bytes"):
+                raise LogTooLarge(f"{path} has {size:,} bytes, more than the limit of {limit_high('log_bytes'):,}")
             return _Walk(path, stream, size, on_message).run()
         except OSError as exc:
             raise LogError(f"cannot read {path}: {exc.strerror}") from None

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from ..errors import CapamanError, TrajectoryError
-from ..limits import check_limit, check_steps
+from ..limits import check_limit, check_steps, is_finite_number
 from ..model import RobotParameters
 from ..simulation.replay import MODES, ServoGains, dynamic_replay
 from ..trajectory import CubicBSplineTrajectory, parse_json
@@ -52,18 +52,14 @@ def trajectory_from_log(log) -> CubicBSplineTrajectory:
                 or len({len(row) for row in points}) != 1):
             raise TrajectoryError(f"{where}: 'control_points' must be 3 lists of N_p + 2 numbers (rad)")
         check_limit("points", len(points[0]) - 2, f"{where}: N_p")
-        if not all(_finite(x) for row in points for x in row):
+        if not all(is_finite_number(x) for row in points for x in row):
             raise TrajectoryError(f"{where}: 'control_points' must be finite numbers (rad)")
-        if not _finite(duration):
+        if not is_finite_number(duration):
             raise TrajectoryError(f"{where}: 'T' must be a finite number of seconds")
         check_limit("T", float(duration), f"{where}: 'T'")
         return CubicBSplineTrajectory.from_dict(document)
     except CapamanError as exc:
         raise LogError(str(exc) if str(exc).startswith(str(log.path)) else f"{where}: {exc}") from None
-
-
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _metadata_number(meta: dict, key: str, limit: str, where: str, optional: bool = False) -> float | None:
@@ -124,7 +120,7 @@ def _vector_problem(value, length: int | None) -> str | None:
         return f"got {type(value).__name__}"
     if length is not None and len(value) != length:
         return f"got {len(value)} values"
-    if not all(_finite(x) for x in value):
+    if not all(is_finite_number(x) for x in value):
         return "got a value that is not a finite number"
     return None
 
@@ -135,7 +131,7 @@ def _check_messages(log, topic: str, fields: dict) -> None:
     for index, (_, message) in enumerate(log.messages.get(topic, [])):
         for name, length in {**fields, **({"t": 0} if "t" in message else {})}.items():
             value = message.get(name)
-            problem = (None if _finite(value) else f"got {type(value).__name__}") if length == 0 \
+            problem = (None if is_finite_number(value) else f"got {type(value).__name__}") if length == 0 \
                 else _vector_problem(value, length)
             if problem is not None:
                 what = "a finite number" if length == 0 else f"{length} finite numbers"
@@ -166,7 +162,7 @@ def recorded_states(log, model: mujoco.MjModel | None = None):
     previous = -math.inf
     for index, message in enumerate(messages):
         t = message.get("t")
-        if not _finite(t):
+        if not is_finite_number(t):
             raise LogError(f"{log.path}: /capaman/state message {index} has no finite 't'")
         if t < previous:
             raise LogError(f"{log.path}: /capaman/state message {index} goes back in time")

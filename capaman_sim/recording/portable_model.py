@@ -38,7 +38,7 @@ import numpy as np
 
 from ..calibration import calibrated_model, calibrated_spec
 from ..errors import ModelError, one_line
-from ..limits import LIMITS
+from ..limits import limit_high
 
 ASSET_PREFIX = "assets/"  # a mesh or texture travels in a log as the attachment "assets/<bare name>"
 FILE_ELEMENTS = frozenset({"include", "model", "attach", "plugin", "extension", "instance"})
@@ -55,10 +55,6 @@ class AttachedModelError(ModelError):
 def _quote(value: str, limit: int = 60) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "...'"
-
-
-def _high(name: str) -> int:
-    return int(LIMITS[name].high)
 
 
 class _Declaration(Exception):
@@ -99,16 +95,16 @@ def _integer(element, name: str, default: int = 0) -> int:
 def _check_sizes(element, tag: str) -> None:
     if tag == "texture":
         width, height = _integer(element, "width"), _integer(element, "height")
-        if width < 0 or height < 0 or width * height > _high("texture_pixels"):
+        if width < 0 or height < 0 or width * height > limit_high("texture_pixels"):
             raise AttachedModelError(f"a texture of {width} x {height} pixels exceeds the limit of "
-                                     f"{_high('texture_pixels'):,} pixels")
+                                     f"{limit_high('texture_pixels'):,} pixels")
     elif tag == "global":
         for name in ("offwidth", "offheight"):
-            if not 0 <= _integer(element, name) <= _high("offscreen_pixels"):
-                raise AttachedModelError(f"<visual><global> {name} exceeds {_high('offscreen_pixels')} px")
+            if not 0 <= _integer(element, name) <= limit_high("offscreen_pixels"):
+                raise AttachedModelError(f"<visual><global> {name} exceeds {limit_high('offscreen_pixels')} px")
     elif tag == "quality":
-        if not 0 <= _integer(element, "shadowsize") <= _high("shadow_pixels"):
-            raise AttachedModelError(f"<visual><quality> shadowsize exceeds {_high('shadow_pixels')} px")
+        if not 0 <= _integer(element, "shadowsize") <= limit_high("shadow_pixels"):
+            raise AttachedModelError(f"<visual><quality> shadowsize exceeds {limit_high('shadow_pixels')} px")
     elif tag == "size" and element.get("memory") is not None:
         value = element.get("memory")
         if value.strip() == "-1":
@@ -117,8 +113,8 @@ def _check_sizes(element, tag: str) -> None:
         if match is None:
             raise AttachedModelError(f"<size> memory={_quote(value)} is not a size")
         scale = 1024 ** (" KMGTPE".index(match.group(2).upper() or " "))
-        if int(match.group(1)) * scale > _high("arena_bytes"):
-            raise AttachedModelError(f"<size> memory={_quote(value)} exceeds {_high('arena_bytes') >> 20} MiB")
+        if int(match.group(1)) * scale > limit_high("arena_bytes"):
+            raise AttachedModelError(f"<size> memory={_quote(value)} exceeds {limit_high('arena_bytes') >> 20} MiB")
 
 
 def _bare_name(value) -> bool:
@@ -131,13 +127,13 @@ def _check_assets(assets: Mapping[str, bytes]) -> None:
     for name, data in assets.items():
         if not _bare_name(name):
             raise AttachedModelError(f"asset name {_quote(name)} is not a bare file name")
-        if not isinstance(data, (bytes, bytearray)) or len(data) > _high("log_attachment_bytes"):
+        if not isinstance(data, (bytes, bytearray)) or len(data) > limit_high("log_attachment_bytes"):
             raise AttachedModelError(f"asset {_quote(name)} is not bytes of at most "
-                                     f"{_high('log_attachment_bytes') >> 20} MiB")
+                                     f"{limit_high('log_attachment_bytes') >> 20} MiB")
         total += len(data)
-    if total > _high("mjcf_assets_bytes"):
+    if total > limit_high("mjcf_assets_bytes"):
         raise AttachedModelError(f"the model's assets total {total:,} bytes, more than the limit of "
-                                 f"{_high('mjcf_assets_bytes'):,}")
+                                 f"{limit_high('mjcf_assets_bytes'):,}")
 
 
 def _check_element(element, assets: Mapping[str, bytes]) -> None:
@@ -171,9 +167,9 @@ def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> 
     assets = assets or {}
     if not isinstance(xml, str):
         raise AttachedModelError("the model text must be a string")
-    if len(xml) > _high("mjcf_chars"):
+    if len(xml) > limit_high("mjcf_chars"):
         raise AttachedModelError(f"the model has {len(xml):,} characters, more than the limit of "
-                                 f"{_high('mjcf_chars'):,}")
+                                 f"{limit_high('mjcf_chars'):,}")
     _check_assets(assets)
     _reject_declarations(xml)
     try:
@@ -186,9 +182,9 @@ def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> 
     while stack:  # an iterative walk: the depth is bounded without recursion
         element, depth = stack.pop()
         count += 1
-        if count > _high("mjcf_elements") or depth > _high("mjcf_depth"):
-            raise AttachedModelError(f"the model has more than {_high('mjcf_elements'):,} elements or nests deeper "
-                                     f"than {_high('mjcf_depth')}")
+        if count > limit_high("mjcf_elements") or depth > limit_high("mjcf_depth"):
+            raise AttachedModelError(f"the model has more than {limit_high('mjcf_elements'):,} elements or nests deeper "
+                                     f"than {limit_high('mjcf_depth')}")
         _check_element(element, assets)
         stack.extend((child, depth + 1) for child in element)
     return ET.tostring(root, encoding="unicode")
