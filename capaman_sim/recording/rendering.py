@@ -30,6 +30,7 @@ import contextlib
 import copy
 import functools
 import math
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -320,6 +321,18 @@ def _numbered(path: Path) -> bool:
         raise CapamanError(f"'{path.name}': a numbered PNG pattern takes one integer field, such as frame_%04d.png") from None
 
 
+def _fork_warning_ignored(function):
+    """``function`` with the warning a process that loaded JAX gives at every ``os.fork`` ignored:
+    the fork that starts ffmpeg execs at once, which is what the warning asks for."""
+    @functools.wraps(function)
+    def quiet(*args, **kwargs):
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)
+            return function(*args, **kwargs)
+    return quiet
+
+
+@_fork_warning_ignored
 def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = None, size=DEFAULT_SIZE,
                   trace: bool = True, progress=None, speed: float | None = None, label: str = "") -> dict:
     """Render the recorded states (times (n,) s, qpos (n, nq)) to ``path`` (``.mp4``, ``.gif``,
