@@ -323,10 +323,9 @@ def _replay_progress(label, steps: int, runs: int):
 
 def _custom_model(args):
     """The --model file when it is not the default model (a setting that names results), else None."""
-    from capaman_sim.fileio import same_file
-    from capaman_sim.model import default_model_path
+    from capaman_sim.model import custom_model
 
-    return None if not args.model or same_file(args.model, default_model_path()) else args.model
+    return custom_model(args.model)
 
 
 def _model_path(args) -> Path:

@@ -33,7 +33,6 @@ import json
 import os
 import platform
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,8 +41,8 @@ from capaman_sim.calibration import calibrated_parameters
 from capaman_sim.calibration_report import calibration_report
 from capaman_sim.cases import all_cases, load_case
 from capaman_sim.errors import CapamanError
-from capaman_sim.fileio import atomic_write, check_writable_dir, same_file, write_json
-from capaman_sim.model import default_model_path
+from capaman_sim.fileio import atomic_write, check_writable_dir, write_json
+from capaman_sim.model import custom_model, default_model_path
 from capaman_sim.recording.logs import replay_log
 from capaman_sim.recording.portable_model import portable_mjcf
 from capaman_sim.recording.rendering import render_states, speed_label
@@ -155,7 +154,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     model_path = Path(model_path) if model_path else default_model_path()
     model, params, record = calibrated_parameters(model_path, calibration)
     model_xml, model_assets = portable_mjcf(model_path, record)  # what the logs carry: it compiles to this very model
-    custom_model = None if same_file(model_path, default_model_path()) else str(model_path)
+    model_setting = custom_model(model_path)
     start = time.perf_counter()
     cases = list(cases) if cases is not None else all_cases()
     fronts = front_cases(cases)
@@ -165,7 +164,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
         budget = settings["budgets"][method]
         return "results/" + result_name(case, method, 0, {
             "rest": rest, "budget": None if budget in (None, DEFAULT_BUDGETS[method]) else budget,
-            "model": custom_model, "calibration": calibration})
+            "model": model_setting, "calibration": calibration})
 
     table_cases = paper_table_cases(cases)
     steps = len(cases) * (len(settings["budgets"]) + len(REST_METHODS) + len(CASE_STEPS)) + len(fronts) \
@@ -228,10 +227,8 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
             full_resolution[key] = full[1]
         step(f"{n} video")
         clock = time.perf_counter()
-        with warnings.catch_warnings():  # JAX (slsqp's gradients) warns at every fork, but ffmpeg's
-            warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)  # fork execs at once
-            video = render_states(model, replays.feedback.t, replays.feedback.qpos, folders["videos"] / f"{key}.mp4",
-                                  size=settings["video_size"], label=f"{case.name}, {best.method} optimum")
+        video = render_states(model, replays.feedback.t, replays.feedback.qpos, folders["videos"] / f"{key}.mp4",
+                              size=settings["video_size"], label=f"{case.name}, {best.method} optimum")
         timings["video"] = time.perf_counter() - clock
         step(f"{n} figures")
         clock = time.perf_counter()
@@ -265,7 +262,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
         clock = time.perf_counter()
         study = pareto_study(params, case, durations=settings["pareto_durations"],
                              nsga_generations=settings["nsga_generations"])
-        ours = run_method("slsqp", params, case, seed=0, budget=settings["budgets"]["slsqp"], calibration=record)
+        ours = all_runs[(case.key, "slsqp")]  # SLSQP is deterministic: the case's own run, not a second one
         figure = folders["figures"] / f"pareto_{case.key}.png"
         plot_front(figure, study, case, front_marks(params, case, study, ours))
         data["fronts"][case.key] = {"name": case.name, "hypervolume": study["hypervolume"],
@@ -341,12 +338,20 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
         step(f"{case.name} faithful GA over {seeds} seeds, paper calibration")
         ga = [runs["ga"]] + [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"])
                              for seed in range(1, seeds)]
-        step(f"{case.name} replay of the validated calibrated optimum, validation")
         best = validated_optimum(runs)
-        verdict = judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path)
-        verdicts[f"{case.key}_calpaper"] = verdict
+        # on a run that is on the paper calibration already, these are the optima replayed and judged above
+        judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))
+        step(f"{case.name} replay of the validated calibrated optimum, validation")
+        verdict = (verdicts[case.key] if judged
+                   else judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path))
         step(f"{case.name} replay of the full-resolution calibrated optimum, validation")
-        full = full_resolution_verdict(model, params, runs, best, model_path)
+        if not judged:
+            full = full_resolution_verdict(model, params, runs, best, model_path)
+        elif data["cases"][case.key]["full_resolution"] is None:
+            full = None
+        else:
+            full = data["cases"][case.key]["full_resolution"], full_resolution[case.key]
+        verdicts[f"{case.key}_calpaper"] = verdict
         if full is not None:
             full_resolution[f"{case.key}_calpaper"] = full[1]
         p, (k1, k2) = case.paper_optimum, case.weights

@@ -34,6 +34,14 @@ def default_model_path() -> Path:
     return Path(os.environ.get("CAPAMAN_MODEL", DEFAULT_MODEL_PATH))
 
 
+def custom_model(path: str | os.PathLike | None) -> str | None:
+    """``path`` as a string when it names a model file other than the default one (a setting
+    that names results), else None (no path, or the default model by any name)."""
+    from .fileio import same_file
+
+    return None if not path or same_file(path, default_model_path()) else str(path)
+
+
 def model_file(path: str | os.PathLike | None = None) -> Path:
     """The model file ``path`` (default :func:`default_model_path`), refused in one
     :class:`ModelError` when it is missing or not a file."""

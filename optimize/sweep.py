@@ -18,8 +18,7 @@ from pathlib import Path
 from capaman_sim.calibration import Calibration, calibrated_model
 from capaman_sim.cases import case_from_dict, load_case
 from capaman_sim.errors import CapamanError, ModelError, one_line
-from capaman_sim.fileio import same_file
-from capaman_sim.model import RobotParameters, default_model_path
+from capaman_sim.model import RobotParameters, custom_model
 from capaman_sim.trajectory import DEFAULT_REST
 
 from .methods import DEFAULT_BUDGETS, check_budget, run_method
@@ -78,8 +77,7 @@ def job_result_name(job: dict, case=None) -> str:
     settings = {"weights": job.get("weights"), "measure": job.get("measure"),
                 "budget": None if job.get("budget") in (None, DEFAULT_BUDGETS.get(method)) else job["budget"],
                 "samples": None if job.get("samples") in (None, DEFAULT_SAMPLES) else job["samples"],
-                "model": None if job.get("model") in (None, "") or same_file(job["model"], default_model_path())
-                else job["model"], "calibration": (job.get("calibration") or {}).get("name")}
+                "model": custom_model(job.get("model")), "calibration": (job.get("calibration") or {}).get("name")}
     settings.update({key: job[key] for key in NAME_PARTS if key not in settings and key in job})
     return result_name(case, method, job.get("seed", 0), settings)
 
