@@ -46,6 +46,7 @@ def reduced_points(rest: str) -> int:
     """N_p of the reduced parameterisation: six free control points per leg either way."""
     return REDUCED_POINTS + (2 if rest == "accel" else 0)
 GA_POPULATION = 200
+GA_SEEDING = "uniform"  # GAOT's initializega; "initial" puts the initial trajectory in the first population
 FINITE_CAP = 1e3  # stands for +inf (outside the workspace) where an optimiser needs a number
 
 
@@ -179,11 +180,19 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
 
 
 def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-           progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST):
+           progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST, seeding=GA_SEEDING):
+    """GAOT's GA (``optimize.gaot``), ``budget // pop_size`` generations (GAOT's maxGen) of
+    ``pop_size``. ``seeding``: "uniform", GAOT's initial population, or "initial", the case's
+    initial trajectory as one of its individuals. The result's ``extra["operators"]`` counts each
+    operator's applications and the individuals it changed."""
     from pymoo.core.callback import Callback
     from pymoo.optimize import minimize as pymoo_minimize
 
+    from .gaot import SEEDINGS
+
     seed = check_seed(seed)
+    if seeding not in SEEDINGS:
+        raise CapamanError(f"unknown GA seeding '{seeding}' (choose from {', '.join(SEEDINGS)})")
     budget = run_budget("ga", budget, *minimum_budget("ga", pop_size=pop_size))
     generations = budget // pop_size
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
@@ -197,20 +206,24 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
             if progress is not None and (algorithm.n_iter % 10 == 0 or algorithm.n_iter == generations):
                 progress(f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
                          f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f} on the {problem.samples} "
-                         "samples searched")
+                         f"samples searched; changed/applied: {algorithm.progress_counts()}")
 
-    algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x())
+    algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x(), seeding=seeding)
     result = pymoo_minimize(PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed,
                             callback=Progress(), verbose=False)
     algorithm = result.algorithm  # minimize() ran on a copy
-    x = algorithm.best_x if algorithm.best_x is not None else result.X
-    return make_result(problem, "ga", x, seed, algorithm.evaluator.n_eval, time.perf_counter() - start,
+    counts = algorithm.operator_counts()
+    return make_result(problem, "ga", algorithm.best_x, seed, algorithm.evaluator.n_eval, time.perf_counter() - start,
                        tracker.history, {"population": pop_size, "generations": generations, "budget": budget,
+                                         "seeding": seeding,
                                          "evaluated": "only the individuals a generation changed (GAOT's ga.m)",
                                          "selection": "normalised geometric, q = 0.08",
                                          "crossovers": "arithmetic 2, heuristic 2 (3 retries), simple 2",
                                          "mutations": "boundary 4, multi-non-uniform 6, non-uniform 4, uniform 4 (b = 3)",
-                                         "penalty_per_rad": PENALTY})
+                                         "elitism": "the best of each population replaces the worst of the next",
+                                         "penalty_per_rad": PENALTY},
+                       {"operators": counts["operators"], "gaot_evaluations": counts["gaot_evaluations"],
+                        "generations_run": counts["generations"]})
 
 
 def finite_difference_gradient(function, x, step: float = 1e-6):
