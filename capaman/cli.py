@@ -563,7 +563,8 @@ def cmd_optimize(args) -> int:
     _check_outputs({}, _inputs(args, cases), folders={"--out": args.out})
     jobs = [{"case": case.source, "case_key": case.key, "case_definition": case.to_dict(), "method": method,
              "weights": args.weights, "seed": args.seed, "rest": args.rest, "budget": args.budget,
-             "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json()}
+             "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json(),
+             "seeding": args.ga_seeding if method == "ga" else None}
             for case in cases for method in methods]
     if args.dask:  # workers on other machines get the model's text (calibrated), not a path on this one
         from capaman_sim.recording.portable_model import portable_mjcf
@@ -787,6 +788,9 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--budget", type=_limited(_integer, "budget"), default=None, help="objective evaluations per run (default per method)")
     op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
     _rest_option(op, "of the optimised trajectories")
+    op.add_argument("--ga-seeding", choices=("uniform", "initial"), default=None,
+                    help="the GA's first population: uniform in the bounds (GAOT's, the default) or with the "
+                         "case's initial trajectory as one individual")
     op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
     op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")

@@ -50,6 +50,7 @@ NAME_PARTS = {
     "model": lambda value, case: None if value is None else f"model-{Path(value).stem}",
     "calibration": lambda value, case: None if _calibration_name(value) in (None, "nominal")
     else f"cal{_calibration_name(value)}",
+    "seeding": lambda value, case: None if value in (None, "uniform") else f"gaseed{value}",  # the GA's only
 }
 
 

@@ -57,13 +57,14 @@ def _job_parameters(job: dict) -> RobotParameters:
 
 def run_job(job: dict, progress=None) -> dict:
     """Run one optimisation described by ``job`` (keys: case or case_definition and case_key,
-    method, and optionally weights, seed, budget, measure, samples, rest, model or model_xml,
+    method, and optionally weights, seed, budget, measure, samples, rest, seeding (the GA's), model or model_xml,
     calibration) and
     return its result document. Nothing is written here: the caller (the client of a cluster)
     saves the document (:func:`run_sweep`), so results never land on a worker's disk."""
     params = _job_parameters(job)
     case = job_case(job)
-    kwargs = {key: job[key] for key in ("weights", "budget", "measure", "samples", "rest") if job.get(key) is not None}
+    kwargs = {key: job[key] for key in ("weights", "budget", "measure", "samples", "rest", "seeding")
+              if job.get(key) is not None}
     result = run_method(job["method"], params, case, seed=job.get("seed", 0), progress=progress,
                         calibration=job_calibration(job), **kwargs)
     return result.to_json()
