@@ -1,4 +1,4 @@
-"""Trajectory optimisation: the problem, GAOT's operators, the optimisers, fronts and sweeps."""
+"""Trajectory optimisation: the problem, the optimisers, fronts and sweeps (GAOT's operators: test_gaot.py)."""
 
 import json
 
@@ -8,7 +8,6 @@ import pytest
 from capaman.cli import main
 from capaman_sim.errors import CapamanError
 from capaman_sim.trajectory import CubicBSplineTrajectory, check_bounds
-from optimize import gaot
 from optimize.methods import Tracker, finite_difference_gradient, run_cmaes, run_ga, run_method, run_slsqp, run_timescale
 from optimize.pareto import epsilon_constraint, hypervolume
 from optimize.problem import TrajectoryProblem, check_weights
@@ -116,114 +115,26 @@ def test_bad_weights(weights, message):
         check_weights(weights)
 
 
-def test_normalised_geometric_selection_follows_its_distribution():
-    rng = np.random.default_rng(1)
-    fitness = np.arange(10.0)[::-1]  # index 9 is the best
-    picks = gaot.normalised_geometric_selection(fitness, 200_000, 0.08, rng)
-    share = np.bincount(picks, minlength=10)[::-1] / len(picks)  # by rank
-    q = 0.08
-    expected = q / (1 - (1 - q) ** 10) * (1 - q) ** np.arange(10)
-    np.testing.assert_allclose(share, expected, atol=3e-3)
-
-
-def test_gaot_operators_stay_in_bounds(rng):
-    xl, xu = np.zeros(6), np.ones(6)
-    a, b = rng.random(6), rng.random(6)
-    c1, c2 = gaot.arithmetic_crossover(a, b, rng)
-    np.testing.assert_allclose(c1 + c2, a + b)
-    h1, h2 = gaot.heuristic_crossover(a, b, rng, fa=0.0, fb=1.0, xl=xl, xu=xu)
-    assert np.all((h1 >= 0) & (h1 <= 1)) and np.array_equal(h2, a)
-    s1, s2 = gaot.simple_crossover(a, b, rng)
-    assert sorted(np.concatenate([s1, s2])) == sorted(np.concatenate([a, b]))
-    x = gaot.mutate("boundary", a, xl, xu, rng, 0.5)
-    assert np.sum(x != a) == 1 and set(x[x != a]) <= {0.0, 1.0}
-    early = [np.abs(gaot.mutate("nonuniform", a, xl, xu, rng, 0.0) - a).sum() for _ in range(300)]
-    late = [np.abs(gaot.mutate("nonuniform", a, xl, xu, rng, 0.95) - a).sum() for _ in range(300)]
-    assert np.mean(late) < 0.01 * np.mean(early)  # the steps shrink as (1 - G/Gmax)^b
-    m = gaot.mutate("multi_nonuniform", a, xl, xu, rng, 0.3)
-    assert np.all((m >= 0) & (m <= 1)) and np.sum(m != a) == 6
-
-
-def test_ga_is_reproducible(params, cases):
-    first = run_ga(params, cases[0], budget=2000, seed=7)
-    again = run_ga(params, cases[0], budget=2000, seed=7)
+def test_ga_is_reproducible_and_records_its_operators(params, cases):
+    # GAOT's operators, schedule and elitism are tested in tests/test_gaot.py; here the method
+    first = run_ga(params, cases[0], budget=2000, seed=7, seeding="initial")
+    again = run_ga(params, cases[0], budget=2000, seed=7, seeding="initial")
     assert first.objective == again.objective
     np.testing.assert_array_equal(first.control_points, again.control_points)
     # elitist: never worse than its start on the grid it searches (on the check grid it may be, by
     # the quadrature error it drifted into)
     assert first.search["objective"] <= 1.0 and first.settings["budget"] == 2000 == 200 * first.settings["generations"]
-    assert 0 < first.evaluations < 2000  # only the individuals a generation changed are evaluated
-
-
-class _Draws:
-    """A stand-in generator whose every draw is ``value``, counting the draws."""
-
-    def __init__(self, value):
-        self.value, self.count = value, 0
-
-    def random(self, *shape):
-        self.count += 1
-        return self.value
-
-
-def test_heuristic_crossover_gives_the_worse_then_the_better_parent_when_every_retry_leaves_the_bounds():
-    # GAOT's heuristicXover: c1 = better + r (better - worse), drawn again up to 3 times while it
-    # leaves the bounds, else the worse parent; c2 the better parent always. With r = 1 every
-    # draw, 0.9 + (0.9 - 0.1) = 1.7 leaves [0, 1] each time
-    xl, xu = np.zeros(3), np.ones(3)
-    better, worse = np.array([0.9, 0.5, 0.5]), np.array([0.1, 0.5, 0.5])
-    for a, b, fa, fb in ((better, worse, 0.5, 0.9), (worse, better, 0.9, 0.5)):  # either order of the parents
-        draws = _Draws(1.0)
-        c1, c2 = gaot.heuristic_crossover(a, b, draws, fa=fa, fb=fb, xl=xl, xu=xu)
-        assert np.array_equal(c1, worse) and np.array_equal(c2, better) and draws.count == 3
-        assert c1 is not worse and c2 is not better  # copies: a later mutation never edits a parent
-    draws = _Draws(0.05)  # inside the bounds at the first draw
-    c1, c2 = gaot.heuristic_crossover(worse, better, draws, fa=0.9, fb=0.5, xl=xl, xu=xu)
-    np.testing.assert_array_equal(c1, better + 0.05 * (better - worse))
-    assert np.array_equal(c2, better) and draws.count == 1
-
-
-def test_evaluating_only_the_changed_individuals_is_the_same_search_with_fewer_evaluations(problem):
-    # GAOT's ga.m evaluates only what a generation changed; a selected copy keeps its fitness
-    from pymoo.optimize import minimize
-
-    from optimize.problem import PymooProblem
-
-    runs = {}
-    for evaluate_all in (True, False):
-        algorithm = gaot.GaotGA(pop_size=40, n_gen=30, initial=problem.initial_x(), evaluate_all=evaluate_all)
-        runs[evaluate_all] = minimize(PymooProblem(problem), algorithm, ("n_gen", 30), seed=5, verbose=False).algorithm
-    every, changed = runs[True], runs[False]
-    np.testing.assert_array_equal(changed.pop.get("X"), every.pop.get("X"))
-    np.testing.assert_array_equal(changed.pop.get("F"), every.pop.get("F"))
-    assert changed.best_f == every.best_f and np.array_equal(changed.best_x, every.best_x)
-    assert every.evaluator.n_eval == 40 * 30 and changed.evaluator.n_eval < 0.7 * every.evaluator.n_eval
-
-
-def test_the_best_of_each_generation_is_in_the_next_population(problem):
-    # GAOT's elitism, on the populations themselves: a small population under GAOT's fixed
-    # operator counts (6 crossovers, 18 mutations per generation) rarely keeps its best by
-    # chance, so each generation's best must be carried into the next (or beaten there)
-    from pymoo.core.callback import Callback
-    from pymoo.optimize import minimize
-
-    from optimize.problem import PymooProblem
-
-    populations = []
-
-    class Record(Callback):
-        def notify(self, algorithm):
-            populations.append((algorithm.pop.get("X").copy(), algorithm.pop.get("F")[:, 0].copy()))
-
-    minimize(PymooProblem(problem), gaot.GaotGA(pop_size=10, n_gen=40, initial=problem.initial_x()),
-             ("n_gen", 40), seed=3, callback=Record(), verbose=False)
-    assert len(populations) == 40
-    for (x, f), (x_next, f_next) in zip(populations, populations[1:]):
-        best = x[int(np.argmin(f))]
-        assert np.min(f_next) <= np.min(f)
-        # the best itself, up to round-off: an arithmetic crossover of two copies of it gives it back
-        # to within an ulp, with the same f
-        assert np.min(f_next) < np.min(f) or np.any(np.all(np.abs(x_next - best) <= 1e-12, axis=1))
+    assert first.settings["seeding"] == "initial" and first.extra["generations_run"] == 9  # maxGenTerm: gen 1 ... 9
+    operators = first.extra["operators"]
+    assert operators["multiNonUnifMutation"]["applied"] == 6 * 9 and operators["nonUnifMutation"]["applied"] == 4 * 9
+    # GAOT's evaluations: the initial 200 and every new child; the package makes those a later
+    # operator did not overwrite before anything read them
+    new = sum(entry["changed_individuals"] for entry in operators.values())
+    assert first.extra["gaot_evaluations"] == 200 + new >= first.evaluations > 200
+    uniform = run_ga(params, cases[0], budget=400, seed=7)
+    assert uniform.settings["seeding"] == "uniform" and uniform.search["objective"] > 1.5  # no initial trajectory
+    with pytest.raises(CapamanError, match="seeding"):
+        run_ga(params, cases[0], budget=400, seeding="best")
 
 
 def test_gradient_agrees_with_a_fourth_order_difference(params, cases):
