@@ -59,13 +59,13 @@ from validate.verdict import judge
 
 FULL = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000},
         "pareto_durations": tuple(np.round(np.geomspace(0.15, 1.5, 16), 4)), "nsga_generations": 100,
-        "video_size": (640, 480), "ga_seeds": 10}
+        "video_size": (640, 480), "ga_seeds": 10, "ga_initial_seeds": 3}
 # the GA runs GAOT's own 200 x 200 in the quick run too: evaluating only what a generation changed,
 # it costs about 2 s a case, and at 200 x 5 or 200 x 10 it never left f = 1; CMA-ES gets 3,000
 # evaluations, at which it beats the paper's f on every calibrated case (at 800, not on case 3)
 QUICK = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 1_500, "cmaes": 3_000},
          "pareto_durations": (0.2, 0.3, 0.45, 0.7, 1.0), "nsga_generations": 5, "video_size": (320, 240),
-         "ga_seeds": 1}
+         "ga_seeds": 1, "ga_initial_seeds": 1}
 REPOSITORY = Path(__file__).resolve().parent.parent
 REST_METHODS = ("slsqp", "cmaes")  # optimised again with zero end accelerations
 CASE_STEPS = ("rest-accel replay", "replay", "full-resolution replay", "video", "figures")  # after the optimisers, per case
@@ -305,6 +305,21 @@ T_AGREEMENT = 0.02  # s: time scaling on the calibrated model against the paper'
 STUCK_F = 0.99  # a GA run that ends above this f kept the initial trajectory, barely moved
 
 
+def ga_statistics(runs: list, case) -> dict:
+    """f over a list of GA runs (seeds 0, 1, ...): its values, mean, sd, median, extremes, the
+    runs left above :data:`STUCK_F`, and how far each moved the initial trajectory's control points."""
+    f = np.array([r.objective for r in runs])
+    if not len(runs):
+        return {"seeds": [], "f": []}
+    return {"seeds": list(range(len(runs))), "f": f.tolist(), "T": [r.T for r in runs],
+            "mean": float(f.mean()), "sd": float(f.std(ddof=1)) if len(runs) > 1 else None,
+            "median": float(np.median(f)), "min": float(f.min()), "max": float(f.max()),
+            "stuck": int(np.sum(f > STUCK_F)), "evaluations": [r.evaluations for r in runs],
+            "shape_change_deg": [float(np.degrees(np.max(np.abs(
+                r.control_points - case.initial_trajectory().control_points)))) for r in runs],
+            "wall_time": [r.wall_time for r in runs]}
+
+
 def _summary(result) -> dict:
     """T, dE = E/E0 - 1, f, evaluations and wall time of a result."""
     E = result.energy.get(result.energy_measure, float("nan"))
@@ -335,9 +350,12 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
                 runs[method].save(out / result_file(case, method, calibration="paper"))
                 fine_grid[f"{case.name}/{method}/paper calibration"] = _bounds_hold(runs[method], case, data)
             files[method] = result_file(case, method, calibration="paper")
-        step(f"{case.name} faithful GA over {seeds} seeds, paper calibration")
+        step(f"{case.name} faithful GA over {seeds} seeds (and initial-seeded), paper calibration")
         ga = [runs["ga"]] + [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"])
                              for seed in range(1, seeds)]
+        # the alternative the paper may have used: the initial trajectory in the first population
+        ga_initial = [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"], seeding="initial")
+                      for seed in range(int(settings.get("ga_initial_seeds", 0)))]
         best = validated_optimum(runs)
         # on a run that is on the paper calibration already, these are the optima replayed and judged above
         judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))
@@ -355,20 +373,13 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
         if full is not None:
             full_resolution[f"{case.key}_calpaper"] = full[1]
         p, (k1, k2) = case.paper_optimum, case.weights
-        f = np.array([r.objective for r in ga])
         table["cases"][case.key] = {
             "name": case.name, "title": case.title,
             "paper": {"T": p["T_opt"], "dE": p["E_opt"] / p["E0"] - 1, "f": k1 * p["E_opt"] / p["E0"] + k2 * p["T_opt"] / case.T0,
                       "E0": p["E0"]},
             "E0_paper_units": calibration.unit_factor * runs["timescale"].E0,
             "methods": {m: _summary(r) for m, r in runs.items()}, "results": files,
-            "ga_seeds": {"seeds": list(range(seeds)), "f": f.tolist(), "T": [r.T for r in ga],
-                         "mean": float(f.mean()), "sd": float(f.std(ddof=1)) if seeds > 1 else None,
-                         "median": float(np.median(f)), "min": float(f.min()), "max": float(f.max()),
-                         "stuck": int(np.sum(f > STUCK_F)), "evaluations": [r.evaluations for r in ga],
-                         "shape_change_deg": [float(np.degrees(np.max(np.abs(
-                             r.control_points - case.initial_trajectory().control_points)))) for r in ga],
-                         "wall_time": [r.wall_time for r in ga]},
+            "ga_seeds": ga_statistics(ga, case), "ga_initial": ga_statistics(ga_initial, case),
             "best_method": best.method, "validation": verdict.to_json(), "n_points": best.n_points,
             "peak_acceleration": peak_acceleration(best.trajectory),
             "full_resolution": full[0] if full is not None else None}
@@ -401,9 +412,8 @@ def paper_table_lines(table: dict) -> list[str]:
         lines.append(f"{row['name']:<{width}}| {_cell(row['paper']):<21}"
                      + "".join(f"| {_cell(row['methods'][m]):<21}" for m in methods))
     if table["ga_seeds"] > 1:
-        lines += ["", f"faithful GA (GAOT's 200 x 200) over seeds 0-{table['ga_seeds'] - 1}: f mean +- sd, median, "
-                      f"min - max, runs left above f = {STUCK_F} (the initial trajectory barely moved); the paper's GA",
-                  ]
+        lines += ["", f"faithful GA (GAOT's ga.m, 200 x 200, uniform first population) over seeds 0-{table['ga_seeds'] - 1}: "
+                      f"f mean +- sd, median, min - max, runs left above f = {STUCK_F}; the paper's GA"]
         for row in table["cases"].values():
             g = row["ga_seeds"]
             lines.append(f"{row['name']:<{width}}{g['mean']:.4f} +- {g['sd']:.4f}  median {g['median']:.4f}  "
@@ -411,6 +421,16 @@ def paper_table_lines(table: dict) -> list[str]:
                          f"paper {row['paper']['f']:.4f}")
     else:
         lines += ["", "faithful GA over ten seeds: in the full run only (capaman reproduce without --quick)"]
+    initial = [row.get("ga_initial", {"f": []}) for row in table["cases"].values()]
+    if initial and all(len(g["f"]) for g in initial):
+        k = len(initial[0]["f"])
+        lines += ["", f"the GA with the initial trajectory in its first population (--ga-seeding initial) over seed"
+                      f"{'s 0-' + str(k - 1) if k > 1 else ' 0'}: f mean" + (" +- sd" if k > 1 else "")
+                      + ", min - max, largest control-point change; the paper's GA"]
+        for row, g in zip(table["cases"].values(), initial):
+            sd = f" +- {g['sd']:.4f}" if g["sd"] is not None else ""
+            lines.append(f"{row['name']:<{width}}{g['mean']:.4f}{sd}  {g['min']:.4f} - {g['max']:.4f}  "
+                         f"{max(g['shape_change_deg']):.2g} deg   paper {row['paper']['f']:.4f}")
     dT = table["time_scaling_dT"]
     if dT:
         lines += ["", f"time scaling within {T_AGREEMENT} s of the paper's T on {', '.join(dT)}: "
@@ -423,28 +443,35 @@ def paper_table_lines(table: dict) -> list[str]:
 
 
 def ga_paragraph(table: dict) -> list[str]:
-    """The faithful GA on the calibrated model beside the paper's GA, in words and numbers."""
+    """The faithful GA on the calibrated model beside the paper's GA, in words and numbers: GAOT's
+    own first population (uniform) and the alternative with the initial trajectory in it."""
     rows = table["cases"]
     names = ", ".join(r["name"] for r in rows.values())
     seed0 = " / ".join(f"{r['methods']['ga']['f']:.4f}" for r in rows.values())
     paper = " / ".join(f"{r['paper']['f']:.4f}" for r in rows.values())
     law = table["report"]["paper_law"]["cases"].values()
     above = [100 * v["E_opt_over_time_scaled_shape"] for v in law]
-    text = [f"**The faithful GA** (GAOT's 200 x 200, seed 0) gives f = {seed0} for {names}, against the paper's GA",
+    text = ["**The faithful GA** (GAOT's `ga.m` with its defaults, 200 x 200, its first population uniform in the",
+            f"bounds as GAOT's `initializega` draws it; seed 0) gives f = {seed0} for {names}, against the paper's GA",
             f"{paper}."]
     if table["ga_seeds"] > 1:
-        stuck = sum(r["ga_seeds"]["stuck"] for r in rows.values())
-        runs = sum(len(r["ga_seeds"]["f"]) for r in rows.values())
         text += [f"Over {table['ga_seeds']} seeds its mean f is " + " / ".join(
-                     f"{r['ga_seeds']['mean']:.4f} (sd {r['ga_seeds']['sd']:.4f})" for r in rows.values()) + ";",
-                 f"{stuck} of its {runs} runs end above f = {STUCK_F}, the initial trajectory barely changed, and the best",
-                 "seed of each case ends at the time-scaled initial trajectory's f plus " + " / ".join(
-                     f"{min(r['ga_seeds']['f']) - r['methods']['timescale']['f']:+.4f}" for r in rows.values()) + "."]
-    change = max(max(r["ga_seeds"]["shape_change_deg"]) for r in rows.values())
-    text += [f"Its optima keep the initial trajectory's shape within {change:.2g} deg of every control point: on this "
-             "problem the GA is close to a random search over T for the initial shape; by the paper's own",
-             f"numbers (above) its GA ended {min(above):.1f}-{max(above):.1f} % of energy above that shape stretched to "
-             "its own T."]
+            f"{r['ga_seeds']['mean']:.4f} (sd {r['ga_seeds']['sd']:.4f})" for r in rows.values()) + "."]
+    initial = [r.get("ga_initial", {"f": []}) for r in rows.values()]
+    if initial and all(len(g["f"]) for g in initial):
+        k = len(initial[0]["f"])
+        change = max(max(g["shape_change_deg"]) for g in initial)
+        text += [f"With the case's initial trajectory in its first population (`--ga-seeding initial`; over seed"
+                 f"{'s 0-' + str(k - 1) if k > 1 else ' 0'}) its mean f is " + " / ".join(f"{g['mean']:.4f}" for g in initial)
+                 + ", the best seed of each case the time-scaled initial trajectory's f plus " + " / ".join(
+                     f"{g['min'] - r['methods']['timescale']['f']:+.4f}" for g, r in zip(initial, rows.values()))
+                 + f", its optima within {change:.2g} deg of the initial trajectory's control points."]
+    if all(r["methods"]["ga"]["f"] > r["paper"]["f"] for r in rows.values()):
+        text += ["From GAOT's uniform start the GA stays above the paper's f on every case: the paper's GA either",
+                 "started from its initial trajectory or searched fewer genes than the 3 x 78 control points and T here",
+                 "(the paper does not say)."]
+    text += [f"By the paper's own numbers (above) its GA ended {min(above):.1f}-{max(above):.1f} % of energy above its "
+             "initial shape stretched to its own T."]
     return text
 
 
