@@ -554,6 +554,8 @@ def cmd_optimize(args) -> int:
     from optimize.sweep import run_sweep
 
     methods = list(METHODS) if args.method == "all" else [args.method]
+    if args.ga_seeding is not None and "ga" not in methods:
+        raise CapamanError(f"--ga-seeding sets the GA's first population; --method {args.method} runs no GA")
     if args.weights is not None:
         check_weights(args.weights)  # not both zero (each is within its limit already)
     cases = _load_cases(args.case)

@@ -244,3 +244,14 @@ def test_seeding_initial_puts_the_initial_genes_in_and_uniform_does_not():
     assert not np.any(np.all(uniform.X == initial, axis=1)) and uniform.best_f > 0
     with pytest.raises(ValueError, match="seeding"):
         gaot.GaotGA(seeding="best")
+
+
+def test_the_ga_seeding_option_names_its_results_and_is_refused_without_a_ga(capsys, tmp_path):
+    from cli_run import one_line_error, run as run_cli
+
+    one_line_error(capsys, "optimize", "--case", "1", "--method", "slsqp", "--ga-seeding", "initial",
+                   "--out", tmp_path, match="--method slsqp runs no GA")
+    code, _, err = run_cli(capsys, "optimize", "--case", "1", "--method", "ga", "--budget", "400",
+                           "--ga-seeding", "initial", "--out", tmp_path)
+    assert code == 0 and (tmp_path / "case1_ga_budget400_gaseedinitial_seed0.json").exists()
+    assert "changed/applied: arith " in err and " multinonunif " in err  # the progress line counts the operators
