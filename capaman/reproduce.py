@@ -468,7 +468,8 @@ def ga_paragraph(table: dict) -> list[str]:
                  + f", its optima within {change:.2g} deg of the initial trajectory's control points."]
     if all(r["methods"]["ga"]["f"] > r["paper"]["f"] for r in rows.values()):
         text += ["From GAOT's uniform start the GA stays above the paper's f on every case: the paper's GA either",
-                 "started from its initial trajectory or searched fewer genes than the 3 x 78 control points and T here",
+                 "started from its initial trajectory or searched fewer genes than the 78 free control points per",
+                 "independent leg and T here",
                  "(the paper does not say)."]
     text += [f"By the paper's own numbers (above) its GA ended {min(above):.1f}-{max(above):.1f} % of energy above its "
              "initial shape stretched to its own T."]
