@@ -61,7 +61,7 @@ FULL = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 20_000, "cmaes": 2
         "pareto_durations": tuple(np.round(np.geomspace(0.15, 1.5, 16), 4)), "nsga_generations": 100,
         "video_size": (640, 480), "ga_seeds": 10, "ga_initial_seeds": 3}
 # the GA runs GAOT's own 200 x 200 in the quick run too: evaluating only what a generation changed,
-# it costs about 2 s a case, and at 200 x 5 or 200 x 10 it never left f = 1; CMA-ES gets 3,000
+# it costs about 1.5 s of CPU a run (seed 0, and seed 0 seeded with the initial trajectory); CMA-ES gets 3,000
 # evaluations, at which it beats the paper's f on every calibrated case (at 800, not on case 3)
 QUICK = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 1_500, "cmaes": 3_000},
          "pareto_durations": (0.2, 0.3, 0.45, 0.7, 1.0), "nsga_generations": 5, "video_size": (320, 240),
