@@ -175,7 +175,10 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_finalises_its_log(tmp_path):
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 143
-    assert err == "capaman: terminated (SIGTERM); what was recorded is finalised\n", err
+    *progress, last = err.splitlines()
+    # a loaded machine stretches the run past the 2 s after which progress lines appear
+    assert all(line.startswith("replay case 1: ") for line in progress), err
+    assert last == "capaman: terminated (SIGTERM); what was recorded is finalised", err
     contents = read_log(log)
     status = contents.metadata[STATUS_NAME]
     assert not contents.truncated and status["complete"] == "false" and status["stopped_by"] == "SIGTERM"
