@@ -31,12 +31,21 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize
 
 from .problem import TrajectoryProblem
+from .tracker import FINITE_CAP, Tracker
 
+REDUCED_POINTS = 8
 MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full problem
-ITERATIONS = (60, 60, 10)  # SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
+# SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
+ITERATIONS = (60, 60, 10)
 FTOL = 1e-10
-FINITE_CAP = 1e3  # f where a candidate leaves the workspace (its gradient is then zero)
 STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
+
+
+def reduced_points(rest: str) -> int:
+    """N_p of the reduced parameterisation, the ladder's first rung (and CMA-ES's and the energy-
+    time front's genes): six free control points per leg either way (``rest`` "velocity" pins two
+    at each end, "accel" three)."""
+    return REDUCED_POINTS + (2 if rest == "accel" else 0)
 
 
 class BudgetExhausted(Exception):
@@ -69,14 +78,37 @@ def lift_map(coarse: TrajectoryProblem, full: TrajectoryProblem):
     return _LIFTS[key]
 
 
-def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations=ITERATIONS, progress=None):
+def _stage_function(objective, tracker: Tracker, M, m0, best: dict):
+    """SLSQP's (f, gradient) of a stage's genes y: the full genes ``M @ y + m0`` (``M`` None: y
+    are the full genes) scored by ``objective``, each call counted against ``tracker``'s budget
+    (one evaluation stays for the stage's score: :class:`BudgetExhausted` before it), the stage's
+    best valid point kept in ``best`` (keys f, y) for when the budget ends the stage."""
+
+    def fun(y):
+        if tracker.remaining() <= 1:
+            raise BudgetExhausted
+        tracker.spend(1)
+        f, gradient, _, valid = objective(_lift(M, m0, y))
+        if not valid:  # outside the workspace: the gradient is zero there
+            return FINITE_CAP, np.zeros_like(y)
+        if f < best["f"]:
+            best.update(f=f, y=np.array(y, dtype=float))
+        return f, gradient if M is None else M.T @ gradient
+
+    return fun
+
+
+def _lift(M, m0, y):
+    """The full genes of a stage's genes ``y`` (``M`` None: the stage is the full problem)."""
+    return y if M is None else M @ y + m0
+
+
+def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, iterations=ITERATIONS, progress=None):
     """Run the ladder on ``problem`` (the full N_p) from the start ``start_x_of(rung_problem)``
     gives for the first rung; ``objective`` is an :class:`~optimize.gradients.ExactObjective`
-    of ``problem``; ``tracker`` (:class:`~optimize.methods.Tracker`) scores every stage exactly,
-    keeps the best feasible point and counts evaluations against its budget. Returns one record
-    per stage (N_p, iterations, objective calls, f after it, seconds, SLSQP's message)."""
-    from .methods import reduced_points  # the reduced basis: the first rung
-
+    of ``problem``; ``tracker`` scores every stage exactly, keeps the best feasible point and
+    counts evaluations against its budget. Returns one record per stage (N_p, iterations,
+    objective calls, f after it, seconds, SLSQP's message)."""
     levels = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(m for m in levels if m <= problem.n_points and m >= problem.pinned + 2)
     levels = tuple(sorted(set(levels)))
@@ -84,8 +116,8 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     # rungs get the first counts; the full genes the last, which only refines a rung's point (a
     # problem as coarse as the first rung has no rung below it and gets the first count)
     counts = iterations[:len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
-    for level, maxiter in zip(levels, counts):
-        if tracker.evaluations + STAGE_EVALUATIONS > tracker.budget:
+    for level, maxiter in zip(levels, counts, strict=True):
+        if tracker.remaining() < STAGE_EVALUATIONS:
             break
         start = time.perf_counter()
         calls = objective.calls
@@ -103,29 +135,16 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
         else:  # the best point so far, projected on this rung
             y0 = np.linalg.lstsq(M, x_current - m0, rcond=None)[0]
         y0 = np.clip(y0, rung.xl, rung.xu)
-        lift = (lambda y: y) if M is None else (lambda y: M @ y + m0)
-
         best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
-
-        def fun(y):
-            if tracker.evaluations + 1 >= tracker.budget:  # one evaluation stays for the stage's score
-                raise BudgetExhausted
-            tracker.evaluations += 1
-            f, gradient, _, valid = objective(lift(y))
-            if not valid:
-                return FINITE_CAP, np.zeros_like(y)
-            if f < best["f"]:
-                best.update(f=f, y=np.array(y, dtype=float))
-            return f, gradient if M is None else M.T @ gradient
-
         message, nit = "budget exhausted", 0
         try:
-            found = minimize(fun, y0, jac=True, method="SLSQP", bounds=list(zip(rung.xl, rung.xu)),
+            found = minimize(_stage_function(objective, tracker, M, m0, best), y0, jac=True, method="SLSQP",
+                             bounds=list(zip(rung.xl, rung.xu, strict=True)),
                              options={"maxiter": maxiter, "ftol": FTOL})
             y, message, nit = found.x, str(found.message), int(found.nit)
         except BudgetExhausted:
             y = best["y"]
-        x = np.clip(lift(y), problem.xl, problem.xu)
+        x = np.clip(_lift(M, m0, y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()

@@ -35,53 +35,13 @@ from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTra
 
 from . import METHODS
 from .gaot import GaotGA
+from .ladder import ITERATIONS, STAGE_EVALUATIONS, climb, reduced_points
 from .problem import DEFAULT_SAMPLES, PENALTY, PymooProblem, TrajectoryProblem
 from .results import make_result
+from .tracker import Tracker
 
 DEFAULT_BUDGETS = {"timescale": 400, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000}
-REDUCED_POINTS = 8
-
-
-def reduced_points(rest: str) -> int:
-    """N_p of the reduced parameterisation: six free control points per leg either way."""
-    return REDUCED_POINTS + (2 if rest == "accel" else 0)
 GA_POPULATION = 200
-FINITE_CAP = 1e3  # stands for +inf (outside the workspace) where an optimiser needs a number
-
-
-class Tracker:
-    """Counts evaluations and keeps the best feasible f with its history and progress output."""
-
-    def __init__(self, problem: TrajectoryProblem, budget: int, label: str, progress=None):
-        self.problem, self.budget, self.label, self.progress = problem, int(budget), label, progress
-        self.evaluations, self.best_f, self.best_x = 0, np.inf, None
-        self.history, self.start = [], time.perf_counter()
-        self._last_report = -1.0
-
-    @property
-    def exhausted(self) -> bool:
-        return self.evaluations >= self.budget
-
-    def wall(self) -> float:
-        return time.perf_counter() - self.start
-
-    def penalised_f(self, x) -> np.ndarray:
-        """Penalised f of a batch of genes (B, n_var), capped at :data:`FINITE_CAP`, recording the
-        best feasible candidate."""
-        x = np.atleast_2d(x)
-        scores = self.problem.evaluate(x)
-        self.evaluations += len(x)
-        feasible = np.where(scores.feasible, scores.objective, np.inf)
-        i = int(np.argmin(feasible))
-        if feasible[i] < self.best_f:
-            self.best_f, self.best_x = float(feasible[i]), x[i].copy()
-        self.history.append([self.evaluations, self.best_f, round(self.wall(), 4)])
-        if self.progress is not None and self.wall() - self._last_report > 0.5:
-            self._last_report = self.wall()
-            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f} on the "
-                          f"{self.problem.samples} samples searched")
-        penalised = scores.penalised(PENALTY)
-        return np.where(np.isfinite(penalised), penalised, FINITE_CAP)
 
 
 def run_budget(method: str, budget, minimum: int, needs: str) -> int:
@@ -247,7 +207,6 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     from threadpoolctl import threadpool_limits
 
     from .gradients import ExactObjective
-    from .ladder import ITERATIONS, STAGE_EVALUATIONS as LADDER_STAGE_EVALUATIONS, climb
 
     check_seed(seed)
     budget = run_budget("slsqp", budget, *minimum_budget("slsqp"))
@@ -261,7 +220,7 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     # Every array here is small (at most 600 x 235): BLAS threads cost more than they give, and
     # several times more on a loaded machine (0.5 s a case becomes 3-4 s on two busy cores).
     with threadpool_limits(limits=1, user_api="blas"):
-        T_start = time_scaling(problem, tracker, reserve=LADDER_STAGE_EVALUATIONS)
+        T_start = time_scaling(problem, tracker, reserve=STAGE_EVALUATIONS)
         stages = climb(problem, objective, tracker, lambda rung: rung.initial_x(T_start), progress=progress)
     if tracker.best_x is None:
         raise CapamanError(f"slsqp found no feasible trajectory for {case.name}")

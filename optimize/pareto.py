@@ -25,8 +25,10 @@ from capaman_sim.cases import CASE_DIR
 from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import save_figure
 
-from .methods import REDUCED_POINTS, Tracker, check_seed, finite_difference_gradient, run_budget
+from .ladder import REDUCED_POINTS
+from .methods import check_seed, finite_difference_gradient, run_budget
 from .problem import DEFAULT_SAMPLES, ParetoProblem, TrajectoryProblem
+from .tracker import Tracker
 
 REFERENCE_POINT = (2.0, 4.0)  # (E / E0, T / T0)
 NSGA_POPULATION = 100

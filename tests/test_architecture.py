@@ -9,7 +9,9 @@ what importing the analytic core really loads and changes.
   ``optimize``, ``validate`` or ``capaman``;
 * ``optimize`` imports ``capaman_sim``'s analytic core only, never ``validate`` or ``capaman``;
 * ``validate`` may import ``capaman_sim`` and ``optimize``, never ``capaman``;
-* ``optimize/gradients.py`` is the only module that imports JAX.
+* ``optimize/gradients.py`` is the only module that imports JAX;
+* no two modules of the project import each other, directly or through others (imports inside
+  functions included: a cycle there is the same tangle, only deferred to the call).
 
 An import is every ``import``, every ``from ... import`` (each imported name also taken as a
 possible submodule: ``from capaman_sim import simulation`` imports ``capaman_sim.simulation``)
@@ -35,9 +37,9 @@ JAX_MODULE = "optimize/gradients.py"
 CORE = tuple(sorted(path.stem for path in (ROOT / "capaman_sim").glob("*.py") if path.stem != "__init__"))
 
 
-def _package(path: Path) -> str:
-    """The package a relative import in ``path`` is resolved against."""
-    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+def _package(path: Path, root: Path = ROOT) -> str:
+    """The package a relative import in ``path`` (a file of the tree at ``root``) is resolved against."""
+    package = ".".join(path.relative_to(root).with_suffix("").parts)
     return package if path.name == "__init__.py" else package.rsplit(".", 1)[0]
 
 
@@ -57,10 +59,11 @@ def _literal_import(node: ast.Call) -> str | None:
     return first.value if isinstance(first, ast.Constant) and isinstance(first.value, str) else None
 
 
-def imported_modules(path: Path):
-    """Absolute names of the modules a file imports (relative imports resolved; a name imported
-    from a package also as its possible submodule; literal dynamic imports included)."""
-    package = _package(path)
+def imported_modules(path: Path, root: Path = ROOT):
+    """Absolute names of the modules a file of the tree at ``root`` imports (relative imports
+    resolved; a name imported from a package also as its possible submodule; literal dynamic
+    imports included)."""
+    package = _package(path, root)
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             yield from (alias.name for alias in node.names)
@@ -103,7 +106,7 @@ def layering_problems(path: Path, root: Path = ROOT) -> list[str]:
     name = str(path.relative_to(root))
     own = layer(".".join(path.relative_to(root).with_suffix("").parts))
     problems = []
-    for module in imported_modules(path):
+    for module in imported_modules(path, root):
         top = module.split(".")[0]
         if top in PROJECT:
             if layer(module) not in ALLOWED[own]:
@@ -114,6 +117,65 @@ def layering_problems(path: Path, root: Path = ROOT) -> list[str]:
         if top in JAX and name != JAX_MODULE:
             problems.append(f"{name} imports {module}: only {JAX_MODULE} imports JAX")
     return problems
+
+
+def module_name(path: Path, root: Path = ROOT) -> str:
+    """The dotted name of the module in ``path`` (a package's ``__init__.py``: the package)."""
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_cycles(paths, root: Path = ROOT) -> list[list[str]]:
+    """The import cycles among the modules in ``paths`` (files of the tree at ``root``): each
+    strongly connected component of the graph "module imports module" (every import, at the top
+    or inside a function, of a module in ``paths``) with more than one module, or a module that
+    imports itself, as its sorted module names (Tarjan's algorithm)."""
+    modules = {module_name(path, root): path for path in paths}
+    graph = {name: sorted({m for m in imported_modules(path, root) if m in modules}) for name, path in modules.items()}
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(node):
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for successor in graph[node]:
+            if successor not in index:
+                visit(successor)
+                low[node] = min(low[node], low[successor])
+            elif successor in on_stack:
+                low[node] = min(low[node], index[successor])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1 or node in graph[node]:
+                cycles.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(cycles)
+
+
+def test_no_module_imports_one_that_imports_it_back():
+    assert import_cycles(list(project_files())) == []
+
+
+def test_the_cycle_check_sees_a_cycle_made_of_imports_inside_functions(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "__init__.py").write_text("")
+    (tmp_path / "pkg" / "a.py").write_text("def f():\n    from .b import g\n    return g\n")
+    (tmp_path / "pkg" / "b.py").write_text("def g():\n    from pkg import c\n    return c\n")
+    (tmp_path / "pkg" / "c.py").write_text("import importlib\nA = lambda: importlib.import_module('pkg.a')\n")
+    (tmp_path / "pkg" / "d.py").write_text("from . import a\n")  # imports into the cycle, not part of it
+    paths = sorted((tmp_path / "pkg").glob("*.py"))
+    assert import_cycles(paths, tmp_path) == [["pkg.a", "pkg.b", "pkg.c"]]
+    (tmp_path / "pkg" / "c.py").write_text("")
+    assert import_cycles(sorted((tmp_path / "pkg").glob("*.py")), tmp_path) == []
 
 
 @pytest.mark.parametrize("path", list(project_files()), ids=lambda p: str(p.relative_to(ROOT)))
