@@ -9,7 +9,7 @@ import pytest
 from capaman_sim.evaluation import energy_and_validity
 from capaman_sim.model import RobotParameters
 
-from conftest import VARIANT_EDITS, edited_model
+from model_variants import VARIANT_EDITS, edited_model
 
 strict = pytest.importorskip("array_api_strict")
 

@@ -70,7 +70,7 @@ def test_the_fit_reproduces_the_papers_own_ratios(params, cases, paper):
 
 
 def test_a_changed_robot_gets_its_own_fit(params, cases):
-    from conftest import _densities, _tilt_strongly, edited_model
+    from model_variants import _densities, _tilt_strongly, edited_model
 
     nominal = paper_calibration_of(params, cases)
     heavy = RobotParameters.from_model(edited_model(_densities))  # steel links, light sliders, plastic platform

@@ -12,7 +12,7 @@ from capaman_sim.energy import energies
 from capaman_sim.evaluation import evaluate_trajectory, trajectory_energy
 from capaman_sim.kinematics import platform_motion
 from capaman_sim.trajectory import CubicBSplineTrajectory
-from conftest import edited_model
+from model_variants import edited_model
 
 CASES = all_cases()
 

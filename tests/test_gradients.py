@@ -19,7 +19,7 @@ from capaman_sim.trajectory import CubicBSplineTrajectory, spline_samples
 from optimize import gradients
 from optimize.problem import TrajectoryProblem
 
-from conftest import ROOT, _tilt, edited_model
+from model_variants import ROOT, _tilt, edited_model
 
 STEP = 1e-5  # rad (and T / T0): a control point of N_p = 80 moved by 1e-3 changes alpha_ddot by ~60 rad/s^2
 # and flips the sign of many samples' power; at 1e-5 round-off limits the differences to ~4e-11

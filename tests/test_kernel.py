@@ -9,7 +9,7 @@ from capaman_sim.evaluation import energy_and_validity, finite_energy
 from capaman_sim.model import RobotParameters
 from optimize import kernel
 
-from conftest import VARIANT_EDITS, edited_model
+from model_variants import VARIANT_EDITS, edited_model
 
 needs_numba = pytest.mark.skipif(not kernel.available(),
                                  reason="numba is an optional extra (pip install 'capaman-sim[kernel]')")

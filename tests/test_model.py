@@ -184,7 +184,7 @@ def _no_gravity_flag(spec):
     (_no_gravity_flag, "gravity disabled"),
 ], ids=lambda x: x if isinstance(x, str) else "")
 def test_what_the_analytic_model_does_not_describe_is_refused_in_one_line(edit, message):
-    from conftest import edited_model
+    from model_variants import edited_model
 
     with pytest.raises(ModelError) as info:
         RobotParameters.from_model(edited_model(edit))
