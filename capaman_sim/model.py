@@ -11,6 +11,7 @@ All values are SI: metres, kilograms, kg m^2, radians.
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -26,11 +27,23 @@ LEG_ANGLES = np.radians([0.0, 120.0, 240.0])  # gamma_k: the closed form of eq. 
 GEOMETRY_TOL = 1e-9  # m or rad: how far the MJCF may deviate from the CaPaMan layout
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
-DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "capaman.xml"
+def _shipped_model() -> Path:
+    """The model this package ships: ``capaman_sim/models/capaman.xml`` inside an installed wheel
+    (``pyproject.toml`` maps the package ``capaman_sim.models`` onto the repository's ``models/``),
+    else ``models/capaman.xml`` of the checkout the package is imported from (a source tree or an
+    editable install, where ``capaman_sim/models/`` does not exist)."""
+    packaged = importlib.resources.files(__package__) / "models" / "capaman.xml"
+    if packaged.is_file():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parent.parent / "models" / "capaman.xml"
+
+
+DEFAULT_MODEL_PATH = _shipped_model()
 
 
 def default_model_path() -> Path:
-    """The model file used when none is given: ``$CAPAMAN_MODEL`` or ``models/capaman.xml``."""
+    """The model file used when none is given: ``$CAPAMAN_MODEL``, else :data:`DEFAULT_MODEL_PATH`
+    (the model the package ships, inside the installed package or in the checkout)."""
     return Path(os.environ.get("CAPAMAN_MODEL", DEFAULT_MODEL_PATH))
 
 
