@@ -28,8 +28,8 @@ inside the functions that need it, so nothing else pays for importing JAX.
   Clarke subdifferential; the positive work's max(x, 0) gets 1/2 there. SLSQP treats f as smooth:
   at a kink it may stop, "successfully", where f is not stationary. ``optimize.ladder`` is how the
   optimiser copes (coarse rungs first, every stage scored with the exact f and the best kept).
-  Away from kinks the gradient agrees with central differences to 1e-12 relative
-  (``tests/test_gradients.py``).
+  Away from kinks the gradient agrees with central differences to their round-off
+  (``tests/test_gradients.py``; the measured figure is in ``docs/energy-and-optimisation.md``).
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
 """The energy-time Pareto front that the paper only samples with two weight pairs.
 
 * epsilon-constraint: the minimum energy at fixed duration over a grid of durations, each a
-  shape optimisation (SLSQP on the reduced parameterisation, as in ``optimize.methods``) warm-
-  started from the previous duration's optimum;
+  shape optimisation (SLSQP on the reduced parameterisation, N_p = 8 by default, with
+  central-difference gradients and the angle bounds as linear constraints; not the slsqp of
+  ``optimize.methods``, which climbs the ladder to N_p = 80 with exact gradients) warm-started
+  from the previous duration's optimum;
 * NSGA-II (pymoo) on (E / E0, T / T0) with the angle bounds as a constraint, for comparison;
 * the hypervolume of each front on the normalised objectives (E / E0, T / T0) with the fixed
   reference point ``REFERENCE_POINT`` = (2, 4): points beyond it do not count.
