@@ -61,9 +61,16 @@ def lift_map(coarse: TrajectoryProblem, full: TrajectoryProblem):
     in least squares by the full spline (normal equations: the B-spline Gram matrix is well
     conditioned), T / T0 carried over. It depends on the case's geometry only, not on the model:
     made once per case, rest condition, grid and N_p pair."""
-    key = (full.case.fingerprint, tuple(map(tuple, full.groups)), full.rest, full.samples, coarse.n_points,
-           full.n_points)
+    key = (
+        full.case.fingerprint,
+        tuple(map(tuple, full.groups)),
+        full.rest,
+        full.samples,
+        coarse.n_points,
+        full.n_points,
+    )
     if key not in _LIFTS:
+
         def angles(problem):  # alpha on the grid is affine in the genes: columns and offset
             base = problem.angles_on_grid(np.zeros(problem.n_var))[0].ravel()
             return (problem.angles_on_grid(np.eye(problem.n_var)[:-1]).reshape(problem.n_var - 1, -1) - base).T, base
@@ -109,13 +116,12 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
     of ``problem``; ``tracker`` scores every stage exactly, keeps the best feasible point and
     counts evaluations against its budget. Returns one record per stage (N_p, iterations,
     objective calls, f after it, seconds, SLSQP's message)."""
-    levels = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
-    levels = tuple(m for m in levels if m <= problem.n_points and m >= problem.pinned + 2)
-    levels = tuple(sorted(set(levels)))
+    candidates = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
+    levels = tuple(sorted({m for m in candidates if problem.pinned + 2 <= m <= problem.n_points}))
     stages, x_current = [], None
     # rungs get the first counts; the full genes the last, which only refines a rung's point (a
     # problem as coarse as the first rung has no rung below it and gets the first count)
-    counts = iterations[:len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
+    counts = iterations[: len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
     for level, maxiter in zip(levels, counts, strict=True):
         if tracker.remaining() < STAGE_EVALUATIONS:
             break
@@ -124,9 +130,16 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
         if level == problem.n_points:
             rung, M, m0 = problem, None, None
         else:
-            rung = TrajectoryProblem(problem.params, problem.case, n_points=level, samples=problem.samples,
-                                     measure=problem.measure, weights=problem.weights, T_bounds=problem.T_bounds,
-                                     rest=problem.rest)
+            rung = TrajectoryProblem(
+                problem.params,
+                problem.case,
+                n_points=level,
+                samples=problem.samples,
+                measure=problem.measure,
+                weights=problem.weights,
+                T_bounds=problem.T_bounds,
+                rest=problem.rest,
+            )
             M, m0 = lift_map(rung, problem)
         if x_current is None:
             y0 = start_x_of(rung)
@@ -138,9 +151,14 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
         best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
         message, nit = "budget exhausted", 0
         try:
-            found = minimize(_stage_function(objective, tracker, M, m0, best), y0, jac=True, method="SLSQP",
-                             bounds=list(zip(rung.xl, rung.xu, strict=True)),
-                             options={"maxiter": maxiter, "ftol": FTOL})
+            found = minimize(
+                _stage_function(objective, tracker, M, m0, best),
+                y0,
+                jac=True,
+                method="SLSQP",
+                bounds=list(zip(rung.xl, rung.xu, strict=True)),
+                options={"maxiter": maxiter, "ftol": FTOL},
+            )
             y, message, nit = found.x, str(found.message), int(found.nit)
         except BudgetExhausted:
             y = best["y"]
@@ -148,12 +166,22 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
         f_stage = float(tracker.penalised_f(x[None])[0])
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()
-        stages.append({"n_points": level, "iterations": nit, "objective_calls": objective.calls - calls,
-                       "f": f_stage, "best_f": tracker.best_f, "seconds": round(time.perf_counter() - start, 4),
-                       "message": message})
+        stages.append(
+            {
+                "n_points": level,
+                "iterations": nit,
+                "objective_calls": objective.calls - calls,
+                "f": f_stage,
+                "best_f": tracker.best_f,
+                "seconds": round(time.perf_counter() - start, 4),
+                "message": message,
+            }
+        )
         if progress is not None:
-            progress(f"{tracker.label}: rung N_p = {level}, f = {tracker.best_f:.6f} on the {problem.samples} samples "
-                     "searched")
+            progress(
+                f"{tracker.label}: rung N_p = {level}, f = {tracker.best_f:.6f} on the {problem.samples} samples "
+                "searched"
+            )
         if tracker.exhausted:
             break
     return stages

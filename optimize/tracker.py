@@ -21,8 +21,9 @@ class Tracker:
     ``progress`` (a callable taking one string) at most twice a second, or nowhere when None.
     """
 
-    def __init__(self, problem: TrajectoryProblem, budget: int, label: str,
-                 progress: Callable[[str], object] | None = None):
+    def __init__(
+        self, problem: TrajectoryProblem, budget: int, label: str, progress: Callable[[str], object] | None = None
+    ):
         self.problem, self.budget, self.label, self.progress = problem, int(budget), label, progress
         self.evaluations, self.best_f, self.best_x = 0, np.inf, None
         self.history: list[list[float]] = []
@@ -58,7 +59,9 @@ class Tracker:
         self.history.append([self.evaluations, self.best_f, round(self.wall(), 4)])
         if self.progress is not None and self.wall() - self._last_report > 0.5:
             self._last_report = self.wall()
-            self.progress(f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f} on the "
-                          f"{self.problem.samples} samples searched")
+            self.progress(
+                f"{self.label}: {self.evaluations} evaluations, best f = {self.best_f:.6f} on the "
+                f"{self.problem.samples} samples searched"
+            )
         penalised = scores.penalised(PENALTY)
         return np.where(np.isfinite(penalised), penalised, FINITE_CAP)

@@ -28,8 +28,13 @@ def _armature(spec):  # rotor inertia on every hinge and on the slides
 
 
 def _payload_off_axis(spec):  # a steel block bolted to the platform away from P: its CoM leaves the axis
-    spec.body("platform").add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.02, 0.015, 0.01],
-                                   pos=[0.035, -0.02, 0.03], quat=[0.9, 0.2, 0.1, 0.3], density=7850)
+    spec.body("platform").add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.02, 0.015, 0.01],
+        pos=[0.035, -0.02, 0.03],
+        quat=[0.9, 0.2, 0.1, 0.3],
+        density=7850,
+    )
 
 
 def _densities(spec):  # steel links, light sliders, a plastic platform
@@ -40,9 +45,14 @@ def _densities(spec):  # steel links, light sliders, a plastic platform
     spec.geom("platform").density = 1500
 
 
-VARIANT_EDITS = {"tilted": (_tilt,), "tilted strongly": (_tilt_strongly,), "armature": (_armature,),
-                 "CoM off axis": (_payload_off_axis,), "densities": (_densities,),
-                 "all combined": (_tilt, _armature, _payload_off_axis, _densities)}
+VARIANT_EDITS = {
+    "tilted": (_tilt,),
+    "tilted strongly": (_tilt_strongly,),
+    "armature": (_armature,),
+    "CoM off axis": (_payload_off_axis,),
+    "densities": (_densities,),
+    "all combined": (_tilt, _armature, _payload_off_axis, _densities),
+}
 
 
 def edited_model(*edits) -> mujoco.MjModel:

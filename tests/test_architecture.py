@@ -26,8 +26,26 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-HEAVY = {"foxglove", "imageio", "imageio_ffmpeg", "matplotlib", "mcap", "pymoo", "cma", "dask", "distributed",
-         "pinocchio", "jax", "jaxlib", "numba", "llvmlite", "threadpoolctl", "PIL", "tqdm", "mcap_protobuf"}
+HEAVY = {
+    "foxglove",
+    "imageio",
+    "imageio_ffmpeg",
+    "matplotlib",
+    "mcap",
+    "pymoo",
+    "cma",
+    "dask",
+    "distributed",
+    "pinocchio",
+    "jax",
+    "jaxlib",
+    "numba",
+    "llvmlite",
+    "threadpoolctl",
+    "PIL",
+    "tqdm",
+    "mcap_protobuf",
+}
 THIRD_PARTY = {  # layer -> the packages outside the standard library and this project it may import
     "core": {"mujoco", "numpy", "scipy"},
     "simulation": {"mujoco", "numpy", "scipy"},
@@ -112,8 +130,9 @@ def layering_problems(path: Path, root: Path = ROOT) -> list[str]:
             if layer(module) not in ALLOWED[own]:
                 problems.append(f"{name} ({own}) imports {module}")
         elif own in THIRD_PARTY and top not in sys.stdlib_module_names and top not in THIRD_PARTY[own]:
-            problems.append(f"{name} ({own}) imports {module}, not one of {sorted(THIRD_PARTY[own])} "
-                            "or the standard library")
+            problems.append(
+                f"{name} ({own}) imports {module}, not one of {sorted(THIRD_PARTY[own])} or the standard library"
+            )
         if top in JAX and name != JAX_MODULE:
             problems.append(f"{name} imports {module}: only {JAX_MODULE} imports JAX")
     return problems
@@ -215,8 +234,13 @@ def import_problems(modules, root: Path = ROOT) -> list[str]:
 
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     env["PYTHONPATH"] = os.pathsep.join([str(root)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    result = subprocess.run([sys.executable, "-c", CHILD, json.dumps(sorted(HEAVY)), json.dumps(list(modules))],
-                            capture_output=True, text=True, env=env, cwd=root)
+    result = subprocess.run(
+        [sys.executable, "-c", CHILD, json.dumps(sorted(HEAVY)), json.dumps(list(modules))],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=root,
+    )
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout)
 

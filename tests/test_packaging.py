@@ -23,8 +23,9 @@ def package_dir(package: str) -> Path:
 
 
 def test_every_package_of_the_tree_is_in_the_wheel():
-    found = {".".join(init.parent.relative_to(ROOT).parts)
-             for top in TOP_LEVEL for init in (ROOT / top).rglob("__init__.py")}
+    found = {
+        ".".join(init.parent.relative_to(ROOT).parts) for top in TOP_LEVEL for init in (ROOT / top).rglob("__init__.py")
+    }
     listed = set(SETUPTOOLS["packages"])
     assert found - listed == set(), "packages a wheel would leave out (add them to [tool.setuptools] packages)"
     assert all(package_dir(p).is_dir() for p in listed)
@@ -32,8 +33,12 @@ def test_every_package_of_the_tree_is_in_the_wheel():
 
 def test_the_wheel_ships_the_model_and_every_case_file():
     data = SETUPTOOLS["package-data"]
-    shipped = {path for package, patterns in data.items() for pattern in patterns
-               for path in package_dir(package).glob(pattern)}
+    shipped = {
+        path
+        for package, patterns in data.items()
+        for pattern in patterns
+        for path in package_dir(package).glob(pattern)
+    }
     assert (ROOT / "models" / "capaman.xml") in shipped
     assert package_dir("capaman_sim.models") == ROOT / "models"
     cases = sorted((ROOT / "capaman_sim" / "cases").iterdir())
@@ -49,8 +54,9 @@ def _default_model_in(site: Path, cwd: Path) -> str:
     env = {k: v for k, v in os.environ.items() if k not in ("CAPAMAN_MODEL", "PYTHONPATH")}
     env["PYTHONPATH"] = str(site)
     script = "import capaman_sim.model as m; print(m.default_model_path())"
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=cwd,
-                            check=True)
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=cwd, check=True
+    )
     return result.stdout.strip()
 
 
