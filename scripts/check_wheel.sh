@@ -36,6 +36,7 @@ if missing:
     sys.exit(f"check_wheel: the wheel leaves out {', '.join(missing)}")
 PY
 python3 -m pip download "${pip_quiet[@]}" -d "$wheelhouse" "${wheel[0]}"
+rm -f "$wheelhouse"/capaman_sim-*.whl  # pip download keeps a copy of the wheel itself: never install a stale one
 python3 -m venv "$work/venv"
 "$work/venv/bin/python" -m pip install "${pip_quiet[@]}" --no-index --find-links "$wheelhouse" "${wheel[0]}"
 mkdir "$work/empty"
