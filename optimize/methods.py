@@ -87,7 +87,6 @@ def cmaes_population(n_var: int) -> int:
 def minimum_budget(method: str, n_var: int | None = None, pop_size: int = GA_POPULATION) -> tuple[int, str]:
     """The fewest evaluations a run of ``method`` can keep to, and what needs them. ``n_var``,
     the genes of the run's problem, sizes CMA-ES's population (needed for ``cmaes`` only)."""
-
     if method == "timescale":
         return TIME_SCALING_EVALUATIONS, TIME_SCALING_NEEDS
     if method == "ga":
