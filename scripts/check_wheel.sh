@@ -52,5 +52,4 @@ esac
 capaman evaluate --case 1
 capaman replay 1
 if [ "${1:-}" = --reproduce ]; then capaman reproduce --quick; fi
-ls -A
 echo "check_wheel: the wheel runs from an empty folder" >&2
