@@ -148,7 +148,7 @@ def _inputs(args, cases=(), files: dict | None = None) -> dict:
 
 
 def cmd_evaluate(args) -> int:
-    from capaman_sim.evaluation import evaluate_trajectory, format_summary
+    from capaman_sim.evaluation import evaluate_trajectory, format_limits, format_summary, limit_figures
     from capaman_sim.trajectory import check_bounds
 
     _, params, calibration = _calibrated(args)
@@ -166,7 +166,7 @@ def cmd_evaluate(args) -> int:
                    for case in _load_cases(args.case)]
     _check_outputs({"--json": args.json},
                    _inputs(args, [target[0] for _, target in targets], {"--trajectory": args.trajectory}))
-    documents = []
+    documents, beyond = [], []
     for spec, (case, trajectory, title, source) in targets:
         _warn_other_calibration(source, calibration, spec)
         # a result file says which grid its energies were computed on (checked when it was read):
@@ -174,9 +174,12 @@ def cmd_evaluate(args) -> int:
         samples = args.samples or (source.get("settings") or {}).get("samples") or DEFAULT_SAMPLES
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, samples)
-        evaluation = evaluate_trajectory(params, trajectory, samples)
+        evaluation = evaluate_trajectory(params, trajectory, samples, ranges=False)  # ranges: judged below
         print(format_summary(title + (f"; {_calibration_phrase(calibration)[:-2]}" if _calibration_phrase(calibration)
                                       else ""), evaluation, args.energy))
+        limits = limit_figures(params, evaluation)
+        print(format_limits(limits))
+        beyond += [f"capaman: {title.split(':')[0]}: {figure.describe()}" for figure in limits if not figure.passed]
         if calibration.unit_factor is not None and args.energy != "copper":
             print(f"  {args.energy} energy in the paper's units: {evaluation.energy[args.energy]:.6g} J x "
                   f"{calibration.unit_factor:.5g} = {calibration.unit_factor * evaluation.energy[args.energy]:.6g}")
@@ -185,10 +188,13 @@ def cmd_evaluate(args) -> int:
                     "rest": source.get("rest", args.rest or DEFAULT_REST), "calibration": calibration.to_json(),
                     **_case_keys(case)}
         document.update(evaluation.to_json())
+        document.update(evaluation.limits_json(params))
         documents.append(document)
     if args.json is not None:
         _write_json(args.json, documents[0] if len(documents) == 1 else {"evaluations": documents})
-    return 0
+    for line in beyond:  # a trajectory beyond a motor's or a joint's limit: exit 1, naming it
+        print(line, file=sys.stderr)
+    return EXIT_FIGURE if beyond else 0
 
 
 def _case_keys(case) -> dict:
@@ -356,7 +362,7 @@ def cmd_replay(args) -> int:
     from capaman_sim.limits import check_steps
     from capaman_sim.simulation.replay import ReplaySettings, SimulationDiverged, replay_trajectory, simulation_times
     from capaman_sim.trajectory import check_bounds
-    from validate.verdict import format_verdict, judge, partial_document, replay_document
+    from validate.verdict import check_outlasts_window, format_verdict, judge, partial_document, replay_document
 
     model, params, calibration = _calibrated(args)
     case, trajectory, title, document = resolve_trajectory(args.target, duration=args.T, rest=args.rest)
@@ -367,6 +373,7 @@ def cmd_replay(args) -> int:
     settings = ReplaySettings(timestep=args.dt)
     resolved = settings.resolved(model)
     check_steps(float(trajectory.duration), resolved.timestep, resolved.settle, "the replay")
+    check_outlasts_window(model, params, trajectory, settings)  # before anything is simulated
     _check_outputs({"--json": args.json, "--log": args.log, "--video": args.video},
                    _inputs(args, [case], {"the trajectory file": args.target if document else None}))
     recorder = None

@@ -5,13 +5,15 @@
 * :func:`trajectory_energy`: one energy measure of a whole batch at once (what the optimisers
   call), by :func:`energy_and_validity`, the hot path written once for numpy and JAX;
 * :func:`initial_energy`: E0 of a case, computed once per model;
-* :func:`check_trajectory`: refuse, before any simulation, a trajectory the robot cannot follow.
+* :func:`check_trajectory`: refuse, before any simulation, a trajectory the robot cannot follow;
+* :func:`limit_figures`: one trajectory against the model's motor and joint limits (what
+  ``capaman evaluate`` judges).
 """
 
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,6 +42,7 @@ class TrajectoryEvaluation:
     platform_position: np.ndarray  # (S, 3) m
     platform_quaternion: np.ndarray  # (S, 4) w, x, y, z
     energy: dict  # measure -> float, units in capaman_sim.energy.MEASURES
+    slider: np.ndarray | None = None  # (S, 3) slider travel s_k (m)
 
     @property
     def duration(self) -> float:
@@ -64,18 +67,113 @@ class TrajectoryEvaluation:
                 "energy_units": {k: unit for k, (unit, _) in MEASURES.items()},
                 "peak_torque": self.peak_torque.tolist(), "samples": rows}
 
+    def limits_json(self, params: RobotParameters) -> dict:
+        """``limits`` (every :class:`LimitFigure`) and ``within_limits`` of the JSON document."""
+        figures = limit_figures(params, self)
+        return {"limits": [f.to_json() for f in figures], "within_limits": all(f.passed for f in figures)}
+
+
+def without_ranges(params: RobotParameters) -> RobotParameters:
+    """``params`` with no crank or slider range: the torques of a trajectory that leaves one
+    (to judge it against the limits, :func:`limit_figures`, rather than refuse it)."""
+    unlimited = np.tile([-np.inf, np.inf], (3, 1))
+    return replace(params, crank_range=unlimited, slider_range=unlimited.copy())
+
 
 def evaluate_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory,
-                        samples: int = DEFAULT_SAMPLES) -> TrajectoryEvaluation:
+                        samples: int = DEFAULT_SAMPLES, ranges: bool = True) -> TrajectoryEvaluation:
     """Newton-Euler torques and every energy measure of one trajectory, on ``samples`` uniform
-    time samples. Raises :class:`~capaman_sim.errors.WorkspaceError` if it leaves the workspace."""
+    time samples. Raises :class:`~capaman_sim.errors.WorkspaceError` if it leaves the workspace,
+    or, with ``ranges`` (default), a crank or slider range of the model (without, those are
+    judged by :func:`limit_figures`)."""
     grid = trajectory.sample(samples)
-    dyn = rnea(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot)
+    dyn = rnea(params if ranges else without_ranges(params), grid.alpha, grid.alpha_dot, grid.alpha_ddot)
     return TrajectoryEvaluation(
         trajectory=trajectory, samples=grid, tau=dyn.tau, tau_platform=dyn.tau_platform,
         tau_legs=dyn.tau_legs, leg_forces=dyn.leg_forces, platform_position=dyn.motion.pose.position,
         platform_quaternion=rotation_to_quaternion(dyn.motion.pose.rotation),
-        energy={k: float(v) for k, v in energies(grid.t, dyn.tau, grid.alpha_dot).items()})
+        energy={k: float(v) for k, v in energies(grid.t, dyn.tau, grid.alpha_dot).items()},
+        slider=np.asarray(dyn.motion.slider))
+
+
+@dataclass(frozen=True)
+class LimitFigure:
+    """One motor or joint of a trajectory against its limit (SI: N m, rad or m).
+
+    ``kind`` 'motor' (the torque of crank motor ``name``) or a joint kind (crank, follower,
+    coupler, slider, joint ``name``); ``low``/``high`` the limit (a joint's range less its
+    ``margin``, where its limit constraint starts to act); ``minimum``/``maximum`` the
+    trajectory's extremes; ``t`` and ``value`` the sample farthest beyond the limit (or nearest to
+    it, when within)."""
+
+    kind: str
+    name: str
+    low: float
+    high: float
+    minimum: float
+    maximum: float
+    t: float
+    value: float
+    margin: float = 0.0
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.minimum >= self.low - RANGE_SLACK and self.maximum <= self.high + RANGE_SLACK)
+
+    @property
+    def unit(self) -> str:
+        return {"motor": "N m", "slider": "m"}.get(self.kind, "rad")
+
+    def shown(self, x: float) -> str:
+        """``x`` in the figure's display unit (degrees for a hinge)."""
+        if not np.isfinite(x):
+            return f"{x:g}"
+        return f"{np.degrees(x):.2f} deg" if self.unit == "rad" else f"{x:.4g} {self.unit}"
+
+    def describe(self) -> str:
+        """One line: what, the extremes and the limit, and where it is beyond."""
+        what = f"motor '{self.name}' torque" if self.kind == "motor" else f"joint '{self.name}' ({self.kind})"
+        margin = f" (range less its margin {self.shown(self.margin)})" if self.margin else ""
+        limit = (f"limit [{self.shown(self.low)}, {self.shown(self.high)}]{margin}"
+                 if np.isfinite(self.low) or np.isfinite(self.high) else "no limit in the model")
+        text = f"{what} reaches [{self.shown(self.minimum)}, {self.shown(self.maximum)}], {limit}"
+        return text if self.passed else f"{text}: {self.shown(self.value)} at t = {self.t:.4f} s is beyond it"
+
+    def to_json(self) -> dict:
+        bound = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731 (JSON has no infinity)
+        return {"kind": self.kind, "name": self.name, "unit": self.unit, "limit": [bound(self.low), bound(self.high)],
+                "margin": self.margin, "min": self.minimum, "max": self.maximum, "t": self.t, "value": self.value,
+                "passed": self.passed}
+
+
+def _figure(kind: str, name: str, t, series, low: float, high: float, margin: float = 0.0) -> LimitFigure:
+    excess = np.maximum(low - series, series - high)
+    i = int(np.argmax(excess))
+    return LimitFigure(kind=kind, name=name, low=float(low), high=float(high), minimum=float(np.min(series)),
+                       maximum=float(np.max(series)), t=float(t[i]), value=float(series[i]), margin=margin)
+
+
+def limit_figures(params: RobotParameters, evaluation: TrajectoryEvaluation) -> list[LimitFigure]:
+    """The trajectory of ``evaluation`` against every limit of the model: the torque of each crank
+    motor against :attr:`~capaman_sim.model.RobotParameters.torque_limit` (shown even where it is
+    unlimited), then every limited crank, follower, coupler and slider joint against its range
+    less its margin (the crank and the follower turn with alpha, the coupler reads
+    coupler_ref - (alpha - crank_ref), the slider its travel s_k)."""
+    t, alpha = evaluation.samples.t, evaluation.samples.alpha
+    layout = params.layout
+    figures = [_figure("motor", params.motor_names[k], t, evaluation.tau[:, k], *params.torque_limit[k])
+               for k in range(3)]
+    order = {"crank": 0, "follower": 1, "coupler": 2, "slider": 3}
+    for limit in sorted(params.joint_limits, key=lambda limit: (order[limit.kind], limit.leg)):
+        k = limit.leg
+        if limit.kind == "slider":
+            series = evaluation.slider[:, k]
+        elif limit.kind == "coupler":
+            series = layout.coupler_ref[k] - (alpha[:, k] - layout.crank_ref[k])
+        else:
+            series = alpha[:, k]
+        figures.append(_figure(limit.kind, limit.name, t, series, *limit.free, limit.margin))
+    return figures
 
 
 def energy_and_validity(params: RobotParameters, control_points, duration, samples: int, measure: str,
@@ -141,7 +239,8 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
     if np.any(bad):
         i, leg = np.argwhere(bad)[0]
         raise TrajectoryError(f"alpha_{leg + 1} = {np.degrees(grid.alpha[i, leg]):.3f} deg at t = {grid.t[i]:.4f} s "
-                              f"leaves the crank range [{np.degrees(lower[leg]):.1f}, {np.degrees(upper[leg]):.1f}] deg")
+                              f"leaves the crank range [{np.degrees(lower[leg]):.1f}, {np.degrees(upper[leg]):.1f}] deg"
+                              f"{range_source(params, leg)}")
     motion = platform_motion(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot, check=False)
     if not np.all(motion.pose.valid):
         i = int(np.argmin(motion.pose.valid))
@@ -149,6 +248,35 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
             platform_motion(params, grid.alpha[i], grid.alpha_dot[i], grid.alpha_ddot[i])
         except CapamanError as exc:
             raise TrajectoryError(f"at t = {grid.t[i]:.4f} s: {exc}") from None
+
+
+def range_source(params: RobotParameters, leg: int) -> str:
+    """' (set by joint coupler_1)' when a joint other than the leg's crank (or a margin) sets a
+    bound of its crank range, else ''."""
+    names = [name for name in dict.fromkeys(params.crank_range_joint[leg]) if name is not None]
+    margins = any(limit.margin for limit in params.joint_limits if limit.leg == leg and limit.kind != "slider")
+    if names == [f"crank_{leg + 1}"] and not margins or not names:
+        return ""
+    return f" (set by joint{'s' if len(names) > 1 else ''} {' and '.join(names)}, margins included)"
+
+
+def format_limits(figures: list[LimitFigure]) -> str:
+    """The limits table ``capaman evaluate`` prints under its summary: one row per figure, in its
+    display unit (N m, deg, m), the joints' limits less their margins."""
+    def number(figure, x):
+        if not np.isfinite(x):
+            return f"{x:g}"
+        return f"{np.degrees(x):.2f}" if figure.unit == "rad" else f"{x + 0.0:.4f}"
+
+    lines = [f"  {'limit of the model':<26}{'min':>10} {'max':>10}   {'allowed':<20}ok"]
+    for f in figures:
+        unit = "deg" if f.unit == "rad" else f.unit
+        label = f"{f.name}{' torque' if f.kind == 'motor' else ''} ({unit})"
+        allowed = (f"[{number(f, f.low)}, {number(f, f.high)}]" if np.isfinite(f.low) or np.isfinite(f.high)
+                   else "none")
+        lines.append(f"  {label:<26}{number(f, f.minimum):>10} {number(f, f.maximum):>10}   {allowed:<20}"
+                     f"{'yes' if f.passed else 'NO'}")
+    return "\n".join(lines)
 
 
 def format_summary(title: str, evaluation: TrajectoryEvaluation, measure: str) -> str:

@@ -85,6 +85,30 @@ class JointLayout:
     actuators: np.ndarray  # actuator ids driving crank k
     nq: int
     nv: int
+    # names, not numbers (so not traced by optimize.gradients): see RobotParameters.crank_range_joint
+    crank_range_joint: tuple = ((None, None),) * 3
+    slider_range_joint: tuple = ((None, None),) * 3
+    joint_limits: tuple = ()  # JointLimit of every limited crank, follower, coupler and slider joint
+    motor_names: tuple = ()  # the actuator driving crank k, by name
+
+
+@dataclass(frozen=True)
+class JointLimit:
+    """One joint's range as the robot's limit: the joint ``name`` of leg ``leg`` (0-2), ``kind``
+    crank, follower, coupler or slider; ``low``/``high`` its MJCF range and ``margin`` its margin
+    (rad or m). A limit constraint acts from range - margin, so the joint is free on
+    ``[low + margin, high - margin]`` (:attr:`free`)."""
+
+    name: str
+    leg: int
+    kind: str
+    low: float
+    high: float
+    margin: float
+
+    @property
+    def free(self) -> tuple[float, float]:
+        return self.low + self.margin, self.high - self.margin
 
 
 @dataclass(frozen=True)
@@ -114,8 +138,14 @@ class RobotParameters:
     crank_length: np.ndarray  # b (the paper's m_i): A_k-B_k (m)
     bar_height: np.ndarray  # h: coupler midpoint to ball joint (m)
     platform_radius: float  # r_p: P to each ball joint H_k (m)
-    crank_range: np.ndarray  # (3, 2) alpha limits (rad) from the crank joints' range
-    slider_range: np.ndarray  # (3, 2) limits of the slider travel s_k (m) from the slider joints' range
+    # (3, 2) effective alpha_k range (rad): the crank joint's range intersected with the follower's
+    # and the coupler's mapped to alpha, each moved inwards by its joint's margin; -inf/+inf where
+    # nothing limits (crank_range_joint names the joint that sets each bound)
+    crank_range: np.ndarray
+    slider_range: np.ndarray  # (3, 2) limits of the slider travel s_k (m): its joint's range less its margin
+    # (3, 2) torque motor k can apply to crank k, [low, high] N m: its forcerange (if forcelimited) and
+    # ctrlrange (if ctrllimited: gain 1, gear 1) intersected with the crank joint's actuatorfrcrange
+    torque_limit: np.ndarray
     leg_inertia: np.ndarray  # J_k: inertia of leg k's links reduced to its crank axis (kg m^2)
     leg_mass_moment: np.ndarray  # (3, 2): sum m l (cos d, sin d) of the leg links (kg m), see dynamics
     translating_mass: np.ndarray  # coupler + bar + slider, which translate with the coupler (kg)
@@ -134,6 +164,27 @@ class RobotParameters:
         lo, hi = self.crank_range[:, 0], self.crank_range[:, 1]
         return Structure(sin_from_cos=bool(np.all(lo > 0.1) and np.all(hi < np.pi - 0.1)),
                          offset_com=bool(np.any(self.platform_com)))
+
+    @property
+    def crank_range_joint(self) -> tuple:
+        """Per leg, (name of the joint that sets the low bound of :attr:`crank_range`, the one that
+        sets the high bound); None where the bound is infinite."""
+        return self.layout.crank_range_joint
+
+    @property
+    def slider_range_joint(self) -> tuple:
+        """Per leg, (name, name) of the slider joint where :attr:`slider_range` is finite, else None."""
+        return self.layout.slider_range_joint
+
+    @property
+    def joint_limits(self) -> tuple:
+        """Every limited crank, follower, coupler and slider joint as a :class:`JointLimit`."""
+        return self.layout.joint_limits
+
+    @property
+    def motor_names(self) -> tuple:
+        """The name of the actuator that drives crank k (k = 0, 1, 2)."""
+        return self.layout.motor_names
 
     @property
     def torque_scale(self) -> float:
@@ -209,6 +260,12 @@ def _name(model, objtype, index: int) -> str:
     return mujoco.mj_id2name(model, objtype, index) or f"#{index}"
 
 
+def _joint_label(model, j: int) -> str:
+    """Joint ``j`` by its name, or, unnamed, by its index and body ('#12 on body gripper')."""
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+    return name or f"#{j} on body {_name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j]))}"
+
+
 def _check_loops(model: mujoco.MjModel) -> None:
     """Exactly the six loop closures of the CaPaMan, active: the parallelograms (coupler_C_k to
     follower_C_k) and the ball joints (slider_H_k to platform_H_k), as site-based connects."""
@@ -234,7 +291,10 @@ def _check_loops(model: mujoco.MjModel) -> None:
 
 def _check_actuators(model: mujoco.MjModel) -> None:
     """Three direct-drive motors, one per crank (the per-crank check is in :func:`_read_parameters`):
-    joint transmission, gear 1, no activation dynamics."""
+    joint transmission, gear 1, gain 1, no bias, no activation dynamics. The force on crank k is
+    then ctrl_k, clamped by the motor's ctrlrange, forcerange and the crank's actuatorfrcrange
+    (:func:`_torque_limit`). A gearbox is written as the torque at the crank (gear 1), its reflected
+    inertia as the crank joint's armature."""
     _require(model.nu == N_LEGS, f"{model.nu} actuators; the analytic model has one motor per crank, 3 in all")
     for i in range(model.nu):
         name = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)
@@ -244,11 +304,71 @@ def _check_actuators(model: mujoco.MjModel) -> None:
                  f"actuator '{name}' drives '{joint}', not a crank joint")
         _require(np.array_equal(model.actuator_gear[i], [1, 0, 0, 0, 0, 0]),
                  f"actuator '{name}' has gear {model.actuator_gear[i, 0]:g}: the crank torque is the control "
-                 "only with gear 1")
+                 "only with gear 1 (write a gearbox as the torque at the crank, its inertia as the crank's armature)")
+        _require(model.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED and model.actuator_gainprm[i, 0] == 1,
+                 f"actuator '{name}' has gain {model.actuator_gainprm[i, 0]:g}"
+                 + ("" if model.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED else " of a non-fixed type")
+                 + ": the analytic model's motor applies its control as the crank torque (a <motor>, gain 1)")
+        _require(model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_NONE or not np.any(model.actuator_biasprm[i]),
+                 f"actuator '{name}' has bias terms (biasprm {' '.join(f'{x:g}' for x in model.actuator_biasprm[i, :3])}): "
+                 "a position, velocity or damping actuator is not the direct-drive motor the analytic model has")
         _require(model.actuator_dyntype[i] == mujoco.mjtDyn.mjDYN_NONE and model.actuator_delay[i] == 0,
                  f"actuator '{name}' has activation dynamics or a delay")
         _require(model.actuator_armature[i] == 0 and model.actuator_damping[i] == 0,
                  f"actuator '{name}' has armature or damping (give the crank joint its armature instead)")
+
+
+def _interval(low, high, limited: bool) -> np.ndarray:
+    return np.array([low, high], dtype=float) if limited else np.array([-np.inf, np.inf])
+
+
+def _torque_limit(model: mujoco.MjModel, actuator: int, joint: int) -> np.ndarray:
+    """[low, high] N m the motor ``actuator`` (gain 1, gear 1: :func:`_check_actuators`) can apply to
+    crank ``joint``: its ctrlrange (unless control clamping is disabled), its forcerange and the
+    joint's actuatorfrcrange, intersected; -inf/+inf where unlimited."""
+    clamp_ctrl = not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL
+    limit = np.array([-np.inf, np.inf])
+    for low_high, limited in ((model.actuator_ctrlrange[actuator], model.actuator_ctrllimited[actuator] and clamp_ctrl),
+                              (model.actuator_forcerange[actuator], model.actuator_forcelimited[actuator]),
+                              (model.jnt_actfrcrange[joint], model.jnt_actfrclimited[joint])):
+        if limited:
+            limit = np.array([max(limit[0], low_high[0]), min(limit[1], low_high[1])])
+    name = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator)
+    _require(limit[0] <= 0 <= limit[1] and limit[0] < limit[1],
+             f"actuator '{name}' can apply only [{limit[0]:g}, {limit[1]:g}] N m (its ctrlrange, forcerange and "
+             "the crank's actuatorfrcrange intersected must contain 0)")
+    return limit
+
+
+def _joint_limit(model: mujoco.MjModel, joint: int, leg: int, kind: str) -> "JointLimit | None":
+    """The range of ``joint`` as a :class:`JointLimit`, or None when it is not limited."""
+    if not model.jnt_limited[joint]:
+        return None
+    name = _name(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+    limit = JointLimit(name=name, leg=leg, kind=kind, low=float(model.jnt_range[joint, 0]),
+                       high=float(model.jnt_range[joint, 1]), margin=float(model.jnt_margin[joint]))
+    low, high = limit.free
+    _require(low < high, f"joint '{name}' has margin {limit.margin:g} that leaves nothing of its range "
+                         f"[{limit.low:g}, {limit.high:g}]")
+    return limit
+
+
+def _crank_interval(limits, crank_ref: float, coupler_ref: float):
+    """The alpha range (rad) the limits of one leg's crank, follower and coupler leave, and the
+    names of the joints that set its bounds. The crank and the follower turn with alpha (equal
+    refs); the coupler's value is coupler_ref - (alpha - crank_ref)."""
+    low, high, names = -np.inf, np.inf, [None, None]
+    for limit in limits:
+        if limit is None or limit.kind == "slider":
+            continue
+        a, b = limit.free
+        if limit.kind == "coupler":
+            a, b = crank_ref + coupler_ref - b, crank_ref + coupler_ref - a
+        if a > low:
+            low, names[0] = a, limit.name
+        if b < high:
+            high, names[1] = b, limit.name
+    return (low, high), tuple(names)
 
 
 def _colliding_pair(model: mujoco.MjModel):
@@ -291,7 +411,8 @@ def _check_no_other_forces(model: mujoco.MjModel) -> None:
              "the model has a fluid medium (density, viscosity or wind)")
     for flag, what in ((mujoco.mjtDisableBit.mjDSBL_GRAVITY, "gravity"),
                        (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT, "constraints"),
-                       (mujoco.mjtDisableBit.mjDSBL_EQUALITY, "equality constraints")):
+                       (mujoco.mjtDisableBit.mjDSBL_EQUALITY, "equality constraints"),
+                       (mujoco.mjtDisableBit.mjDSBL_ACTUATION, "actuation (the motors)")):
         _require(not model.opt.disableflags & flag, f"{what} disabled in <option><flag>")
 
 
@@ -308,7 +429,7 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
 
     for j in range(model.njnt):
         dof = model.jnt_dofadr[j]
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        name = _joint_label(model, j)
         _require(model.jnt_stiffness[j] == 0 and not np.any(model.jnt_stiffnesspoly[j]),
                  f"joint '{name}' has a spring (stiffness)")
         ndof = 6 if model.jnt_type[j] == free else 1
@@ -319,7 +440,8 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
     per_leg = {key: [] for key in (
         "radial", "tangential", "r_f", "a", "b", "h", "range", "slider_range", "J", "mass_moment", "m_t", "m_s", "m_sb",
         "crank_qpos", "coupler_qpos", "follower_qpos", "slider_qpos", "crank_dof", "coupler_dof",
-        "follower_dof", "slider_dof", "coupler_ref", "crank_ref", "actuator")}
+        "follower_dof", "slider_dof", "coupler_ref", "crank_ref", "actuator", "joint_limits", "range_joint",
+        "slider_range_joint")}
     for k in range(1, N_LEGS + 1):
         base = body(f"base_{k}")
         frame = data.xmat[base].reshape(3, 3)
@@ -327,7 +449,9 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         gamma = LEG_ANGLES[k - 1]
         _require(np.allclose(u, [np.cos(gamma), np.sin(gamma), 0.0], atol=GEOMETRY_TOL)
                  and np.allclose(frame[:, 2], ez, atol=GEOMETRY_TOL),
-                 f"base_{k} must be rotated by {np.degrees(gamma):.0f} deg about Z")
+                 f"base_{k} must be rotated by {np.degrees(gamma):.0f} deg about Z and nothing else (its X axis "
+                 f"radial, its Z axis up); its X axis points along ({u[0]:.3f}, {u[1]:.3f}, {u[2]:.3f}), its Z "
+                 f"axis along ({frame[0, 2]:.3f}, {frame[1, 2]:.3f}, {frame[2, 2]:.3f})")
         jc, jo, jf, js = (joint(f"{n}_{k}") for n in ("crank", "coupler", "follower", "slider"))
         for j, kind, label in ((jc, hinge, "crank"), (jo, hinge, "coupler"),
                                (jf, hinge, "follower"), (js, slide, "slider")):
@@ -378,8 +502,16 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
                      and model.actuator_trnid[i, 0] == jc]
         _require(len(actuators) == 1, f"{'no' if not actuators else len(actuators)} actuators drive crank_{k} "
                                       "(the analytic model has one motor per crank)")
-        lower, upper = (model.jnt_range[jc] if model.jnt_limited[jc] else (-np.inf, np.inf))
-        slider_range = model.jnt_range[js] if model.jnt_limited[js] else (-np.inf, np.inf)
+        limits = [_joint_limit(model, j, k - 1, kind) for j, kind in
+                  ((jc, "crank"), (jf, "follower"), (jo, "coupler"), (js, "slider"))]
+        (lower, upper), range_joint = _crank_interval(limits, alpha0, float(model.qpos0[qo]))
+        _require(lower < upper, f"the ranges of joints {range_joint[0]} and {range_joint[1]} leave crank_{k} no "
+                                "angle to move through")
+        slider_limit = limits[3]
+        slider_range = slider_limit.free if slider_limit is not None else (-np.inf, np.inf)
+        per_leg["joint_limits"].extend(limit for limit in limits if limit is not None)
+        per_leg["range_joint"].append(range_joint)
+        per_leg["slider_range_joint"].append((slider_limit.name,) * 2 if slider_limit is not None else (None, None))
 
         for key, value in (("radial", u), ("tangential", v), ("r_f", O_k @ u), ("a", np.linalg.norm(D - A)),
                            ("b", b), ("h", h), ("range", (lower, upper)),
@@ -420,7 +552,8 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
     known = {f"{n}_{k}" for n in ("crank", "coupler", "follower", "slider") for k in (1, 2, 3)} | {"platform"}
     for j in range(model.njnt):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-        _require(name in known, f"unexpected joint '{name}' (the analytic model knows only the CaPaMan's)")
+        _require(name in known, f"unexpected joint {_joint_label(model, j)!r} (the analytic model knows only the "
+                                "CaPaMan's)")
 
     _check_loops(model)
     _check_actuators(model)
@@ -434,12 +567,16 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         follower_dof=as_array("follower_dof", int), slider_dof=as_array("slider_dof", int),
         coupler_ref=as_array("coupler_ref"), crank_ref=as_array("crank_ref"),
         platform_qpos=int(model.jnt_qposadr[jp]), platform_dof=int(model.jnt_dofadr[jp]),
-        actuators=as_array("actuator", int), nq=model.nq, nv=model.nv)
+        actuators=as_array("actuator", int), nq=model.nq, nv=model.nv,
+        crank_range_joint=tuple(per_leg["range_joint"]), slider_range_joint=tuple(per_leg["slider_range_joint"]),
+        joint_limits=tuple(per_leg["joint_limits"]),
+        motor_names=tuple(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in per_leg["actuator"]))
+    torque_limit = np.array([_torque_limit(model, a, model.actuator_trnid[a, 0]) for a in per_leg["actuator"]])
     return RobotParameters(
         leg_angle=LEG_ANGLES.copy(), radial=as_array("radial"), tangential=as_array("tangential"),
         fixed_radius=as_array("r_f"), base_length=as_array("a"), crank_length=as_array("b"),
         bar_height=as_array("h"), platform_radius=r_p, crank_range=as_array("range"),
-        slider_range=as_array("slider_range"),
+        slider_range=as_array("slider_range"), torque_limit=torque_limit,
         leg_inertia=as_array("J"), leg_mass_moment=as_array("mass_moment"),
         translating_mass=as_array("m_t"), slider_mass=as_array("m_s"), slider_body_mass=as_array("m_sb"),
         platform_mass=float(mass), platform_com=R0.T @ (com - P0),

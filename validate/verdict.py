@@ -269,6 +269,9 @@ def summarise(replays: ReplaySet) -> Verdict:
         "start_window": window,
         "servo_lambda_h": fastest * fb.timestep,
         "servo_slowest_decay": slowest,
+        # what limit of the model acted in each run, in words (the cause failure_lines names)
+        "limits_acted": {run.mode: acted for run in (fb, ff, replays.open_loop) if run is not None
+                         and (acted := run.limits_acted(params)) is not None},
     }
     if replays.open_loop is not None:
         drift = np.abs(replays.open_loop.alpha - plan.alpha[: len(replays.open_loop.t)])
@@ -358,6 +361,11 @@ AT_REST_HINTS = {key: "the servo cannot follow the plan closely enough, although
                       "of --method cmaes)" for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")}
 
 
+# a run in which a motor saturated or a joint limit engaged: the figure fails because of the limit
+LIMIT_HINT = ("a limit of the model acted in the {run} run: {acted}; the plan asks for more than the robot as "
+              "written allows (capaman evaluate shows the plan against every limit)")
+
+
 def shown_value(value: float, limit: float | None = None, passed: bool | None = None) -> str:
     """``value`` in three significant digits, or as many more as it takes for a failing figure
     not to read as its tolerance (1.0004e-02 against 1e-02, not 1.00e-02)."""
@@ -372,6 +380,9 @@ def failure_lines(verdict: Verdict) -> list[str]:
     """One line per failing figure: its name, value and tolerance, and what a user can try."""
     labels = {key: f" ({run}: {label})" for key, run, label in FIGURE_LABELS}
     hints = {**FAILURE_HINTS, **(AT_REST_HINTS if verdict.figures.get("start_window", 1.0) == 0 else {})}
+    for mode, acted in (verdict.figures.get("limits_acted") or {}).items():  # a limit acted: that is the cause
+        hints.update({key: LIMIT_HINT.format(run=mode.replace("_", " "), acted=acted)
+                      for key in hints if key.startswith(mode + "_")})
     return [f"figure '{key}'{labels.get(key, '')} = {shown_value(verdict.figures[key], verdict.tolerances[key], False)}"
             f" exceeds its tolerance {verdict.tolerances[key]:.0e}: {hints.get(key, 'see validate/verdict.py')}"
             for key in verdict.failed]

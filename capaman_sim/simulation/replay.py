@@ -124,6 +124,7 @@ class ReplaySettings:
 
     def resolved(self, model: mujoco.MjModel) -> "ReplaySettings":
         """These settings with the timestep filled in from ``model``, checked."""
+        check_integrator(model)
         timestep = float(model.opt.timestep if self.timestep is None else self.timestep)
         if not timestep > 0:
             raise CapamanError(f"timestep must be positive, got {timestep}")
@@ -277,18 +278,62 @@ class DynamicReplay:
     qvel: np.ndarray  # (n, nv)
     settings: dict = field(default_factory=dict)
     complete: bool = True
+    saturated: np.ndarray | None = None  # (n, 3) the actuator's law at t_n lay beyond the motor's torque limit
+    limit_joint: np.ndarray | None = None  # (n,) a joint whose limit constraint was engaged at t_n, -1 for none
+    limit_names: tuple = ()  # joint names by id of the model (to name limit_joint)
+
+    def limits_acted(self, params: RobotParameters) -> str | None:
+        """What limit of the model acted during the run, in words (None if none did): the motors
+        that saturated (first time, count of steps) and the joints whose limit constraint engaged."""
+        parts, steps = [], len(self.t)
+        if self.saturated is not None and np.any(self.saturated):
+            motors = np.flatnonzero(np.any(self.saturated, axis=0))
+            first = int(np.argmax(np.any(self.saturated, axis=1)))
+            limits = "; ".join(dict.fromkeys(f"[{params.torque_limit[k, 0]:g}, {params.torque_limit[k, 1]:g}]"
+                                             for k in motors))
+            parts.append(f"{', '.join(params.motor_names[k] for k in motors)} saturated at the torque limit {limits} "
+                         f"N m (first at t = {self.t[first]:.4f} s, in {int(np.sum(np.any(self.saturated, axis=1)))} "
+                         f"of {steps} steps)")
+        if self.limit_joint is not None and np.any(self.limit_joint >= 0):
+            joints = list(dict.fromkeys(int(j) for j in self.limit_joint if j >= 0))
+            first = int(np.argmax(self.limit_joint >= 0))
+            parts.append(f"the range limit of joint {', '.join(repr(self.limit_names[j]) for j in joints)} engaged "
+                         f"(first at t = {self.t[first]:.4f} s, in {int(np.sum(self.limit_joint >= 0))} of {steps} steps)")
+        return "; ".join(parts) or None
+
+
+UNSUPPORTED_INTEGRATORS = {
+    mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit", mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast"}
+
+
+def check_integrator(model: mujoco.MjModel) -> None:
+    """Refuse, before anything is simulated, an integrator the replay is not defined for: the
+    implicit ones apply velocity derivatives through M + h D after the constraint solve, which
+    breaks this closed chain's loops under a stiff servo (``models/capaman.xml``; they diverge
+    within 13 steps on case 1). RK4 (the model's) and Euler are accepted."""
+    name = UNSUPPORTED_INTEGRATORS.get(int(model.opt.integrator))
+    if name is not None:
+        raise CapamanError(f"the model's integrator=\"{name}\" cannot replay this closed chain (it breaks the loop "
+                           "constraints under a stiff servo and diverges): use integrator=\"RK4\", as "
+                           "models/capaman.xml does, or Euler")
 
 
 def servo_model(model: mujoco.MjModel, params: RobotParameters, mode: str, gains: ServoGains,
                 timestep: float, loop_timeconst: float | None) -> mujoco.MjModel:
     """A copy of ``model`` set up for a ``mode`` run: timestep, energy computation on, loop time
-    constant overridden if given, and the crank motors turned into the mode's servos."""
+    constant overridden if given, and the crank motors turned into the mode's servos. The robot
+    stays as written otherwise: each servo is the same physical motor, so its force is limited to
+    the motor's torque limit (:attr:`~capaman_sim.model.RobotParameters.torque_limit`, its
+    ctrlrange, forcerange and the crank's actuatorfrcrange folded into the forcerange: the servo's
+    control is a position reference, not a torque, so the ctrlrange is not applied to it), and
+    every joint range and actuatorfrcrange stays active."""
+    check_integrator(model)
     sim = copy.deepcopy(model)
     sim.opt.timestep = timestep
     sim.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
     if loop_timeconst is not None:
         sim.eq_solref[:, 0] = loop_timeconst
-    for actuator in params.layout.actuators:
+    for k, actuator in enumerate(params.layout.actuators):
         sim.actuator_gaintype[actuator] = mujoco.mjtGain.mjGAIN_FIXED
         sim.actuator_gainprm[actuator, :] = 0.0
         sim.actuator_biasprm[actuator, :] = 0.0
@@ -302,8 +347,9 @@ def servo_model(model: mujoco.MjModel, params: RobotParameters, mode: str, gains
             sim.actuator_biasprm[actuator, 2] = -gains.kv
         sim.actuator_gear[actuator, 0] = 1.0
         sim.actuator_ctrllimited[actuator] = 0
-        sim.actuator_forcelimited[actuator] = 0
-    sim.jnt_actfrclimited[:] = 0
+        limit = params.torque_limit[k]
+        sim.actuator_forcelimited[actuator] = int(np.any(np.isfinite(limit)))
+        sim.actuator_forcerange[actuator] = np.clip(limit, -1e300, 1e300)  # MuJoCo takes finite numbers
     return sim
 
 
@@ -397,6 +443,10 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     layout = params.layout
     actuators = layout.actuators
     gain, bias = sim.actuator_gainprm[actuators, 0], sim.actuator_biasprm[actuators, :3]
+    force_low, force_high = params.torque_limit[:, 0], params.torque_limit[:, 1]
+    saturated_log = np.zeros((steps, 3), dtype=bool)
+    limit_log = np.full(steps, -1)
+    limit_type = mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
     ne = 3 * len(_loop_rows(sim))
     qpos_log, qvel_log = np.full((steps, sim.nq), np.nan), np.full((steps, sim.nv), np.nan)
     tau_log, energy_log = np.full((steps, 3), np.nan), np.full((steps, 2), np.nan)
@@ -414,6 +464,10 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
         if stage == 0:  # the step's first forward pass: the state at t_n
             energy_log[n] = energy
             loop_log[n] = d.efc_pos[:ne]
+            if d.nefc > ne:  # more rows than the loops': a joint within its margin of a limit
+                rows_ = np.flatnonzero(d.efc_type == limit_type)
+                if len(rows_):
+                    limit_log[n] = d.efc_id[rows_[0]]
 
     with _captured_mujoco_warnings() as warnings:
         for _ in range(int(round(settle / timestep))):  # constant control: no callback needed
@@ -434,9 +488,11 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
                 if warnings or n % check_every == check_every - 1 or n == steps - 1:
                     block = slice(written, recorded)
                     # the actuator law at the recorded states and controls: what MuJoCo applied
-                    tau_log[block] = (gain * rows[2 * written:2 * recorded:2] + bias[:, 0]
-                                      + bias[:, 1] * qpos_log[block][:, layout.crank_qpos]
-                                      + bias[:, 2] * qvel_log[block][:, layout.crank_dof])
+                    law = (gain * rows[2 * written:2 * recorded:2] + bias[:, 0]
+                           + bias[:, 1] * qpos_log[block][:, layout.crank_qpos]
+                           + bias[:, 2] * qvel_log[block][:, layout.crank_dof])
+                    tau_log[block] = np.clip(law, force_low, force_high)  # the motor's limit, as MuJoCo clamps
+                    saturated_log[block] = (law < force_low) | (law > force_high)
                     violation = _violation(loop_log[block])
                     bad = ~np.isfinite(violation) | (violation > divergence)
                     if warnings or np.any(bad):
@@ -461,12 +517,15 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
         tau=tau_log[keep],
         loop_violation=_violation(loop_log[keep]), energy=energy_log[keep].sum(axis=1),
         qpos=qpos_log[keep], qvel=qvel_log[keep], complete=failure is None,
+        saturated=saturated_log[keep], limit_joint=limit_log[keep],
+        limit_names=tuple(mujoco.mj_id2name(sim, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in range(sim.njnt)),
         settings={"mode": mode, "timestep": timestep, "kp": gains.kp, "kv": gains.kv, "settle": settle,
                   "integrator": mujoco.mjtIntegrator(sim.opt.integrator).name,
                   "control": "set at every integrator stage from the plan on the half-step grid",
                   "loop_solref": sim.eq_solref[0].tolist(), "loop_solimp": sim.eq_solimp[0].tolist()})
     if failure is not None:
-        raise SimulationDiverged(failure, replay)
+        acted = replay.limits_acted(params)
+        raise SimulationDiverged(failure + (f"; a limit of the model acted: {acted}" if acted else ""), replay)
     if progress is not None:
         progress(1.0)
     return replay
