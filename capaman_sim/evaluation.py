@@ -257,7 +257,7 @@ def range_source(params: RobotParameters, leg: int) -> str:
     margins = any(limit.margin for limit in params.joint_limits if limit.leg == leg and limit.kind != "slider")
     if names == [f"crank_{leg + 1}"] and not margins or not names:
         return ""
-    return f" (set by joint{'s' if len(names) > 1 else ''} {' and '.join(names)}, margins included)"
+    return f" (set by joint{'s' if len(names) > 1 else ''} {' and '.join(names)}{', margins included' if margins else ''})"
 
 
 def format_limits(figures: list[LimitFigure]) -> str:

@@ -61,9 +61,40 @@ def load_model(path: str | os.PathLike | None = None) -> mujoco.MjModel:
     """
     path = model_file(path)
     try:
-        return mujoco.MjModel.from_xml_path(str(path))
+        model = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise ModelError(f"model {path} does not compile: {one_line(exc)}") from None
+    _warn_ignored_inertials(path)
+    return model
+
+
+_WARNED: set = set()  # model files already warned about in this process
+
+
+def ignored_inertials(path) -> list[str]:
+    """The bodies of the MJCF at ``path`` whose ``<inertial>`` MuJoCo ignores: all that have one
+    when the compiler says ``inertiafromgeom="true"`` (inertia from the geoms, always)."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    if spec.compiler.inertiafromgeom != mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_TRUE:
+        return []
+    return [body.name or "(unnamed)" for body in spec.bodies if body.explicitinertial]
+
+
+def _warn_ignored_inertials(path) -> None:
+    """One warning line on stderr, once per file and process, for :func:`ignored_inertials`: the
+    robot is what MuJoCo compiles (the replays simulate that), so an inertial MuJoCo ignores is
+    ignored here too, and said."""
+    import sys
+
+    key = str(Path(path).resolve())
+    if key in _WARNED:
+        return
+    _WARNED.add(key)
+    bodies = ignored_inertials(path)
+    if bodies:
+        print(f"capaman: warning: {path}: the <inertial> of body {', '.join(repr(b) for b in bodies)} is ignored: "
+              "the compiler's inertiafromgeom=\"true\" makes MuJoCo (and so this package) take every inertia from "
+              "the geoms; set inertiafromgeom=\"auto\" for an explicit inertial to count", file=sys.stderr)
 
 
 @dataclass(frozen=True)

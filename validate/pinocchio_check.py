@@ -8,9 +8,10 @@ joint velocities of the closed chain per unit crank rate (from the closed-form k
 MuJoCo dynamics and no Newton-Euler code of ours enter.
 
 Three adaptations of the file, none touching the dynamics. Pinocchio does not derive inertia from
-geoms and densities, so each body gets MuJoCo's compiled mass, centre of mass and principal inertia
-as an explicit ``<inertial>`` (``MjSpec.adopt_inertial``; the recursion that turns them into
-torques is Pinocchio's); it refuses keyframes whose size it computes differently, so the keyframe
+geoms and densities, nor apply MuJoCo's compiler options (``inertiafromgeom``, ``settotalmass``), so
+each body gets MuJoCo's compiled mass, centre of mass and principal inertia (``body_mass``,
+``body_ipos``, ``body_iquat``, ``body_inertia`` of the compiled file) as an explicit ``<inertial>``
+under ``inertiafromgeom="false"`` (the recursion that turns them into torques is Pinocchio's); it refuses keyframes whose size it computes differently, so the keyframe
 is deleted; both through ``mujoco.MjSpec``, written with ``compiler.savecompiled = False`` (full
 precision: the file compiles to the very same arrays). And its MJCF reader parses only the first
 tree under the world, so the top-level bodies are wrapped in a massless root body: an edit of the
@@ -41,16 +42,36 @@ def available() -> bool:
 
 
 def pinocchio_mjcf(model_path) -> str:
-    """The MJCF at ``model_path`` as Pinocchio reads it: every body's compiled inertia explicit, no
-    keyframe, one tree under a massless root body."""
+    """The MJCF at ``model_path`` as Pinocchio reads it: every body's inertia as MuJoCo compiled it
+    (mass, centre of mass, principal inertia and its frame, written explicitly to full precision),
+    no keyframe, one tree under a massless root body.
+
+    The compiled numbers are taken from MuJoCo's own compilation of the file, whatever produced
+    them (geoms and densities, an explicit ``<inertial>``, ``settotalmass``, ``boundmass``...), and
+    the compiler is then told to use exactly those (``inertiafromgeom`` auto, which takes an explicit inertial where there is one, and every body has one; no total-mass
+    rescaling, no bounds): Pinocchio reads the very inertias MuJoCo simulates."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(str(model_path))
-    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO
-    spec.compiler.savecompiled = False  # numbers as compiled, to full precision
+    compiled = spec.compile()
     for body in spec.bodies:
-        if body.name != "world":
-            spec.adopt_inertial(body)
+        if body.name == "world":
+            continue
+        index = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, body.name) if body.name else -1
+        if index < 0:
+            raise ValueError(f"body '{body.name}' is not in the compiled model")  # every CaPaMan body is named
+        body.explicitinertial = True
+        body.mass = float(compiled.body_mass[index])
+        body.ipos = compiled.body_ipos[index].copy()
+        body.iquat = compiled.body_iquat[index].copy()
+        body.inertia = compiled.body_inertia[index].copy()
+        body.fullinertia = np.full(6, np.nan)  # the principal form above, not a full tensor
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_AUTO  # explicit where given: everywhere
+    spec.compiler.settotalmass = -1.0
+    spec.compiler.boundmass = 0.0
+    spec.compiler.boundinertia = 0.0
+    spec.compiler.balanceinertia = False
+    spec.compiler.savecompiled = False  # numbers as compiled, to full precision
     for key in list(spec.keys):
         spec.delete(key)
     root = ElementTree.fromstring(spec.to_xml())
