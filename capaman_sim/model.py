@@ -294,7 +294,11 @@ def _name(model, objtype, index: int) -> str:
 def _joint_label(model, j: int) -> str:
     """Joint ``j`` by its name, or, unnamed, by its index and body ('#12 on body gripper')."""
     name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-    return name or f"#{j} on body {_name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j]))}"
+    body = int(model.jnt_bodyid[j])
+    where = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    where = where or (f"#{body}, a child of "
+                      f"{_name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.body_parentid[body]))}")
+    return name or f"#{j} (unnamed) on body {where}"
 
 
 def _check_loops(model: mujoco.MjModel) -> None:
@@ -478,11 +482,14 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
         frame = data.xmat[base].reshape(3, 3)
         u, v = frame[:, 0], frame[:, 1]
         gamma = LEG_ANGLES[k - 1]
-        _require(np.allclose(u, [np.cos(gamma), np.sin(gamma), 0.0], atol=GEOMETRY_TOL)
-                 and np.allclose(frame[:, 2], ez, atol=GEOMETRY_TOL),
-                 f"base_{k} must be rotated by {np.degrees(gamma):.0f} deg about Z and nothing else (its X axis "
-                 f"radial, its Z axis up); its X axis points along ({u[0]:.3f}, {u[1]:.3f}, {u[2]:.3f}), its Z "
-                 f"axis along ({frame[0, 2]:.3f}, {frame[1, 2]:.3f}, {frame[2, 2]:.3f})")
+        tilt = float(np.degrees(np.arccos(np.clip(frame[2, 2], -1.0, 1.0))))
+        _require(np.allclose(frame[:, 2], ez, atol=GEOMETRY_TOL),
+                 f"base_{k} is tilted by {tilt:.3g} deg (its Z axis points along ({frame[0, 2]:.3f}, {frame[1, 2]:.3f}, "
+                 f"{frame[2, 2]:.3f})): a leg's base must stand upright, rotated only about Z, by "
+                 f"{np.degrees(gamma):.0f} deg")
+        _require(np.allclose(u, [np.cos(gamma), np.sin(gamma), 0.0], atol=GEOMETRY_TOL),
+                 f"base_{k} is rotated by {np.degrees(np.arctan2(u[1], u[0])) % 360:.3f} deg about Z; leg {k} must be "
+                 f"at {np.degrees(gamma):.0f} deg")
         jc, jo, jf, js = (joint(f"{n}_{k}") for n in ("crank", "coupler", "follower", "slider"))
         for j, kind, label in ((jc, hinge, "crank"), (jo, hinge, "coupler"),
                                (jf, hinge, "follower"), (js, slide, "slider")):

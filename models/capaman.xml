@@ -73,7 +73,9 @@
     -->
     <equality solref="0.002 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
     <default class="crank">
-      <!-- alpha range 20-160 deg: beyond it the crank folds onto the base. -->
+      <!-- alpha range 20-160 deg: beyond it the crank folds onto the base. Every case's angles
+           (50-130 deg) lie inside; the range acts in MuJoCo as a limit constraint, and
+           capaman evaluate judges every plan against it. -->
       <joint type="hinge" axis="1 0 0" range="0.3490658503988659 2.792526803190927"/>
       <!-- Crank A-B: aluminium rod, radius 8 mm, length b = 80 mm, pointing up at alpha = 90 deg. -->
       <geom type="capsule" fromto="0 0 0 0 0 0.08" size="0.008" rgba="0.85 0.35 0.20 1"/>
@@ -216,10 +218,27 @@
   </equality>
 
   <actuator>
-    <!-- Direct-drive crank motors: ctrl is the crank torque in N m. -->
-    <motor name="motor_1" joint="crank_1"/>
-    <motor name="motor_2" joint="crank_2"/>
-    <motor name="motor_3" joint="crank_3"/>
+    <!--
+      Crank motors: ctrl is the torque at the crank in N m (gain 1, gear 1: the gearbox is written
+      as its output torque). Each stands for a small brushed DC motor (24 V, about 20 W) with a
+      two-stage planetary gearbox (about 20:1) on the crank axis: about 4 N m peak (intermittent)
+      and about 1 N m continuous at the output, no-load speed about 50 rad/s. The peak is the
+      forcerange below, which MuJoCo clamps every actuator force to and the analytic model reads
+      (capaman_sim.model: RobotParameters.torque_limit). The continuous rating is thermal, a duty
+      cycle over many motions, and is not held; one motion here lasts 0.25-1 s.
+      4 N m against what the plans need (capaman evaluate --case N; capaman replay, nominal model):
+        initial trajectories, cases 1-5: peak 0.87 / 0.83 / 0.79 / 0.44 / 0.43 N m (x4.6 at least);
+        their feedback-alone replays 0.97 / 0.92 / 0.88 / 0.45 / 0.44 N m;
+        CMA-ES optima (N_p = 8 basis): peak 1.96-2.82 N m, their feedback-alone replays 2.26-3.25 N m:
+        the servo's answer to the step in acceleration at the start overshoots the plan's peak by
+        about 15 % (damping ratio 0.51), and 4 N m leaves room for it.
+      The crank speeds of the plans (at most 7.4 rad/s) are far below the no-load speed. The
+      gearbox's reflected rotor inertia (a few 1e-4 kg m^2) would be the crank joints' armature,
+      left at 0 like the paper's model (the reader accepts any armature there).
+    -->
+    <motor name="motor_1" joint="crank_1" forcerange="-4 4"/>
+    <motor name="motor_2" joint="crank_2" forcerange="-4 4"/>
+    <motor name="motor_3" joint="crank_3" forcerange="-4 4"/>
   </actuator>
 
   <keyframe>
