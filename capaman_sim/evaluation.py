@@ -266,6 +266,7 @@ def format_limits(figures: list[LimitFigure]) -> str:
     def number(figure, x):
         if not np.isfinite(x):
             return f"{x:g}"
+        x = 0.0 if abs(x) < 1e-12 else x  # round-off, whichever its sign
         return f"{np.degrees(x):.2f}" if figure.unit == "rad" else f"{x + 0.0:.4f}"
 
     lines = [f"  {'limit of the model':<26}{'min':>10} {'max':>10}   {'allowed':<20}ok"]

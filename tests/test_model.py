@@ -167,7 +167,36 @@ def _no_gravity_flag(spec):
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_GRAVITY
 
 
+def _no_actuation_flag(spec):
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ACTUATION
+
+
+def _position_servo(spec):  # <position kp="100">: gain kp, bias -kp q
+    spec.actuator("motor_1").set_to_position(kp=100.0)
+
+
+def _damped_motor(spec):  # a <general> motor with a bias of -0.05 q_dot (actuator damping)
+    motor = spec.actuator("motor_3")
+    motor.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    motor.biasprm[:3] = [0.0, 0.0, -0.05]
+
+
+def _filtered_motor(spec):
+    spec.actuator("motor_2").dyntype = mujoco.mjtDyn.mjDYN_FILTER
+    spec.actuator("motor_2").dynprm[0] = 0.01
+
+
+def _no_room(spec):  # margins that leave nothing of the crank's range
+    spec.joint("crank_2").margin = 1.3
+
+
 @pytest.mark.parametrize("edit,message", [
+    (_set("actuator", "motor_2", gainprm=[2] + [0] * 9), "actuator 'motor_2' has gain 2"),
+    (_position_servo, "actuator 'motor_1' has gain 100"),
+    (_damped_motor, "actuator 'motor_3' has bias terms (biasprm 0 0 -0.05)"),
+    (_filtered_motor, "actuator 'motor_2' has activation dynamics"),
+    (_no_actuation_flag, "actuation (the motors) disabled"),
+    (_no_room, "joint 'crank_2' has margin 1.3 that leaves nothing of its range"),
     (_delete("equality", "ball_2"), "no connect closes the loop slider_H_2 - platform_H_2"),
     (_delete("equality", "parallelogram_1"), "no connect closes the loop coupler_C_1 - follower_C_1"),
     (_extra_weld, "is not one of the six loop connects"),
@@ -190,3 +219,96 @@ def test_what_the_analytic_model_does_not_describe_is_refused_in_one_line(edit, 
         RobotParameters.from_model(edited_model(edit))
     text = str(info.value)
     assert message in text and "\n" not in text and text.startswith("model is not a CaPaMan: "), text
+
+
+def _limited(spec):
+    # motor 1 by its forcerange, motor 2 by its ctrlrange (a gain-1 motor's control is its torque),
+    # crank 3 by its actuatorfrcrange inside a wider forcerange
+    spec.actuator("motor_1").forcerange = [-0.5, 0.5]
+    spec.actuator("motor_1").forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    spec.actuator("motor_2").ctrlrange = [-0.3, 0.7]
+    spec.actuator("motor_2").ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    spec.joint("crank_3").actfrcrange = [-0.2, 0.25]
+    spec.joint("crank_3").actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+def test_the_motors_torque_limits_are_read_and_intersected(params):
+    from conftest import edited_model
+
+    np.testing.assert_array_equal(params.torque_limit, [[-4, 4]] * 3)  # the shipped gearmotors
+    limited = RobotParameters.from_model(edited_model(_limited))
+    np.testing.assert_array_equal(limited.torque_limit, [[-0.5, 0.5], [-0.3, 0.7], [-0.2, 0.25]])
+    unlimited = RobotParameters.from_model(edited_model(
+        *(_set("actuator", f"motor_{k}", forcelimited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3))))
+    assert np.all(np.isinf(unlimited.torque_limit)) and np.all(unlimited.torque_limit[:, 0] < 0)
+
+
+def _coupler_range(spec):  # coupler_1 reads -alpha: -120..-60 deg limits alpha_1 to 60..120 deg
+    spec.joint("coupler_1").range = np.radians([-120.0, -60.0])
+    spec.joint("coupler_1").limited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+def _follower_range_with_margin(spec):
+    spec.joint("follower_2").range = np.radians([30.0, 150.0])
+    spec.joint("follower_2").limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    spec.joint("follower_2").margin = np.radians(5.0)
+
+
+def test_the_crank_range_is_every_joint_range_of_the_leg_mapped_to_alpha_less_its_margin(params):
+    from conftest import edited_model
+
+    np.testing.assert_allclose(np.degrees(params.crank_range), [[20, 160]] * 3)
+    assert params.crank_range_joint == tuple((f"crank_{k}",) * 2 for k in (1, 2, 3))
+    assert params.slider_range_joint == tuple((f"slider_{k}",) * 2 for k in (1, 2, 3))
+    limited = RobotParameters.from_model(edited_model(_coupler_range, _follower_range_with_margin))
+    np.testing.assert_allclose(np.degrees(limited.crank_range), [[60, 120], [35, 145], [20, 160]], atol=1e-12)
+    assert limited.crank_range_joint[:2] == (("coupler_1", "coupler_1"), ("follower_2", "follower_2"))
+    crank_margin = RobotParameters.from_model(edited_model(_set("joint", "crank_3", margin=np.radians(10.0))))
+    np.testing.assert_allclose(np.degrees(crank_margin.crank_range[2]), [30, 150], atol=1e-12)
+    # no range at all: unlimited, and sin alpha is no longer taken from cos alpha
+    free = RobotParameters.from_model(edited_model(
+        *(_set("joint", f"crank_{k}", limited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3))))
+    assert np.all(np.isinf(free.crank_range)) and free.crank_range_joint[0] == (None, None)
+    assert params.structure.sin_from_cos and not free.structure.sin_from_cos
+
+
+def test_a_tilted_base_and_an_unnamed_joint_are_named_as_they_are():
+    from conftest import edited_model
+
+    def tilted(spec):  # leg 1's base turned 11.5 deg about X: its Z axis is no longer up
+        spec.body("base_1").quat = [np.cos(0.1), np.sin(0.1), 0, 0]
+
+    def turned(spec):
+        spec.body("base_1").quat = [np.cos(0.05), 0, 0, np.sin(0.05)]
+
+    def unnamed(spec):
+        body = spec.body("platform").add_body(pos=[0, 0, 0.02])
+        body.add_joint(type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0])
+
+    for edit, message in ((tilted, "base_1 is tilted by 11.5 deg"), (turned, "base_1 is rotated by 5.730 deg about Z"),
+                          (unnamed, "unexpected joint '#13 (unnamed) on body #17, a child of platform'")):
+        with pytest.raises(ModelError) as info:
+            RobotParameters.from_model(edited_model(edit))
+        assert message in str(info.value) and "None" not in str(info.value), str(info.value)
+
+
+def test_an_inertial_mujoco_ignores_is_warned_about_once(tmp_path, capsys):
+    from capaman_sim.model import ignored_inertials
+
+    path = _write_inertial_variant(tmp_path)
+    assert ignored_inertials(DEFAULT_MODEL_PATH) == [] and ignored_inertials(path) == ["platform"]
+    ours, shipped = load_model(path), load_model()
+    np.testing.assert_array_equal(ours.body_inertia, shipped.body_inertia)  # MuJoCo ignores it
+    load_model(path)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the <inertial> of body 'platform' is ignored" in err, err
+
+
+def _write_inertial_variant(tmp_path):
+    text = DEFAULT_MODEL_PATH.read_text()
+    anchor = '<geom name="platform" type="cylinder"'
+    assert anchor in text
+    path = tmp_path / "inertial.xml"
+    path.write_text(text.replace(anchor, '<inertial pos="0 0 0.01" mass="2" diaginertia="0.01 0.01 0.02"/>' + anchor))
+    return path

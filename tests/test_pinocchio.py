@@ -80,3 +80,31 @@ def test_pinocchio_runs_at_the_calibrated_gravity():
     ours = rnea(calibrated, *(trajectory(t, d) for d in range(3))).tau
     theirs = pinocchio_torques(DEFAULT_MODEL_PATH, calibrated, trajectory, t)
     assert max_rel(theirs, ours, calibrated.torque_scale) <= PINOCCHIO_TOLERANCE
+
+
+COMPILER = '<compiler angle="radian" autolimits="true" inertiafromgeom="true"/>'
+PLATFORM_GEOM = '<geom name="platform" type="cylinder"'
+
+
+@pytest.mark.parametrize("old,new", [
+    # an <inertial> MuJoCo ignores under inertiafromgeom="true" (Pinocchio read it: 3.7e-2 off)
+    (PLATFORM_GEOM, '<inertial pos="0 0 0.01" mass="2" diaginertia="0.01 0.01 0.02"/>' + PLATFORM_GEOM),
+    # every mass rescaled by the compiler to 5 kg in all (Pinocchio read the unscaled ones: 2.2e-1 off)
+    (COMPILER, COMPILER.replace('inertiafromgeom="true"', 'inertiafromgeom="true" settotalmass="5"')),
+], ids=["ignored-inertial", "settotalmass"])
+def test_pinocchio_reads_the_inertias_mujoco_compiled(tmp_path, old, new):
+    from capaman_sim.model import RobotParameters, load_model
+
+    text = DEFAULT_MODEL_PATH.read_text()
+    assert old in text
+    path = tmp_path / "variant.xml"
+    path.write_text(text.replace(old, new, 1))
+    params = RobotParameters.from_model(load_model(path))
+    theirs = pinocchio_model(path)
+    assert sum(theirs.inertias[i].mass for i in range(theirs.njoints)) == pytest.approx(
+        load_model(path).body_mass.sum(), rel=1e-12)
+    case = all_cases()[0]
+    trajectory = case.initial_trajectory()
+    t = np.linspace(0.0, case.T0, 31)
+    ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
+    assert max_rel(pinocchio_torques(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE

@@ -2,6 +2,7 @@
 
 import copy
 import json
+import re
 from dataclasses import replace
 
 import mujoco
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from capaman.cli import main
+from cli_run import one_line_error
 from capaman_sim.model import DEFAULT_MODEL_PATH
 from capaman_sim.dynamics import rnea
 from capaman_sim.errors import CapamanError, TrajectoryError
@@ -296,3 +298,97 @@ def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
     for mode, z in zeta.items():
         assert f"damping ratios {z.min():.2f}-{z.max():.2f}" in text, mode
     assert f"between {mu.min():.4f} and {mu.max():.4f} kg m^2" in text
+
+
+def _variant_file(tmp_path, name, *replacements):
+    """models/capaman.xml with text ``replacements`` (old, new), written to ``tmp_path/name``."""
+    text = DEFAULT_MODEL_PATH.read_text()
+    for old, new in replacements:
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+HALF_NEWTON_METRE = [(f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-4 4"/>',
+                      f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-0.5 0.5"/>') for k in (1, 2, 3)]
+COUPLER_RANGE = [('<joint name="coupler_1" class="coupler" ref="-1.5707963267948966"/>',
+                  '<joint name="coupler_1" class="coupler" ref="-1.5707963267948966" '
+                  'range="-2.0943951023931953 -1.0471975511965976"/>')]  # -120..-60 deg: alpha_1 60..120
+
+
+def test_evaluate_judges_a_trajectory_against_every_motor_and_joint_limit(capsys, tmp_path):
+    from cli_run import run
+
+    code, out, err = run(capsys, "evaluate", "--case", "1", "--json", tmp_path / "ok.json")
+    assert code == 0 and err == "" and re.search(r"motor_1 torque \(N m\) +-0\.8705 +0\.8705 +\[-4\.0000, 4\.0000\] +yes", out)
+    document = json.loads((tmp_path / "ok.json").read_text())
+    assert document["within_limits"] and {f["name"] for f in document["limits"]} >= {"motor_3", "crank_2", "slider_1"}
+    # each crank motor limited to 0.5 N m: case 1's initial trajectory needs 0.87 N m
+    half = _variant_file(tmp_path, "half.xml", *HALF_NEWTON_METRE)
+    code, out, err = run(capsys, "evaluate", "--case", "1", "--model", half, "--json", tmp_path / "half.json")
+    assert code == 1 and err.count("\n") == 3, err
+    assert ("capaman: case 1: motor 'motor_1' torque reaches [-0.8705 N m, 0.8705 N m], limit [-0.5 N m, 0.5 N m]: "
+            "0.8705 N m at t = 0.0000 s is beyond it") in err
+    document = json.loads((tmp_path / "half.json").read_text())
+    motor = next(f for f in document["limits"] if f["name"] == "motor_2")
+    assert not document["within_limits"] and not motor["passed"] and motor["limit"] == [-0.5, 0.5]
+    assert motor["value"] == pytest.approx(0.87052, abs=1e-5) and motor["t"] == 0.0
+    # a passive joint range that case 1 crosses: judged, not refused (and not the unlimited robot's verdict)
+    coupler = _variant_file(tmp_path, "coupler.xml", *COUPLER_RANGE)
+    code, out, err = run(capsys, "evaluate", "--case", "1", "--model", coupler)
+    assert code == 1 and err.count("\n") == 1 and "joint 'coupler_1' (coupler) reaches [-130.00 deg, -50.00 deg], " \
+        "limit [-120.00 deg, -60.00 deg]: -50.00 deg at t = 0.0000 s is beyond it" in err, err
+    # a replay refuses it before simulating, naming the joint that sets the crank range
+    one_line_error(capsys, "replay", "1", "--model", coupler,
+                   match="alpha_1 = 50.000 deg at t = 0.0000 s leaves the crank range [60.0, 120.0] deg (set by joint "
+                         "coupler_1)")
+
+
+def test_the_replay_keeps_the_motors_torque_limit_and_names_it_when_it_acts(capsys, tmp_path):
+    from capaman_sim.model import RobotParameters, load_model
+
+    half = _variant_file(tmp_path, "half.xml", *HALF_NEWTON_METRE)
+    model = load_model(half)
+    params = RobotParameters.from_model(model)
+    sim = servo_model(model, params, "feedback", DEFAULT_GAINS["feedback"], 5e-4, None)
+    np.testing.assert_array_equal(sim.actuator_forcerange[params.layout.actuators], [[-0.5, 0.5]] * 3)
+    assert np.all(sim.actuator_forcelimited[params.layout.actuators])
+    from cli_run import run
+
+    code, out, err = run(capsys, "replay", "1", "--model", half)
+    assert code == 1 and "SOME FIGURES EXCEED" in out
+    lines = err.splitlines()
+    assert lines and all("a limit of the model acted in the" in line and "motor_1, motor_2, motor_3 saturated at the "
+                         "torque limit [-0.5, 0.5] N m" in line for line in lines), err
+    assert not any("smoother" in line or "--dt" in line for line in lines)  # not the servo or timestep hints
+
+
+def test_the_replays_recorded_torque_is_the_saturated_one(params, cases, tmp_path):
+    from capaman_sim.model import RobotParameters, load_model
+
+    model = load_model(_variant_file(tmp_path, "half.xml", *HALF_NEWTON_METRE))
+    limited = RobotParameters.from_model(model)
+    run = dynamic_replay(model, limited, cases[0].initial_trajectory().with_duration(0.05), "feedforward")
+    assert np.max(np.abs(run.tau)) == pytest.approx(0.5, abs=1e-12) and np.any(run.saturated)
+    assert "saturated at the torque limit [-0.5, 0.5] N m (first at t = 0.0000 s" in run.limits_acted(limited)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "implicitfast"])
+def test_integrators_the_replay_is_not_defined_for_are_refused_before_simulating(capsys, tmp_path, integrator):
+    path = _variant_file(tmp_path, "implicit.xml", ('integrator="RK4"', f'integrator="{integrator}"'))
+    one_line_error(capsys, "replay", "1", "--model", path,
+                   match=f'the model\'s integrator="{integrator}" cannot replay this closed chain')
+
+
+def test_a_motion_far_shorter_than_the_start_window_is_refused_before_simulating(capsys, monkeypatch):
+    # 1 ms: without motor limits the simulation opened a loop at step 2; the start-window refusal comes first
+    import capaman_sim.simulation.replay as replay_module
+
+    def simulated(*args, **kwargs):
+        raise AssertionError("simulated before the refusal")
+
+    monkeypatch.setattr(replay_module, "replay_trajectory", simulated)
+    one_line_error(capsys, "replay", "1", "--T", "0.001", match="the motion (T = 1 ms) ends before the feedback servo's "
+                                                               "start window")

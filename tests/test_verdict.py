@@ -113,3 +113,14 @@ def test_a_plan_without_a_start_step_is_not_told_to_use_rest_accel():
     at_rest = made_up_verdict(feedback_rms_rel=(0.02, 1e-2)).with_figure("start_window", 0.0)
     assert "--rest accel" in failure_lines(stepped)[0]
     assert "--rest accel" not in failure_lines(at_rest)[0] and "smoother" in failure_lines(at_rest)[0]
+
+
+def test_a_figure_that_fails_because_a_limit_acted_names_the_limit_not_the_servo():
+    acted = "motor_1 saturated at the torque limit [-0.5, 0.5] N m (first at t = 0.0005 s, in 600 of 601 steps)"
+    verdict = made_up_verdict(feedback_rms_rel=(0.5, 1e-2), feedforward_rms_rel=(0.9, 1e-3),
+                              inverse_max_rel=(1.0, 1e-12)).with_figure("limits_acted", {"feedback": acted})
+    lines = dict(zip(verdict.failed, failure_lines(verdict)))
+    assert acted in lines["feedback_rms_rel"] and "--rest accel" not in lines["feedback_rms_rel"]
+    # the feed-forward run saw no limit, and the inverse replay simulates nothing: their own hints
+    assert acted not in lines["feedforward_rms_rel"] and "--dt" in lines["feedforward_rms_rel"]
+    assert acted not in lines["inverse_max_rel"]
