@@ -69,8 +69,12 @@ def test_bad_inputs_give_one_line_errors(capsys, tmp_path):
 def test_angles_outside_the_workspace_or_the_cases_range(capsys, tmp_path):
     case = tmp_path / "low.toml"
     case.write_text("start_deg = [10.0, 90.0, 90.0]\nend_deg = [90.0, 90.0, 90.0]\nT0 = 1.0\n")
-    one_line_error(capsys, "evaluate", "--case", str(case),
-                   match="outside the workspace: alpha_1 leaves the crank range [20.0, 160.0] deg")
+    # evaluate judges it against the crank joint's range (exit 1 naming the joint); replay refuses it
+    code, _, err = run(capsys, "evaluate", "--case", str(case))
+    assert code == 1 and err == ("capaman: low: joint 'crank_1' (crank) reaches [10.00 deg, 90.00 deg], limit "
+                                 "[20.00 deg, 160.00 deg]: 10.00 deg at t = 0.0000 s is beyond it\n"), err
+    one_line_error(capsys, "replay", str(case), match="alpha_1 = 10.000 deg at t = 0.0000 s leaves the crank range "
+                                                      "[20.0, 160.0] deg")
     # a trajectory of case 1 that overshoots the case's 130 deg
     trajectory = tmp_path / "overshoot.json"
     control = np.radians(np.linspace(50, 140, 12))
@@ -121,11 +125,12 @@ def test_long_runs_report_their_progress_in_a_log(capsys, monkeypatch, tmp_path)
 
     monkeypatch.setattr(progress, "DELAY", 0.0)
     monkeypatch.setattr(progress, "LOG_INTERVAL", 0.0)
-    assert main(["replay", "3", "--T", "0.1"]) == 0
+    # 0.15 s: in 0.1 s case 3 needs 4.33 N m, beyond its motors' 4 N m
+    assert main(["replay", "3", "--T", "0.15"]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err
-    assert re.search(r"^replay case 3: \d+/603 steps \(\d+ %\), \d\d:\d\d elapsed, ETA \S+, feedforward$", err, re.M), err
-    assert re.search(r"^replay case 3: 603/603 steps \(100 %\)", err, re.M), err
+    assert re.search(r"^replay case 3: \d+/903 steps \(\d+ %\), \d\d:\d\d elapsed, ETA \S+, feedforward$", err, re.M), err
+    assert re.search(r"^replay case 3: 903/903 steps \(100 %\)", err, re.M), err
     # pareto: which of its durations, then which NSGA-II generation, within a budget
     assert main(["pareto", "--case", "1", "--budget", "300", "--out", str(tmp_path)]) == 0
     out, err = capsys.readouterr()

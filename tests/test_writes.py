@@ -185,7 +185,7 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_finalises_its_log(tmp_path):
 
 def test_sigkill_during_a_log_leaves_the_previous_log_and_two_runs_leave_one_valid_log(tmp_path):
     log = tmp_path / "run.mcap"
-    assert main(["replay", "3", "--T", "0.1", "--log", str(log)]) == 0
+    assert main(["replay", "3", "--T", "0.15", "--log", str(log)]) == 0  # 0.1 s needs more than the 4 N m motors
     previous = log.read_bytes()
     process = capaman("replay", "1", "--T", "3", "--log", log)
     wait_for_steps(tmp_path, "run", 300_000, process)
