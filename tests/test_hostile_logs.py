@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     log = tmp_path_factory.mktemp("good") / "good.mcap"
-    assert main(["replay", "3", "--T", "0.1", "--log", str(log)]) == 0
+    assert main(["replay", "3", "--T", "0.15", "--log", str(log)]) == 0
     return log
 
 
@@ -48,7 +48,7 @@ def test_a_rewritten_log_still_plays_and_resimulates_exactly(good, capsys, tmp_p
     same = rewrite(good, tmp_path / "same.mcap")
     code, out, err = play(capsys, same, "--resimulate")
     assert code == 0 and err == "", err
-    assert "re-simulated 201 steps from the log alone: max |qpos difference| = 0.000e+00" in out
+    assert "re-simulated 301 steps from the log alone: max |qpos difference| = 0.000e+00" in out
 
 
 @pytest.mark.parametrize("key,value,match", [
@@ -167,7 +167,7 @@ def test_a_truncated_log_plays_what_is_complete_and_says_where_it_ends(good, cap
     assert err.count("\n") == 1 and f"is truncated: the file ends early at byte {pos + length // 2:,}, inside the " \
         f"CHUNK record at byte {pos:,}; messages complete up to t = " in err
     steps = read_log(cut).counts["/capaman/state"]
-    assert 0 < steps < 201 and f"re-simulated {steps} steps from the log alone: max |qpos difference| = 0.000e+00" in out
+    assert 0 < steps < 301 and f"re-simulated {steps} steps from the log alone: max |qpos difference| = 0.000e+00" in out
 
 
 HOSTILE_MODELS = {
@@ -305,7 +305,7 @@ def test_a_log_carries_a_self_contained_model_that_plays_anywhere(capsys, tmp_pa
                                    'file="wood.png"/><material name="wood" texture="wood"/>', 1)
     (source / "main.xml").write_text(text)
     log = tmp_path / "run.mcap"
-    assert main(["--model", str(source / "main.xml"), "replay", "3", "--T", "0.1", "--log", str(log)]) == 0
+    assert main(["--model", str(source / "main.xml"), "replay", "3", "--T", "0.15", "--log", str(log)]) == 0
     capsys.readouterr()
     contents = read_log(log)
     assert {"capaman.xml", "trajectory.json", "assets/tet.stl", "assets/wood.png"} <= set(contents.attachments)
@@ -320,5 +320,5 @@ def test_a_log_carries_a_self_contained_model_that_plays_anywhere(capsys, tmp_pa
     monkeypatch.chdir(elsewhere)
     code, out, err = play(capsys, "run.mcap", "--resimulate", "--video", "run.gif")
     assert code == 0, err
-    assert "re-simulated 201 steps from the log alone: max |qpos difference| = 0.000e+00" in out
+    assert "re-simulated 301 steps from the log alone: max |qpos difference| = 0.000e+00" in out
     assert iio.imread("run.gif", index=None).shape[0] > 2  # the motion, between its two held poses

@@ -359,8 +359,8 @@ def test_the_replay_keeps_the_motors_torque_limit_and_names_it_when_it_acts(caps
 
     code, out, err = run(capsys, "replay", "1", "--model", half)
     assert code == 1 and "SOME FIGURES EXCEED" in out
-    lines = err.splitlines()
-    assert lines and all("a limit of the model acted in the" in line and "motor_1, motor_2, motor_3 saturated at the "
+    lines = [line for line in err.splitlines() if line.startswith("capaman: ")]  # not the progress lines
+    assert len(lines) == 6 and all("a limit of the model acted in the" in line and "motor_1, motor_2, motor_3 saturated at the "
                          "torque limit [-0.5, 0.5] N m" in line for line in lines), err
     assert not any("smoother" in line or "--dt" in line for line in lines)  # not the servo or timestep hints
 
