@@ -226,7 +226,7 @@
       forcerange below, which MuJoCo clamps every actuator force to and the analytic model reads
       (capaman_sim.model: RobotParameters.torque_limit). The continuous rating is thermal, a duty
       cycle over many motions, and is not held; one motion here lasts 0.25-1 s.
-      4 N m against what the plans need (capaman evaluate --case N; capaman replay, nominal model):
+      4 N m against what the plans need (capaman evaluate and capaman replay, nominal model):
         initial trajectories, cases 1-5: peak 0.87 / 0.83 / 0.79 / 0.44 / 0.43 N m (x4.6 at least);
         their feedback-alone replays 0.97 / 0.92 / 0.88 / 0.45 / 0.44 N m;
         CMA-ES optima (N_p = 8 basis): peak 1.96-2.82 N m, their feedback-alone replays 2.26-3.25 N m:

@@ -312,3 +312,10 @@ def _write_inertial_variant(tmp_path):
     path = tmp_path / "inertial.xml"
     path.write_text(text.replace(anchor, '<inertial pos="0 0 0.01" mass="2" diaginertia="0.01 0.01 0.02"/>' + anchor))
     return path
+
+
+def test_the_shipped_model_is_well_formed_xml():
+    # MuJoCo's parser lets '--' inside a comment pass; xml.etree, which reads a log's attached model, does not
+    import xml.etree.ElementTree as ElementTree
+
+    assert ElementTree.parse(DEFAULT_MODEL_PATH).getroot().tag == "mujoco"
