@@ -392,3 +392,20 @@ def test_a_motion_far_shorter_than_the_start_window_is_refused_before_simulating
     monkeypatch.setattr(replay_module, "replay_trajectory", simulated)
     one_line_error(capsys, "replay", "1", "--T", "0.001", match="the motion (T = 1 ms) ends before the feedback servo's "
                                                                "start window")
+
+
+def test_a_motors_ctrlrange_limits_the_servo_as_its_torque_limit_not_its_position_reference(tmp_path):
+    # ctrl of a gain-1 motor is its torque: the ctrlrange is a torque limit, folded into the servo's
+    # forcerange; kept as a ctrlrange it clamped the servo's position reference (the open loop drifted 2 rad)
+    from capaman_sim.model import RobotParameters, load_model
+
+    path = _variant_file(tmp_path, "ctrl.xml", ('<motor name="motor_2" joint="crank_2" forcerange="-4 4"/>',
+                                                '<motor name="motor_2" joint="crank_2" ctrlrange="-3 2"/>'))
+    model = load_model(path)
+    params = RobotParameters.from_model(model)
+    np.testing.assert_array_equal(params.torque_limit[1], [-3, 2])
+    for mode in ("feedback", "open_loop"):
+        sim = servo_model(model, params, mode, DEFAULT_GAINS[mode], 5e-4, None)
+        actuator = params.layout.actuators[1]
+        assert not sim.actuator_ctrllimited[actuator] and sim.actuator_forcelimited[actuator]
+        np.testing.assert_array_equal(sim.actuator_forcerange[actuator], [-3, 2])
