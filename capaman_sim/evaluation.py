@@ -240,7 +240,7 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
         i, leg = np.argwhere(bad)[0]
         raise TrajectoryError(f"alpha_{leg + 1} = {np.degrees(grid.alpha[i, leg]):.3f} deg at t = {grid.t[i]:.4f} s "
                               f"leaves the crank range [{np.degrees(lower[leg]):.1f}, {np.degrees(upper[leg]):.1f}] deg"
-                              f"{range_source(params, leg)}")
+                              f"{params.crank_range_source(leg)}")
     motion = platform_motion(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot, check=False)
     if not np.all(motion.pose.valid):
         i = int(np.argmin(motion.pose.valid))
@@ -248,16 +248,6 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
             platform_motion(params, grid.alpha[i], grid.alpha_dot[i], grid.alpha_ddot[i])
         except CapamanError as exc:
             raise TrajectoryError(f"at t = {grid.t[i]:.4f} s: {exc}") from None
-
-
-def range_source(params: RobotParameters, leg: int) -> str:
-    """' (set by joint coupler_1)' when a joint other than the leg's crank (or a margin) sets a
-    bound of its crank range, else ''."""
-    names = [name for name in dict.fromkeys(params.crank_range_joint[leg]) if name is not None]
-    margins = any(limit.margin for limit in params.joint_limits if limit.leg == leg and limit.kind != "slider")
-    if names == [f"crank_{leg + 1}"] and not margins or not names:
-        return ""
-    return f" (set by joint{'s' if len(names) > 1 else ''} {' and '.join(names)}{', margins included' if margins else ''})"
 
 
 def format_limits(figures: list[LimitFigure]) -> str:

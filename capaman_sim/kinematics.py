@@ -150,7 +150,8 @@ class ClosedForm:
             if not self.in_range[index]:
                 leg = int(np.argmax(self.outside[(slice(None),) + index]))
                 return (f"alpha_{leg + 1} leaves the crank range [{np.degrees(params.crank_range[leg, 0]):.1f}, "
-                        f"{np.degrees(params.crank_range[leg, 1]):.1f}] deg of the model")
+                        f"{np.degrees(params.crank_range[leg, 1]):.1f}] deg of the model"
+                        f"{params.crank_range_source(leg)}")
             if self.cos2_phi[index] > 1.0:
                 return (f"the legs' heights differ too much to tilt the platform "
                         f"(cos phi = {np.sqrt(self.cos2_phi[index]):.4f} > 1)")

@@ -202,6 +202,16 @@ class RobotParameters:
         sets the high bound); None where the bound is infinite."""
         return self.layout.crank_range_joint
 
+    def crank_range_source(self, leg: int) -> str:
+        """' (set by joint coupler_1)' when a joint other than leg ``leg``'s crank (0-2), or a
+        margin, sets a bound of its :attr:`crank_range`, else '' (for messages)."""
+        names = [name for name in dict.fromkeys(self.crank_range_joint[leg]) if name is not None]
+        margins = any(limit.margin for limit in self.joint_limits if limit.leg == leg and limit.kind != "slider")
+        if not names or (names == [f"crank_{leg + 1}"] and not margins):
+            return ""
+        joints = f"joint{'s' if len(names) > 1 else ''} {' and '.join(names)}"
+        return f" (set by {joints}{', margins included' if margins else ''})"
+
     @property
     def slider_range_joint(self) -> tuple:
         """Per leg, (name, name) of the slider joint where :attr:`slider_range` is finite, else None."""
