@@ -76,6 +76,20 @@ LIMITS = {
     "offscreen_pixels": Limit(0, 4096, "px", "offscreen width or height of a log's model"),
     "shadow_pixels": Limit(0, 8192, "px", "shadow map size of a log's model"),
     "arena_bytes": Limit(0, 256 << 20, "bytes", "<size memory> of a log's model"),
+    "texture_pixels_total": Limit(0, 1 << 23, "pixels", "all textures of a log's model, each use of an image "
+                                  "counted (8 Mpx: about 0.2 GB to compile and upload); models/capaman.xml has 0.46 Mpx"),
+    "mjcf_keys": Limit(0, 1_000, "keyframes", "<size nkey> of a log's model (models/capaman.xml has 1); "
+                       "nkey = 1,000,000 compiles for more than 10 min"),
+    "mjcf_user": Limit(-1, 100, "values", "<size nuser_*> of a log's model (-1: from the data); "
+                       "nuser_geom = 10,000,000 takes 5 GB"),
+    "mjcf_userdata": Limit(-1, 1_000_000, "values", "<size nuserdata> of a log's model: 8 MB"),
+    "mjcf_constraints": Limit(-1, 10_000, "", "<size njmax>, <size nconmax> of a log's model (-1: automatic); "
+                              "njmax = 1,000,000 cannot be allocated"),
+    "mjcf_custom_values": Limit(0, 1_000_000, "values", "all <custom><numeric size> of a log's model: 8 MB"),
+    "mjcf_iterations": Limit(0, 1_000, "iterations", "solver iterations of a log's model (<option iterations>, "
+                             "ls_, noslip_, ccd_, sdf_): 10x MuJoCo's default 100; each costs time at every step"),
+    "render_quality": Limit(0, 256, "", "<visual><quality> numslices, numstacks, numquads, offsamples of a "
+                            "log's model (defaults 28, 16, 4, 4); numslices = 20,000 takes 7 GB to render"),
 }
 
 

@@ -34,9 +34,15 @@ METADATA_CHARS = 64  # a metadata number is read from at most this many characte
 
 def model_from_log(log) -> mujoco.MjModel:
     """The model compiled from the log's own MJCF attachment and asset attachments, from memory
-    only (:func:`~capaman_sim.recording.portable_model.load_attached_model`)."""
-    return load_attached_model(log.attachments[MODEL_ATTACHMENT], attached_assets(log.attachments),
-                               f"the model attached to {log.path}")
+    only (:func:`~capaman_sim.recording.portable_model.load_attached_model`), compiled once per
+    log object: the summary, the video and the re-simulation of one command share it (a model that
+    compiles reads nothing but the log, so the result cannot change)."""
+    model = log.__dict__.get("_compiled_model")
+    if model is None:
+        model = load_attached_model(log.attachments[MODEL_ATTACHMENT], attached_assets(log.attachments),
+                                    f"the model attached to {log.path}")
+        log.__dict__["_compiled_model"] = model
+    return model
 
 
 def trajectory_from_log(log) -> CubicBSplineTrajectory:

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..calibration import calibrated_model, calibrated_spec
 from ..errors import ModelError, one_line
-from ..limits import limit_high
+from ..limits import LIMITS, limit_high, limit_text
 
 ASSET_PREFIX = "assets/"  # a mesh or texture travels in a log as the attachment "assets/<bare name>"
 FILE_ELEMENTS = frozenset({"include", "model", "attach", "plugin", "extension", "instance"})
@@ -92,29 +92,91 @@ def _integer(element, name: str, default: int = 0) -> int:
         raise AttachedModelError(f"<{element.tag}> {name}={_quote(value)} is not an integer") from None
 
 
-def _check_sizes(element, tag: str) -> None:
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+TEXTURE_FILE_ATTRIBUTES = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
+USER_SIZES = ("nuser_body", "nuser_jnt", "nuser_geom", "nuser_site", "nuser_cam", "nuser_tendon",
+              "nuser_actuator", "nuser_sensor")
+QUALITY_SIZES = ("numslices", "numstacks", "numquads", "offsamples")
+
+
+def _check_limit(element, name: str, limit: str, default: int = 0) -> int:
+    """The integer attribute ``name`` of ``element``, refused outside limit ``limit``."""
+    value = _integer(element, name, default)
+    if not LIMITS[limit].low <= value <= LIMITS[limit].high:
+        raise AttachedModelError(f"<{element.tag}> {name}={_quote(element.get(name))} is outside the limit "
+                                 f"{limit_text(limit)} ({LIMITS[limit].reason})")
+    return value
+
+
+def png_size(data: bytes, name: str) -> tuple[int, int]:
+    """(width, height) from a PNG's header (its IHDR chunk), read before anything decodes it;
+    any other image format is refused: only a PNG says its decoded size in a fixed place."""
+    if len(data) < 24 or not data.startswith(PNG_SIGNATURE) or data[12:16] != b"IHDR":
+        raise AttachedModelError(f"the texture image {_quote(name)} is not a PNG (refused: a log's model carries "
+                                 "its images as PNG, whose header gives the decoded size)")
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+def _texture_pixels(element, assets: Mapping[str, bytes]) -> int:
+    """Pixels one ``<texture>`` decodes to: its images' (PNG headers), else its builtin size
+    (six faces for a cube or skybox)."""
+    files = [element.get(name) for name in TEXTURE_FILE_ATTRIBUTES if element.get(name)]
+    if files:
+        total = 0
+        for name in files:
+            width, height = png_size(assets[name], name)
+            total += width * height
+        return total
+    width, height = _integer(element, "width"), _integer(element, "height")
+    if width < 0 or height < 0:
+        raise AttachedModelError(f"a texture of {width} x {height} pixels has a negative size")
+    faces = 6 if (element.get("type") or "").strip() in ("cube", "skybox") else 1
+    return width * height * faces
+
+
+def _check_sizes(element, tag: str, assets: Mapping[str, bytes]) -> int:
+    """Refuse a size ``element`` declares beyond its limit (every size MuJoCo allocates by at
+    compile or render time); returns the pixels a ``<texture>`` decodes to (0 for any other)."""
     if tag == "texture":
-        width, height = _integer(element, "width"), _integer(element, "height")
-        if width < 0 or height < 0 or width * height > limit_high("texture_pixels"):
-            raise AttachedModelError(f"a texture of {width} x {height} pixels exceeds the limit of "
+        pixels = _texture_pixels(element, assets)
+        if pixels > limit_high("texture_pixels"):
+            raise AttachedModelError(f"a texture of {pixels:,} pixels exceeds the limit of "
                                      f"{limit_high('texture_pixels'):,} pixels")
-    elif tag == "global":
+        return pixels
+    if tag == "global":
         for name in ("offwidth", "offheight"):
             if not 0 <= _integer(element, name) <= limit_high("offscreen_pixels"):
                 raise AttachedModelError(f"<visual><global> {name} exceeds {limit_high('offscreen_pixels')} px")
     elif tag == "quality":
         if not 0 <= _integer(element, "shadowsize") <= limit_high("shadow_pixels"):
             raise AttachedModelError(f"<visual><quality> shadowsize exceeds {limit_high('shadow_pixels')} px")
-    elif tag == "size" and element.get("memory") is not None:
+        for name in QUALITY_SIZES:
+            _check_limit(element, name, "render_quality")
+    elif tag == "size":
+        _check_limit(element, "nkey", "mjcf_keys")
+        _check_limit(element, "nuserdata", "mjcf_userdata")
+        for name in ("njmax", "nconmax"):
+            _check_limit(element, name, "mjcf_constraints", -1)
+        _check_limit(element, "nstack", "mjcf_userdata", -1)
+        for name in element.attrib:
+            if name.startswith("nuser_"):
+                _check_limit(element, name, "mjcf_user", -1)
         value = element.get("memory")
-        if value.strip() == "-1":
-            return
-        match = _ARENA.match(value)
-        if match is None:
-            raise AttachedModelError(f"<size> memory={_quote(value)} is not a size")
-        scale = 1024 ** (" KMGTPE".index(match.group(2).upper() or " "))
-        if int(match.group(1)) * scale > limit_high("arena_bytes"):
-            raise AttachedModelError(f"<size> memory={_quote(value)} exceeds {limit_high('arena_bytes') >> 20} MiB")
+        if value is not None and value.strip() != "-1":
+            match = _ARENA.match(value)
+            if match is None:
+                raise AttachedModelError(f"<size> memory={_quote(value)} is not a size")
+            scale = 1024 ** (" KMGTPE".index(match.group(2).upper() or " "))
+            if int(match.group(1)) * scale > limit_high("arena_bytes"):
+                raise AttachedModelError(f"<size> memory={_quote(value)} exceeds {limit_high('arena_bytes') >> 20} MiB")
+    elif tag == "option":
+        for name in element.attrib:
+            if name.endswith("iterations") or name == "sdf_initpoints":
+                _check_limit(element, name, "mjcf_iterations")
+    elif tag == "mesh" and element.get("builtin") is not None:
+        raise AttachedModelError(f"the model has a builtin mesh (<mesh builtin={_quote(element.get('builtin'))}>), "
+                                 "whose parameters size unbounded work and which a CaPaMan does not use (refused)")
+    return 0
 
 
 def _bare_name(value) -> bool:
@@ -136,7 +198,8 @@ def _check_assets(assets: Mapping[str, bytes]) -> None:
                                  f"{limit_high('mjcf_assets_bytes'):,}")
 
 
-def _check_element(element, assets: Mapping[str, bytes]) -> None:
+def _check_element(element, assets: Mapping[str, bytes]) -> int:
+    """Refuse one element (module docstring); returns the texture pixels it decodes to."""
     if not isinstance(element.tag, str) or "{" in element.tag or ":" in element.tag:
         raise AttachedModelError("the model uses XML namespaces (refused)")
     tag = element.tag.lower()
@@ -158,7 +221,7 @@ def _check_element(element, assets: Mapping[str, bytes]) -> None:
             if value not in assets:
                 raise AttachedModelError(f"<{element.tag}> {name}={_quote(value)} names an asset that does not "
                                          "travel with the model (refused)")
-    _check_sizes(element, tag)
+    return _check_sizes(element, tag, assets)
 
 
 def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> str:
@@ -178,15 +241,23 @@ def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> 
         raise AttachedModelError(f"the model is not well-formed XML ({exc})") from None
     if root.tag != "mujoco":
         raise AttachedModelError(f"the model's root element is <{_quote(str(root.tag))[1:-1]}>, not <mujoco>")
-    count, stack = 0, [(root, 1)]
+    count, pixels, custom, stack = 0, 0, 0, [(root, 1)]
     while stack:  # an iterative walk: the depth is bounded without recursion
         element, depth = stack.pop()
         count += 1
         if count > limit_high("mjcf_elements") or depth > limit_high("mjcf_depth"):
             raise AttachedModelError(f"the model has more than {limit_high('mjcf_elements'):,} elements or nests deeper "
                                      f"than {limit_high('mjcf_depth')}")
-        _check_element(element, assets)
+        pixels += _check_element(element, assets)
+        if element.tag == "numeric":
+            custom += max(_integer(element, "size"), len((element.get("data") or "").split()))
         stack.extend((child, depth + 1) for child in element)
+    if pixels > limit_high("texture_pixels_total"):
+        raise AttachedModelError(f"the model's textures decode to {pixels:,} pixels (every use of an image "
+                                 f"counted), more than the limit of {limit_high('texture_pixels_total'):,}")
+    if custom > limit_high("mjcf_custom_values"):
+        raise AttachedModelError(f"the model's <custom><numeric> sizes total {custom:,} values, more than the limit "
+                                 f"of {limit_high('mjcf_custom_values'):,}")
     return ET.tostring(root, encoding="unicode")
 
 
