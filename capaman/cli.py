@@ -835,24 +835,47 @@ def main(argv=None) -> int:
     previous = _terminate_as_interrupt()
     try:
         return args.run(args)
-    except CapamanError as exc:
-        print(f"capaman: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except ArithmeticError as exc:  # FloatingPointError, ZeroDivisionError, OverflowError
-        print(f"capaman: error: arithmetic error, {type(exc).__name__} ({exc})", file=sys.stderr)
-        return EXIT_USAGE
-    except MemoryError:
-        print("capaman: error: out of memory", file=sys.stderr)
-        return EXIT_USAGE
     except Terminated:
         print("capaman: terminated (SIGTERM); what was recorded is finalised", file=sys.stderr)
         return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("capaman: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # every failure, the libraries' own included, is one line and exit 2
+        print(f"capaman: error: {error_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def printable(text: str, limit: int = 2000) -> str:
+    """``text`` on one line with no control character: each one shown as its Python escape
+    (a newline as \\n, ESC as \\x1b), so that nothing a file or path holds reaches the terminal raw."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line that reports ``exc`` after ``capaman: error: ``, control characters escaped:
+    a :class:`CapamanError` as it says; the operating system's, the libraries' and the
+    interpreter's own errors named by type, with the file the system names."""
+    if isinstance(exc, CapamanError):
+        text = str(exc)
+    elif isinstance(exc, OSError):
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        text = f"{where}: {reason}" if where else f"{type(exc).__name__}: {reason}"
+    elif isinstance(exc, RecursionError):
+        text = "an input nests too deeply to be read (RecursionError)"
+    elif isinstance(exc, ArithmeticError):  # FloatingPointError, ZeroDivisionError, OverflowError
+        text = f"arithmetic error, {type(exc).__name__} ({exc})"
+    elif isinstance(exc, MemoryError):
+        text = "out of memory"
+    else:  # a library's own exception (MuJoCo, Dask, the process pool, ...)
+        module = type(exc).__module__.split(".")[0]
+        text = f"{'' if module == 'builtins' else module + ' '}{type(exc).__name__}: {' '.join(str(exc).split())}"
+    return printable(text)
 
 
 def _raise_terminated(signum, frame):

@@ -24,6 +24,7 @@ CASE_NUMBERS = (1, 2, 3, 4, 5)
 PACKAGED_CASES = ("case3_fitted",)  # case files of this package loaded by name: case 3 with fitted directions
 PAPER_FIGURES = ("E0", "T_opt", "E_opt")  # the [paper] table of a case file, in the paper's units
 CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper")  # of a case file
+MAX_TITLE_CHARS = 200  # a case's title is printed on the terminal and in reports
 MAX_ANGLE_DEG = 360.0  # |angle| in a case file: a crank angle is one turn at most (the workspace is far smaller)
 
 
@@ -140,7 +141,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
     weights = data.get("weights", [0.8, 0.2])
     if (not isinstance(weights, list) or len(weights) != 2
             or not all(is_finite_number(w) and w >= 0 for w in weights) or sum(weights) == 0):
-        raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {weights!r}")
+        raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {repr(weights)[:80]}")
     try:
         for w in weights:
             check_limit("weights", w, f"{where}: a weight")
@@ -148,7 +149,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
         raise CaseError(str(exc)) from None
     T0 = data.get("T0")
     if not is_finite_number(T0) or T0 <= 0:
-        raise CaseError(f"{where}: 'T0' must be a positive duration in seconds, got {T0!r}")
+        raise CaseError(f"{where}: 'T0' must be a positive duration in seconds, got {repr(T0)[:60]}")
     try:
         check_limit("T", T0, f"{where}: 'T0'")
     except CapamanError as exc:
@@ -160,7 +161,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
             raise CaseError(f"{where}: legs {group} are declared equal but their angles differ")
     number = data.get("number")
     if number is not None and not (isinstance(number, int) and not isinstance(number, bool) and 0 <= number < 10**9):
-        raise CaseError(f"{where}: 'number' must be a non-negative integer, got {number!r}")
+        raise CaseError(f"{where}: 'number' must be a non-negative integer, got {repr(number)[:60]}")
     paper = data.get("paper", {})
     if not isinstance(paper, dict):
         raise CaseError(f"{where}: [paper] must be a table")
@@ -168,10 +169,11 @@ def case_from_dict(data: dict, source: str = "") -> Case:
         if name not in PAPER_FIGURES:
             raise CaseError(f"{where}: [paper] unknown key '{str(name)[:40]}' (it holds {', '.join(PAPER_FIGURES)})")
         if not is_finite_number(value) or value <= 0:
-            raise CaseError(f"{where}: [paper] {name} must be a positive number, got {value!r}")
+            raise CaseError(f"{where}: [paper] {name} must be a positive number, got {repr(value)[:60]}")
     title = data.get("title", "")
-    if not isinstance(title, str):
-        raise CaseError(f"{where}: 'title' must be text, got {title!r}")
+    if not isinstance(title, str) or len(title) > MAX_TITLE_CHARS or not title.isprintable():
+        raise CaseError(f"{where}: 'title' must be printable text of at most {MAX_TITLE_CHARS} characters "
+                        f"(no control characters), got {repr(title)[:80]}")
     definition = {"title": title, "start_deg": [float(x) for x in data["start_deg"]],
                   "end_deg": [float(x) for x in data["end_deg"]], "weights": [float(w) for w in weights],
                   "T0": float(T0), "equal_legs": [list(g) for g in groups], "paper": dict(paper)}
@@ -227,7 +229,9 @@ def load_case(spec) -> Case:
     from .fileio import read_input
 
     try:
-        data = tomllib.loads(read_input(path, "case file").decode())
+        data = tomllib.loads(read_input(path, "case file", "case_bytes").decode())
+    except RecursionError:
+        raise CaseError(f"case file {path} is not valid TOML: it nests too deeply") from None
     except OSError as exc:
         raise CaseError(f"cannot read the case file {path}: {exc.strerror}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

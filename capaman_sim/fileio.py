@@ -319,11 +319,11 @@ def refuse_same_paths(outputs: dict, inputs: dict | None = None) -> None:
                 raise WriteError(f"{label} and {other} name the same file {path}: give each output its own path")
 
 
-def read_input(path, what: str = "file") -> bytes:
-    """The bytes of an input file, refused above the ``input_bytes`` limit before reading.
-    Raises :class:`OSError` when it cannot be read."""
+def read_input(path, what: str = "file", limit: str = "input_bytes") -> bytes:
+    """The bytes of an input file, refused above limit ``limit`` (default ``input_bytes``)
+    before reading. Raises :class:`OSError` when it cannot be read."""
     path = Path(path)
     with open(path, "rb") as handle:
         size = os.fstat(handle.fileno()).st_size
-        check_limit("input_bytes", size, f"{what} {path}: its size")
+        check_limit(limit, size, f"{what} {path}: its size")
         return handle.read(size + 1)

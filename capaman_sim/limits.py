@@ -58,6 +58,8 @@ LIMITS = {
                    "screen, at 1000 a 30 s one is a single frame"),
     "input_bytes": Limit(0, 64 << 20, "bytes", "a trajectory, result or case file; the largest written "
                          "(evaluate --json at 20,001 samples) is about 12 MB"),
+    "case_bytes": Limit(0, 256 << 10, "bytes", "a case file (TOML); the package's are under 1 kB, and Python's "
+                        "TOML parser takes up to 0.3 s of CPU at 256 KiB (40 s at 40 MiB)"),
     "log_bytes": Limit(0, 4 << 30, "bytes", "an MCAP log on disk: 20x a log at the step limit (1 kB per step)"),
     "log_record_bytes": Limit(0, 64 << 20, "bytes", "one record of a log (a compressed chunk, an attachment)"),
     "log_chunk_bytes": Limit(0, 64 << 20, "bytes", "one chunk decompressed (foxglove writes 256 KiB)"),
@@ -113,7 +115,9 @@ def limit_text(name: str) -> str:
 
 def is_finite_number(x) -> bool:
     """A finite int or float as JSON or TOML gives it, not a boolean (true is 1 to Python)."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if isinstance(x, int) and not isinstance(x, bool):
+        return x.bit_length() <= 1023  # an integer beyond a float's range (401 digits) is not finite as a float
+    return isinstance(x, float) and math.isfinite(x)
 
 
 def limit_high(name: str) -> int:

@@ -28,6 +28,7 @@ DEFAULT_POINTS = 80  # N_p of the paper (section 6)
 DEFAULT_SAMPLES = 401  # time samples of an evaluation grid (``capaman evaluate``)
 REST_CONDITIONS = ("velocity", "accel")  # at the ends: zero rates (the paper's), or zero rates and accelerations
 DEFAULT_REST = "velocity"
+MAX_CONTROL_RAD = 100.0  # |control point| of a trajectory file: 16 crank turns (the workspace is within one)
 
 
 def _blend(u: np.ndarray, derivative: int) -> np.ndarray:
@@ -276,8 +277,13 @@ class CubicBSplineTrajectory:
             raise TrajectoryError(f"'control_points' must be 3 lists of numbers (rad), got {repr(bad)[:40]} among them")
         try:
             points = np.array(points, dtype=float)
+        except OverflowError:  # an integer beyond a float's range (JSON integers have any length)
+            raise TrajectoryError(f"'control_points' holds a number beyond +-{MAX_CONTROL_RAD:g} rad") from None
         except (TypeError, ValueError):
             raise TrajectoryError("'control_points' must be 3 lists of numbers and 'T' a number") from None
+        if points.size and not np.all(np.abs(points) <= MAX_CONTROL_RAD):  # also NaN; before any arithmetic
+            raise TrajectoryError(f"'control_points' holds a number beyond +-{MAX_CONTROL_RAD:g} rad (a crank "
+                                  "angle is within one turn; larger values overflow the energy sums)")
         if points.ndim != 2 or points.shape[0] != 3:
             raise TrajectoryError(f"'control_points' must be 3 lists of N_p + 2 angles, got shape {points.shape}")
         n_points = document.get("n_points")
