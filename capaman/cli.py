@@ -80,6 +80,13 @@ def _path(text: str) -> str:
     return text
 
 
+def _dask_address(text: str) -> str:
+    """A Dask scheduler address (an argparse type): an empty one would silently run locally."""
+    if not text.strip() or not text.isprintable():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a scheduler address (such as tcp://127.0.0.1:8786)")
+    return text.strip()
+
+
 def _file_path(text: str) -> str:
     """An output file's path (an argparse type): not empty, and not a folder's name (a trailing
     separator would be dropped by ``pathlib`` and the file written beside it, or over a file)."""
@@ -212,6 +219,8 @@ def _check_outputs(outputs: dict, inputs: dict | None = None, folders: dict | No
     for option, path in outputs.items():
         if not path:
             continue
+        if option == "--video":
+            _check_video_path(path)
         if option == "--video" and Path(path).suffix.lower() not in (".mp4", ".gif", ".png"):
             raise CapamanError(f"--video must end in .mp4, .gif or .png, got '{Path(path).name}'")
         if option == "--video" and _numbered(path):  # a numbered series, written into its folder (made)
@@ -222,6 +231,34 @@ def _check_outputs(outputs: dict, inputs: dict | None = None, folders: dict | No
     for path in (folders or {}).values():
         if path:
             check_writable_dir(path)
+
+
+_CONVERSION = re.compile(r"%(?:%|0?([0-9]{0,3})d|.?)")
+MAX_FRAME_DIGITS = 12  # the widest frame number of a numbered PNG pattern (f_%012d.png)
+
+
+def _check_video_path(path) -> None:
+    """Refuse a --video path whose printf fields are not one frame number of at most
+    :data:`MAX_FRAME_DIGITS` digits (``f_%2000000000d.png`` would build a 2 GB name), and an MP4
+    when ffmpeg, which encodes it, cannot be found."""
+    name = Path(path).name
+    fields = [m for m in _CONVERSION.finditer(name) if m.group(0) != "%%"]
+    if fields and (len(fields) > 1 or fields[0].group(0)[-1:] != "d" or int(fields[0].group(1) or 0) > MAX_FRAME_DIGITS):
+        raise CapamanError(f"--video {name!r}: a numbered PNG pattern takes one integer field of at most "
+                           f"{MAX_FRAME_DIGITS} digits, such as frame_%04d.png")
+    if Path(path).suffix.lower() == ".mp4":
+        import shutil
+
+        import imageio_ffmpeg
+
+        try:
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except RuntimeError:
+            exe = None
+        if exe is None or not (os.path.isfile(exe) or shutil.which(exe)):
+            raise CapamanError(f"--video {name}: an MP4 needs ffmpeg, which is not found"
+                               + (f" (IMAGEIO_FFMPEG_EXE={exe})" if exe else "")
+                               + ": install imageio-ffmpeg, or write .gif or .png")
 
 
 def _numbered(path) -> bool:
@@ -789,7 +826,7 @@ def build_parser() -> argparse.ArgumentParser:
     _rest_option(op, "of the optimised trajectories")
     op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
-    op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
+    op.add_argument("--dask", type=_dask_address, default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     op.set_defaults(run=cmd_optimize)
 
     pa = add_command("pareto", help="the energy-time Pareto front of a case")
