@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from capaman_sim.calibration import Calibration, calibrated_model
@@ -24,6 +26,16 @@ from capaman_sim.trajectory import DEFAULT_REST
 from .methods import DEFAULT_BUDGETS, check_budget, run_method
 from .problem import DEFAULT_SAMPLES
 from .results import NAME_PARTS, result_name, save_document
+
+
+WORKER_WAIT = 30.0  # s: how long a Dask sweep waits for a first worker, or for one after all left
+POLL = 1.0  # s between checks of a running sweep's cluster
+IMPORT_CHECK = "__import__('optimize.sweep') and None"  # evaluated on every Dask worker before any job
+
+
+class SweepError(CapamanError):
+    """A sweep that cannot go on: its workers are gone, cannot run the package, or a job failed
+    on one (the results finished before are saved)."""
 
 
 def job_case(job: dict):
@@ -91,23 +103,76 @@ def _save(job: dict, document: dict) -> dict:
     return document
 
 
+class _Cluster:
+    """The health of a Dask cluster during a sweep: :meth:`check` raises :class:`SweepError` when
+    the client has lost its scheduler, or when no worker has been connected for
+    :data:`WORKER_WAIT` seconds."""
+
+    def __init__(self, client, address: str):
+        self.client, self.address, self.workerless_since = client, address, None
+
+    def workers(self) -> int:
+        try:
+            return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        except Exception as exc:  # the scheduler is gone: the comm's own errors, of many types
+            raise SweepError(f"lost the Dask scheduler at {self.address} ({type(exc).__name__}: "
+                             f"{one_line(exc) or 'no answer'})") from None
+
+    def check(self) -> None:
+        if self.client.status not in ("running", "newly-created"):
+            raise SweepError(f"lost the Dask scheduler at {self.address} (client {self.client.status}); "
+                             "the results finished before are saved")
+        if self.workers():
+            self.workerless_since = None
+        elif self.workerless_since is None:
+            self.workerless_since = time.monotonic()
+        elif time.monotonic() - self.workerless_since > WORKER_WAIT:
+            raise SweepError(f"the Dask scheduler at {self.address} has had no worker for {WORKER_WAIT:g} s; "
+                             "the results finished before are saved")
+
+
+def _connect(dask_address: str):
+    """A Dask client on ``dask_address`` with at least one worker that can import this package,
+    each checked within :data:`WORKER_WAIT` seconds. Raises :class:`CapamanError`."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise CapamanError("a Dask address needs the 'distributed' package (pip install 'capaman-sim[dask]')") from None
+    try:  # a bad address is a ValueError or TypeError (scheme, port), an unreachable one an OSError
+        client = Client(dask_address, timeout="10s")
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise CapamanError(f"cannot reach the Dask scheduler at {dask_address!r}: {one_line(exc)}") from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT)
+        except TimeoutError:
+            raise SweepError(f"the Dask scheduler at {dask_address} has no workers (none joined within "
+                             f"{WORKER_WAIT:g} s)") from None
+        try:  # a worker that cannot import the package would fail every job in its own log only
+            client.run(eval, IMPORT_CHECK)
+        except Exception as exc:
+            raise SweepError(f"a Dask worker of {dask_address} cannot run this package "
+                             f"({type(exc).__name__}: {one_line(exc)}): install capaman-sim on every worker") from None
+    except BaseException:
+        client.close()
+        raise
+    return client
+
+
 @contextlib.contextmanager
 def executor_for(workers: int | None = None, dask_address: str | None = None):
-    """The executor a sweep runs on: Dask's when an address is given, else local processes
-    (``workers`` of them; 1 means None: run in this process)."""
+    """The executor a sweep runs on: Dask's when an address is given (its cluster checked first:
+    :func:`_connect`; the executor's ``cluster`` attribute then checks it while the sweep runs),
+    else local processes (``workers`` of them; 1 means None: run in this process)."""
     if dask_address:
+        client = _connect(dask_address)
         try:
-            from distributed import Client
-        except ImportError:
-            raise CapamanError("a Dask address needs the 'distributed' package (pip install 'capaman-sim[dask]')") from None
-        try:  # a bad address is a ValueError or TypeError (scheme, port), an unreachable one an OSError
-            client = Client(dask_address, timeout="10s")
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise CapamanError(f"cannot reach the Dask scheduler at {dask_address!r}: {one_line(exc)}") from None
-        try:
-            yield client.get_executor()
+            executor = client.get_executor()
+            executor.cluster = _Cluster(client, dask_address)
+            yield executor
         finally:
-            client.close()
+            with contextlib.suppress(Exception):  # a scheduler already gone: nothing left to close
+                client.close(timeout=5)
     elif workers == 1:
         yield None  # run in this process, in order
     else:
@@ -115,6 +180,28 @@ def executor_for(workers: int | None = None, dask_address: str | None = None):
         # child of it can deadlock
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver")) as pool:
             yield pool
+
+
+def _job_label(job: dict) -> str:
+    return f"{job.get('case_key') or job.get('case')} {job.get('method')}"
+
+
+def _result(future, job: dict) -> dict:
+    """A finished future's result document; a worker's failure as one :class:`SweepError` line
+    (a job's own :class:`CapamanError` as it is)."""
+    try:
+        return future.result()
+    except CapamanError:
+        raise
+    except BrokenProcessPool:
+        raise SweepError(f"a worker process died while running {_job_label(job)} (BrokenProcessPool: killed, or out "
+                         "of memory); the results finished before are saved") from None
+    except CancelledError:
+        raise SweepError(f"the job {_job_label(job)} was cancelled: its scheduler is gone; the results finished "
+                         "before are saved") from None
+    except Exception as exc:  # KilledWorker, a comm error, a worker's own exception
+        raise SweepError(f"the job {_job_label(job)} failed on its worker ({type(exc).__name__}: {one_line(exc)}); "
+                         "the results finished before are saved") from None
 
 
 def check_budgets(jobs: list[dict]) -> None:
@@ -150,14 +237,20 @@ def run_sweep(jobs: list[dict], workers: int | None = None, dask_address: str | 
                     progress(done, len(jobs), job, results[-1])
             return results
         futures = {executor.submit(run_job, job): i for i, job in enumerate(jobs)}
-        results = [None] * len(jobs)
+        results, pending, done = [None] * len(jobs), set(futures), 0
+        cluster = getattr(executor, "cluster", None)
         try:
-            for done, future in enumerate(as_completed(futures), start=1):
-                i = futures[future]
-                results[i] = _save(jobs[i], future.result())
-                if progress is not None:
-                    progress(done, len(jobs), jobs[i], results[i])
-        except KeyboardInterrupt:
+            while pending:
+                finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    i = futures[future]
+                    results[i] = _save(jobs[i], _result(future, jobs[i]))
+                    done += 1
+                    if progress is not None:
+                        progress(done, len(jobs), jobs[i], results[i])
+                if not finished and cluster is not None:
+                    cluster.check()
+        except BaseException:
             for future in futures:
                 future.cancel()
             raise
