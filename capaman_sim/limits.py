@@ -67,6 +67,11 @@ LIMITS = {
     "log_message_bytes": Limit(0, 4 << 20, "bytes", "one message; a step's messages are about 1.3 kB, the scene "
                                "holding every geom a few tens of kB"),
     "log_messages": Limit(0, 1_000_000, "messages", "5 topics at the step limit"),
+    "log_values": Limit(0, 20_000_000, "values", "JSON values decoded from a log, all messages (a recorded step "
+                        "has 81 on its three topics: 1.2x the step limit); a decoded number takes 32 bytes, 25x "
+                        "its text"),
+    "log_message_containers": Limit(0, 64, "lists and objects", "in one decoded JSON message (a step's have at "
+                                    "most 9)"),
     "log_attachment_bytes": Limit(0, 32 << 20, "bytes", "one attachment: the MJCF (7 kB) or one mesh or "
                                   "texture"),
     "mjcf_chars": Limit(0, 1 << 20, "characters", "a log's MJCF; models/capaman.xml has 12 k"),

@@ -59,6 +59,7 @@ import numpy as np
 from ..errors import TrajectoryError
 from ..fileio import Terminated, WriteError, commit_temporary, json_text, remove_temporary, replaced_file, temporary_name
 from .mcap_reader import LogCorrupt, LogError, LogTooLarge, read_mcap  # noqa: F401 (the readers' errors)
+from ..limits import limit_high
 from .portable_model import ASSET_PREFIX
 from .scene import TF_RATE, body_name, frame_transforms, scene_update, tf_stride
 
@@ -421,6 +422,18 @@ class RecordedLog:
         return float(t[-1] - t[0]) if len(t) else 0.0
 
 
+def _count_values(log: RecordedLog, data: bytes, where: str) -> None:
+    """Bound what decoding ``data`` allocates, before it is decoded: at most ``log_message_containers``
+    lists and objects in one message, ``log_values`` values (commas, lists and objects) in all."""
+    containers = data.count(b"[") + data.count(b"{")
+    if containers > limit_high("log_message_containers"):
+        raise LogTooLarge(f"{where} holds {containers:,} JSON lists and objects, more than the limit of "
+                          f"{limit_high('log_message_containers')}")
+    log.__dict__["_values"] = log.__dict__.get("_values", 0) + containers + data.count(b",")
+    if log.__dict__["_values"] > limit_high("log_values"):
+        raise LogTooLarge(f"{log.path}: more than {limit_high('log_values'):,} JSON values in its messages")
+
+
 def read_log(path) -> RecordedLog:
     """Read every record of an MCAP log in one pass within the limits of
     :mod:`capaman_sim.limits`, checking every CRC it carries (:mod:`.mcap_reader`). A truncated
@@ -436,8 +449,9 @@ def read_log(path) -> RecordedLog:
         topic = channel.topic
         log.counts[topic] = log.counts.get(topic, 0) + 1
         log.log_times.setdefault(topic, []).append(log_time)
-        if channel.message_encoding == "json":
+        if channel.message_encoding == "json" and topic in STEP_TOPICS:  # only what the package reads
             index = len(log.messages.setdefault(topic, []))
+            _count_values(log, data, f"{path}: the {topic} message {index}")
             try:
                 message = parse_json(data, f"{path}: the {topic} message {index}")
             except TrajectoryError as exc:
