@@ -6,8 +6,12 @@ rename -- flushed and fsync'ed, then moved over the target. On any failure the t
 removed and the previous target is left as it was; a process killed outright (SIGKILL) leaves at
 most a hidden ``.NAME.<16 hex>.tmp.SUFFIX`` beside it, which never replaces anything.
 
-A symbolic link is written through: the temporary file goes beside the file it names, which is
-replaced, and the link stays. An existing target that is not a regular file (a device such as
+A symbolic link at an output path is **replaced, never followed**: the new file takes the link's
+place and the file the link named is left as it was. Output names are predictable (results are
+named by their settings), so following links would let anyone who can write into a shared output
+folder aim a result at a file outside it; replacing the link is what the atomic rename does
+anyway, and keeps a rerun into a folder with a stale link working (refusing it would not). An
+existing target that is not a regular file (a device such as
 ``/dev/null``, a FIFO) is never replaced: :func:`atomic_write` writes a document straight into a
 character device or FIFO (there is no previous file to keep, and a rename would put a regular
 file in the device's place), and writers that open a file by name are refused it, since they seek
@@ -18,7 +22,7 @@ in their file or read it back.
 * :func:`atomic_path` -- a temporary *path* for writers that open a file by name (matplotlib,
   imageio, foxglove); the temporary name keeps the target's suffix, from which they choose the
   format; :func:`save_figure` is it for a matplotlib figure;
-* :func:`replaced_file` -- the regular file an output really replaces (links followed);
+* :func:`replaced_file` -- the path an output replaces (a link at it replaced, not followed);
 * :func:`check_writable` -- before a long run: can a file be created where the output goes (its
   folder must exist)? :func:`check_writable_dir` -- the same for an output folder, made if missing;
 * :func:`refuse_same_paths` -- no output may overwrite an input or another output;
@@ -72,9 +76,12 @@ def _final_mode(path: Path) -> int:
     """The new file's permissions: the old file's, else 0666 less the umask (temporary files are
     created 0600, which would otherwise become the result's mode)."""
     try:
-        return stat.S_IMODE(path.stat().st_mode)
+        info = os.lstat(path)
     except OSError:
+        info = None
+    if info is None or stat.S_ISLNK(info.st_mode):  # a link replaced: not the mode of what it named
         return 0o666 & ~_umask()
+    return stat.S_IMODE(info.st_mode)
 
 
 def _reason(exc: OSError) -> str:
@@ -156,18 +163,15 @@ def special_kind(path) -> str | None:
 
 
 def replaced_file(path) -> Path:
-    """The regular file that writing ``path`` replaces: ``path`` with every symbolic link
-    followed, so that the temporary file goes beside the real file and the link stays. Raises
-    :class:`WriteError` for a target that is not a regular file or directory (atomic replacement
-    would turn a device or FIFO into a regular file) and for a loop of links."""
+    """The path that writing ``path`` replaces: ``path`` itself, a symbolic link at it included
+    (the link is replaced, the file it names is never written). Raises :class:`WriteError` for a
+    path that is, or links to, a device, FIFO or socket (atomic replacement would turn a device or
+    FIFO into a regular file, or replace a system link such as /dev/stdout)."""
     path = Path(path)
     kind = special_kind(path)
     if kind is not None:
         raise WriteError(f"cannot write {path}: it is {kind}, not a regular file")
-    real = Path(os.path.realpath(path))
-    if real.is_symlink():
-        raise WriteError(f"cannot write {path}: its symbolic links form a loop")
-    return real
+    return path
 
 
 @contextlib.contextmanager
@@ -175,8 +179,8 @@ def atomic_path(path, commit_on: tuple = ()):
     """Yield a temporary path beside ``path``; when the block ends normally, move the file written
     there onto ``path``; when it raises, remove it and re-raise -- except for the exception types in
     ``commit_on``, for which what was written is moved into place first. An :class:`OSError`
-    becomes a one-line :class:`WriteError`. A link is written through (:func:`replaced_file`); a
-    device or FIFO is refused; a missing folder is made."""
+    becomes a one-line :class:`WriteError`. A link at ``path`` is replaced, not followed
+    (:func:`replaced_file`); a device or FIFO is refused; a missing folder is made."""
     shown, path = Path(path), replaced_file(path)
     _make_parent(path)
     temp = temporary_name(path)

@@ -3,6 +3,7 @@ Ctrl-C, full disks and unwritable folders in one line, outputs that would overwr
 
 import json
 import os
+import stat
 import signal
 import subprocess
 import sys
@@ -247,12 +248,25 @@ def null_device(folder: Path) -> Path:
     return path
 
 
-def test_a_link_is_written_through_and_a_device_or_fifo_is_never_replaced(tmp_path, capsys):
-    real, link = tmp_path / "real.json", tmp_path / "link.json"
+def test_a_link_is_replaced_not_followed_and_a_device_or_fifo_is_never_replaced(tmp_path, capsys):
+    # a link planted at an output path (a shared --out folder) aims at a file elsewhere: the link is
+    # replaced by the output, the file it names keeps its bytes and its mode
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    real, link = elsewhere / "real.json", tmp_path / "link.json"
     real.write_text('{"old": true}')
-    link.symlink_to(real.name)
+    real.chmod(0o600)
+    link.symlink_to(real)
     assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(link)]) == 0
-    assert link.is_symlink() and json.loads(real.read_text())["case"] == 1  # the file the link names is replaced
+    assert not link.is_symlink() and json.loads(link.read_text())["case"] == 1
+    assert real.read_text() == '{"old": true}' and stat.S_IMODE(real.stat().st_mode) == 0o600
+    from capaman_sim.fileio import _umask
+
+    assert stat.S_IMODE(link.stat().st_mode) == 0o666 & ~_umask()  # a new file's mode, not the named file's
+    dangling = tmp_path / "dangling.json"
+    dangling.symlink_to(elsewhere / "new.json")  # a link to a file not there yet: not created through it
+    assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(dangling)]) == 0
+    assert not (elsewhere / "new.json").exists() and dangling.is_file() and not dangling.is_symlink()
     assert leftovers(tmp_path) == []
     # a document goes straight into a character device or a FIFO, which stay what they are; the
     # device is a null device of the test's own (never /dev/null: as root, a broken check would
@@ -280,8 +294,8 @@ def test_a_link_is_written_through_and_a_device_or_fifo_is_never_replaced(tmp_pa
             pytest.fail("a FIFO was given to a writer that opens it by name")
     loop = tmp_path / "loop.json"
     loop.symlink_to("loop.json")
-    with pytest.raises(WriteError, match="its symbolic links form a loop"):
-        atomic_write(loop, "{}")
+    atomic_write(loop, "{}")  # a loop of links is a link like any other: replaced
+    assert loop.read_text() == "{}" and not loop.is_symlink()
 
 
 def test_a_file_output_needs_its_folder_and_an_output_folder_is_made(tmp_path, capsys):
