@@ -140,12 +140,25 @@ def front_cases(cases) -> list:
     return chosen
 
 
+OUT_ENTRIES = ("results", "logs", "videos", "figures", "reproduce.json", "report.md")  # what a run writes
+
+
 def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, cases=None,
               calibration: str = "nominal") -> dict:
     """Run the whole pipeline into ``out_dir`` for ``cases`` (default the paper's five) on the
     model under ``calibration``, then the paper's table on the ``paper`` calibration; returns the
     report's data (``all_passed`` inside). ``progress(done, total, text)``, if given, is called as
-    each step starts."""
+    each step starts. The run is written into a fresh sibling folder that replaces ``out_dir``
+    only once complete (:func:`capaman_sim.fileio.staged_folder`): ``out_dir`` always holds one
+    whole run, and its report links only that run's files."""
+    from capaman_sim.fileio import staged_folder
+
+    with staged_folder(out_dir, OUT_ENTRIES) as stage:
+        return _reproduce_into(stage, quick, model_path, progress, cases, calibration)
+
+
+def _reproduce_into(out_dir, quick, model_path, progress, cases, calibration) -> dict:
+    """:func:`reproduce`, written into ``out_dir`` (the stage)."""
     settings = QUICK if quick else FULL
     out = Path(out_dir)
     folders = {name: out / name for name in ("results", "logs", "videos", "figures")}

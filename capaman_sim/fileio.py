@@ -331,3 +331,43 @@ def read_input(path, what: str = "file", limit: str = "input_bytes") -> bytes:
         size = os.fstat(handle.fileno()).st_size
         check_limit(limit, size, f"{what} {path}: its size")
         return handle.read(size + 1)
+
+
+@contextlib.contextmanager
+def staged_folder(folder, own: tuple = ()):
+    """Write a whole output folder at once: yield a fresh hidden sibling of ``folder``
+    (``.NAME.stage-<16 hex>``, same file system) to write into; when the block ends normally, it
+    takes ``folder``'s place, so that ``folder`` only ever holds one complete run (its report
+    never links a file of another run). The previous folder's entries named in ``own`` (what the
+    writer makes) go with it; any other entry is moved into the new folder, unless the new run
+    made one of that name. On any failure or interruption the stage is removed and ``folder`` is
+    left as it was. Raises :class:`WriteError` in one line."""
+    import shutil
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise WriteError(f"cannot write into {folder}: it is not a directory")
+    stage = folder.parent / f".{folder.name}.stage-{secrets.token_hex(8)}"
+    try:
+        stage.mkdir(parents=True)
+    except OSError as exc:
+        raise write_error(folder, exc) from None
+    try:
+        yield stage
+        old = None
+        if folder.is_dir():  # a previous run: set aside, its foreign entries carried over
+            old = folder.parent / f".{folder.name}.replaced-{secrets.token_hex(8)}"
+            os.replace(folder, old)
+            for entry in old.iterdir():
+                if entry.name not in own and not (stage / entry.name).exists() and not entry.name.startswith("."):
+                    os.replace(entry, stage / entry.name)
+        os.replace(stage, folder)
+        _fsync_directory(folder.parent)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise write_error(folder, exc) from None
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise

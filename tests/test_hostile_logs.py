@@ -2,6 +2,7 @@
 calls corruption an error and truncation a warning, and refuses every crafted field in one line."""
 
 import json
+import re
 import os
 import shutil
 import subprocess
@@ -322,3 +323,94 @@ def test_a_log_carries_a_self_contained_model_that_plays_anywhere(capsys, tmp_pa
     assert code == 0, err
     assert "re-simulated 201 steps from the log alone: max |qpos difference| = 0.000e+00" in out
     assert iio.imread("run.gif", index=None).shape[0] > 2  # the motion, between its two held poses
+
+
+def png(width: int, height: int) -> bytes:
+    """A valid PNG whose header declares width x height (one row of data: it is refused, or
+    decoded, from the header's size)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    rows = zlib.compress(b"".join(b"\0" + bytes(3 * width) for _ in range(min(height, 64))), 9)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+
+
+WORLD = "<worldbody><geom size='1'/></worldbody>"
+COSTLY_MODELS = {  # each compiled (or rendered) by MuJoCo 4.0.1 costs GBs or never ends (issue 21)
+    "nuser_geom": (f'<mujoco><size nuser_geom="10000000"/>{WORLD}</mujoco>', "nuser_geom='10000000' is outside"),
+    "nuser_body": (f'<mujoco><size nuser_body="100000000"/>{WORLD}</mujoco>', "nuser_body='100000000' is outside"),
+    "nuserdata": (f'<mujoco><size nuserdata="100000000"/>{WORLD}</mujoco>', "nuserdata='100000000' is outside"),
+    "nkey": (f'<mujoco><size nkey="1000000"/>{WORLD}</mujoco>', "nkey='1000000' is outside the limit 0..1000"),
+    "njmax": (f'<mujoco><size njmax="1000000"/>{WORLD}</mujoco>', "njmax='1000000' is outside"),
+    "cone": (f'<mujoco><asset><mesh name="m" builtin="cone" params="1000000 1"/></asset>{WORLD}</mujoco>',
+             "builtin mesh"),
+    "plate": (f'<mujoco><asset><mesh name="m" builtin="plate" params="100000 100000"/></asset>{WORLD}</mujoco>',
+              "builtin mesh"),
+    "custom": ("<mujoco><custom>" + "".join(f'<numeric name="n{i}" size="10000000"/>' for i in range(20))
+               + f"</custom>{WORLD}</mujoco>", "sizes total 200,000,000 values"),
+    "quality": (f'<mujoco><visual><quality numslices="20000"/></visual>{WORLD}</mujoco>',
+                "numslices='20000' is outside the limit 0..256"),
+    "iterations": (f'<mujoco><option iterations="1000000000"/>{WORLD}</mujoco>', "iterations='1000000000'"),
+    "png": (f'<mujoco><asset><texture name="t" type="2d" file="big.png"/></asset>{WORLD}</mujoco>',
+            "a texture of 144,000,000 pixels exceeds"),
+    "png x4": ("<mujoco><asset>" + "".join(f'<texture name="t{i}" type="2d" file="mid.png"/>' for i in range(4))
+               + f"</asset>{WORLD}</mujoco>", "decode to 9,000,000 pixels (every use of an image counted)"),
+    "cube faces": ('<mujoco><asset><texture name="t" type="cube" fileright="mid.png" fileleft="mid.png" '
+                   f'fileup="mid.png" filedown="mid.png"/></asset>{WORLD}</mujoco>', "a texture of 9,000,000 pixels"),
+    "not png": (f'<mujoco><asset><texture name="t" type="2d" file="raw.png"/></asset>{WORLD}</mujoco>',
+                "is not a PNG"),
+}
+
+
+@pytest.mark.parametrize("label", list(COSTLY_MODELS))
+def test_a_model_that_declares_a_costly_size_is_refused_before_mujoco_sees_it(label, monkeypatch):
+    import mujoco
+
+    xml, match = COSTLY_MODELS[label]
+    assets = {"big.png": png(12_000, 12_000), "mid.png": png(1500, 1500), "raw.png": b"\x00" * 64}
+    compiled = []
+    monkeypatch.setattr(mujoco.MjModel, "from_xml_string", lambda *a: compiled.append(a))
+    with pytest.raises(AttachedModelError, match=re.escape(match)) as refusal:
+        load_attached_model(xml, assets)
+    assert compiled == [] and "\n" not in str(refusal.value)
+
+
+def test_sizes_within_the_limits_compile_and_the_png_header_is_the_decoded_size():
+    model = load_attached_model('<mujoco><size nkey="3" nuser_geom="2" nuserdata="10"/>'
+                                '<custom><numeric name="n" size="5"/></custom>'
+                                '<visual><quality numslices="32"/></visual>'
+                                '<asset><texture name="t" type="2d" file="a.png"/>'
+                                '<texture name="u" type="2d" file="a.png"/></asset>' + WORLD + "</mujoco>",
+                                {"a.png": png(64, 32)})
+    assert model.nkey == 3 and model.nuser_geom == 2 and model.nuserdata == 10 and model.vis.quality.numslices == 32
+    assert list(model.tex_width) == [64, 64] and list(model.tex_height) == [32, 32]
+
+
+def test_play_compiles_the_attached_model_once(good, capsys, monkeypatch):
+    calls = []
+    real = playback.load_attached_model
+    monkeypatch.setattr(playback, "load_attached_model", lambda *a: calls.append(1) or real(*a))
+    code, out, err = play(capsys, good, "--resimulate")
+    assert code == 0 and "re-simulated 201 steps" in out, err
+    assert len(calls) == 1
+
+
+def test_only_the_read_topics_are_decoded_and_decoded_values_are_bounded(good, capsys, tmp_path, monkeypatch):
+    # 4 MiB of nested arrays on a topic the package never reads: counted, not decoded
+    nested = b"[" * 2_000_000 + b"]" * 2_000_000
+    unread = rewrite(good, tmp_path / "unread.mcap", extra_messages=[("/other\n\x1b]0;title\x07", nested)])
+    code, out, err = play(capsys, unread)
+    assert code == 0, err
+    assert "\x1b" not in out + err and "\x07" not in out + err and "/other?" in out  # the name shown escaped
+    # on a topic it reads, the lists and objects of a message are counted before decoding
+    crowded = rewrite(good, tmp_path / "crowded.mcap", state=lambda i, m: dict(m, extra=[[0]] * 100) if i == 5 else m)
+    refused(capsys, crowded, match="the /capaman/state message 5 holds 104 JSON lists and objects, more than the "
+                                   "limit of 64")
+    # and the values of all messages (the limit made small: the log has 81 per step)
+    from capaman_sim.limits import LIMITS, Limit
+
+    monkeypatch.setitem(LIMITS, "log_values", Limit(0, 1000, "values", "test"))
+    refused(capsys, good, match="more than 1,000 JSON values in its messages")
