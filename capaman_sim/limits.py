@@ -58,6 +58,8 @@ LIMITS = {
                    "screen, at 1000 a 30 s one is a single frame"),
     "input_bytes": Limit(0, 64 << 20, "bytes", "a trajectory, result or case file; the largest written "
                          "(evaluate --json at 20,001 samples) is about 12 MB"),
+    "json_containers": Limit(0, 1_000_000, "lists and objects", "in one JSON file (a trajectory or result): 5.5x "
+                             "the 180,027 of evaluate --json at 20,001 samples; 23 MB of empty lists took 0.7 GB"),
     "case_bytes": Limit(0, 256 << 10, "bytes", "a case file (TOML); the package's are under 1 kB, and Python's "
                         "TOML parser takes up to 0.3 s of CPU at 256 KiB (40 s at 40 MiB)"),
     "log_bytes": Limit(0, 4 << 30, "bytes", "an MCAP log on disk: 20x a log at the step limit (1 kB per step)"),

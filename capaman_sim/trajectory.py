@@ -413,6 +413,11 @@ def parse_json(data, what: str):
     or too long integers reported as what they are: a :class:`TrajectoryError` naming ``what``."""
     import json
 
+    text = data if isinstance(data, (bytes, bytearray)) else str(data).encode("utf-8", "replace")
+    containers = text.count(b"[") + text.count(b"{")  # each decodes to a Python object: counted first
+    if containers > LIMITS["json_containers"].high:
+        raise TrajectoryError(f"{what} holds {containers:,} JSON lists and objects, more than the limit of "
+                              f"{int(LIMITS['json_containers'].high):,}")
     try:
         return json.loads(data, parse_constant=_refuse_constant)
     except RecursionError:

@@ -243,3 +243,12 @@ def test_reproduce_writes_through_a_stage(tmp_path, monkeypatch):
     assert seen[0] != out and seen[0].parent == out.parent and not seen[0].exists()
     assert (out / "report.md").read_text() == "previous"
     shutil.rmtree(out)
+
+
+def test_a_json_file_of_empty_lists_is_refused_before_it_is_decoded(tmp_path, capsys):
+    # 3.1 MB of "[]," decode to a million Python lists (23 MB took 0.7 GB): counted first
+    path = tmp_path / "lists.json"
+    path.write_text('{"T": 0.3, "control_points": [' + "[]," * 1_000_001 + "[]]}")
+    one_line_error(capsys, "evaluate", "--trajectory", path,
+                   match=f"trajectory file {path} holds 1,000,004 JSON lists and objects, more than the limit of "
+                         "1,000,000")
