@@ -80,6 +80,13 @@ def _path(text: str) -> str:
     return text
 
 
+def _dask_address(text: str) -> str:
+    """A Dask scheduler address (an argparse type): an empty one would silently run locally."""
+    if not text.strip() or not text.isprintable():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a scheduler address (such as tcp://127.0.0.1:8786)")
+    return text.strip()
+
+
 def _file_path(text: str) -> str:
     """An output file's path (an argparse type): not empty, and not a folder's name (a trailing
     separator would be dropped by ``pathlib`` and the file written beside it, or over a file)."""
@@ -218,6 +225,8 @@ def _check_outputs(outputs: dict, inputs: dict | None = None, folders: dict | No
     for option, path in outputs.items():
         if not path:
             continue
+        if option == "--video":
+            _check_video_path(path)
         if option == "--video" and Path(path).suffix.lower() not in (".mp4", ".gif", ".png"):
             raise CapamanError(f"--video must end in .mp4, .gif or .png, got '{Path(path).name}'")
         if option == "--video" and _numbered(path):  # a numbered series, written into its folder (made)
@@ -228,6 +237,34 @@ def _check_outputs(outputs: dict, inputs: dict | None = None, folders: dict | No
     for path in (folders or {}).values():
         if path:
             check_writable_dir(path)
+
+
+_CONVERSION = re.compile(r"%(?:%|0?([0-9]{0,3})d|.?)")
+MAX_FRAME_DIGITS = 12  # the widest frame number of a numbered PNG pattern (f_%012d.png)
+
+
+def _check_video_path(path) -> None:
+    """Refuse a --video path whose printf fields are not one frame number of at most
+    :data:`MAX_FRAME_DIGITS` digits (``f_%2000000000d.png`` would build a 2 GB name), and an MP4
+    when ffmpeg, which encodes it, cannot be found."""
+    name = Path(path).name
+    fields = [m for m in _CONVERSION.finditer(name) if m.group(0) != "%%"]
+    if fields and (len(fields) > 1 or fields[0].group(0)[-1:] != "d" or int(fields[0].group(1) or 0) > MAX_FRAME_DIGITS):
+        raise CapamanError(f"--video {name!r}: a numbered PNG pattern takes one integer field of at most "
+                           f"{MAX_FRAME_DIGITS} digits, such as frame_%04d.png")
+    if Path(path).suffix.lower() == ".mp4":
+        import shutil
+
+        import imageio_ffmpeg
+
+        try:
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except RuntimeError:
+            exe = None
+        if exe is None or not (os.path.isfile(exe) or shutil.which(exe)):
+            raise CapamanError(f"--video {name}: an MP4 needs ffmpeg, which is not found"
+                               + (f" (IMAGEIO_FFMPEG_EXE={exe})" if exe else "")
+                               + ": install imageio-ffmpeg, or write .gif or .png")
 
 
 def _numbered(path) -> bool:
@@ -802,7 +839,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "case's initial trajectory as one individual")
     op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
-    op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
+    op.add_argument("--dask", type=_dask_address, default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     op.set_defaults(run=cmd_optimize)
 
     pa = add_command("pareto", help="the energy-time Pareto front of a case")
@@ -848,24 +885,47 @@ def main(argv=None) -> int:
     previous = _terminate_as_interrupt()
     try:
         return args.run(args)
-    except CapamanError as exc:
-        print(f"capaman: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except ArithmeticError as exc:  # FloatingPointError, ZeroDivisionError, OverflowError
-        print(f"capaman: error: arithmetic error, {type(exc).__name__} ({exc})", file=sys.stderr)
-        return EXIT_USAGE
-    except MemoryError:
-        print("capaman: error: out of memory", file=sys.stderr)
-        return EXIT_USAGE
     except Terminated:
         print("capaman: terminated (SIGTERM); what was recorded is finalised", file=sys.stderr)
         return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("capaman: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # every failure, the libraries' own included, is one line and exit 2
+        print(f"capaman: error: {error_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def printable(text: str, limit: int = 2000) -> str:
+    """``text`` on one line with no control character: each one shown as its Python escape
+    (a newline as \\n, ESC as \\x1b), so that nothing a file or path holds reaches the terminal raw."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line that reports ``exc`` after ``capaman: error: ``, control characters escaped:
+    a :class:`CapamanError` as it says; the operating system's, the libraries' and the
+    interpreter's own errors named by type, with the file the system names."""
+    if isinstance(exc, CapamanError):
+        text = str(exc)
+    elif isinstance(exc, OSError):
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        text = f"{where}: {reason}" if where else f"{type(exc).__name__}: {reason}"
+    elif isinstance(exc, RecursionError):
+        text = "an input nests too deeply to be read (RecursionError)"
+    elif isinstance(exc, ArithmeticError):  # FloatingPointError, ZeroDivisionError, OverflowError
+        text = f"arithmetic error, {type(exc).__name__} ({exc})"
+    elif isinstance(exc, MemoryError):
+        text = "out of memory"
+    else:  # a library's own exception (MuJoCo, Dask, the process pool, ...)
+        module = type(exc).__module__.split(".")[0]
+        text = f"{'' if module == 'builtins' else module + ' '}{type(exc).__name__}: {' '.join(str(exc).split())}"
+    return printable(text)
 
 
 def _raise_terminated(signum, frame):

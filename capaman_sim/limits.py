@@ -58,6 +58,10 @@ LIMITS = {
                    "screen, at 1000 a 30 s one is a single frame"),
     "input_bytes": Limit(0, 64 << 20, "bytes", "a trajectory, result or case file; the largest written "
                          "(evaluate --json at 20,001 samples) is about 12 MB"),
+    "json_containers": Limit(0, 1_000_000, "lists and objects", "in one JSON file (a trajectory or result): 5.5x "
+                             "the 180,027 of evaluate --json at 20,001 samples; 23 MB of empty lists took 0.7 GB"),
+    "case_bytes": Limit(0, 256 << 10, "bytes", "a case file (TOML); the package's are under 1 kB, and Python's "
+                        "TOML parser takes up to 0.3 s of CPU at 256 KiB (40 s at 40 MiB)"),
     "log_bytes": Limit(0, 4 << 30, "bytes", "an MCAP log on disk: 20x a log at the step limit (1 kB per step)"),
     "log_record_bytes": Limit(0, 64 << 20, "bytes", "one record of a log (a compressed chunk, an attachment)"),
     "log_chunk_bytes": Limit(0, 64 << 20, "bytes", "one chunk decompressed (foxglove writes 256 KiB)"),
@@ -65,6 +69,11 @@ LIMITS = {
     "log_message_bytes": Limit(0, 4 << 20, "bytes", "one message; a step's messages are about 1.3 kB, the scene "
                                "holding every geom a few tens of kB"),
     "log_messages": Limit(0, 1_000_000, "messages", "5 topics at the step limit"),
+    "log_values": Limit(0, 20_000_000, "values", "JSON values decoded from a log, all messages (a recorded step "
+                        "has 81 on its three topics: 1.2x the step limit); a decoded number takes 32 bytes, 25x "
+                        "its text"),
+    "log_message_containers": Limit(0, 64, "lists and objects", "in one decoded JSON message (a step's have at "
+                                    "most 9)"),
     "log_attachment_bytes": Limit(0, 32 << 20, "bytes", "one attachment: the MJCF (7 kB) or one mesh or "
                                   "texture"),
     "mjcf_chars": Limit(0, 1 << 20, "characters", "a log's MJCF; models/capaman.xml has 12 k"),
@@ -76,6 +85,20 @@ LIMITS = {
     "offscreen_pixels": Limit(0, 4096, "px", "offscreen width or height of a log's model"),
     "shadow_pixels": Limit(0, 8192, "px", "shadow map size of a log's model"),
     "arena_bytes": Limit(0, 256 << 20, "bytes", "<size memory> of a log's model"),
+    "texture_pixels_total": Limit(0, 1 << 23, "pixels", "all textures of a log's model, each use of an image "
+                                  "counted (8 Mpx: about 0.2 GB to compile and upload); models/capaman.xml has 0.46 Mpx"),
+    "mjcf_keys": Limit(0, 1_000, "keyframes", "<size nkey> of a log's model (models/capaman.xml has 1); "
+                       "nkey = 1,000,000 compiles for more than 10 min"),
+    "mjcf_user": Limit(-1, 100, "values", "<size nuser_*> of a log's model (-1: from the data); "
+                       "nuser_geom = 10,000,000 takes 5 GB"),
+    "mjcf_userdata": Limit(-1, 1_000_000, "values", "<size nuserdata> of a log's model: 8 MB"),
+    "mjcf_constraints": Limit(-1, 10_000, "", "<size njmax>, <size nconmax> of a log's model (-1: automatic); "
+                              "njmax = 1,000,000 cannot be allocated"),
+    "mjcf_custom_values": Limit(0, 1_000_000, "values", "all <custom><numeric size> of a log's model: 8 MB"),
+    "mjcf_iterations": Limit(0, 1_000, "iterations", "solver iterations of a log's model (<option iterations>, "
+                             "ls_, noslip_, ccd_, sdf_): 10x MuJoCo's default 100; each costs time at every step"),
+    "render_quality": Limit(0, 256, "", "<visual><quality> numslices, numstacks, numquads, offsamples of a "
+                            "log's model (defaults 28, 16, 4, 4); numslices = 20,000 takes 7 GB to render"),
 }
 
 
@@ -99,7 +122,9 @@ def limit_text(name: str) -> str:
 
 def is_finite_number(x) -> bool:
     """A finite int or float as JSON or TOML gives it, not a boolean (true is 1 to Python)."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if isinstance(x, int) and not isinstance(x, bool):
+        return x.bit_length() <= 1023  # an integer beyond a float's range (401 digits) is not finite as a float
+    return isinstance(x, float) and math.isfinite(x)
 
 
 def limit_high(name: str) -> int:
