@@ -394,7 +394,7 @@ def test_play_compiles_the_attached_model_once(good, capsys, monkeypatch):
     real = playback.load_attached_model
     monkeypatch.setattr(playback, "load_attached_model", lambda *a: calls.append(1) or real(*a))
     code, out, err = play(capsys, good, "--resimulate")
-    assert code == 0 and "re-simulated 201 steps" in out, err
+    assert code == 0 and "re-simulated 301 steps" in out, err
     assert len(calls) == 1
 
 
