@@ -47,7 +47,7 @@ def test_replay_figures_within_tolerance(summary, figure):
 
 @pytest.mark.parametrize("figure", ["inverse_max_rel", "feedforward_rms_rel", "feedforward_energy_rel"])
 def test_round_off_and_integration_error_are_held_at_about_a_hundred_times_what_they_measure(summary, figure):
-    # case 1 measures 4.8e-15, 2.3e-5 and 3.1e-5 (209, 43 and 32 times within the tolerances);
+    # case 1 measures 8.5e-16, 2.3e-5 and 3.1e-5 (118, 43 and 32 times within the tolerances);
     # a tolerance loosened beyond 300 times would hold nothing these figures could show
     assert 10 <= TOLERANCES[figure] / summary.figures[figure] <= 300, summary.figures[figure]
 
@@ -296,3 +296,23 @@ def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
     for mode, z in zeta.items():
         assert f"damping ratios {z.min():.2f}-{z.max():.2f}" in text, mode
     assert f"between {mu.min():.4f} and {mu.max():.4f} kg m^2" in text
+
+
+def test_batched_loop_jacobians_are_mujocos_own(model, params, cases):
+    # the inverse replay assembles the loop Jacobians over all samples at once from what
+    # mj_inverse leaves (cdof, subtree_com, site_xpos); mj_jacSite per state is the reference
+    from capaman_sim.simulation.assembly import loop_constraints
+    from capaman_sim.simulation.replay import _connect_pairs, loop_jacobians
+
+    trajectory = cases[2].initial_trajectory()
+    plan = plan_simulation(params, trajectory, 0.01)
+    data = mujoco.MjData(model)
+    cdof, com, sites, reference = [], [], [], []
+    for q in plan.qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        cdof.append(data.cdof.copy()), com.append(data.subtree_com.copy()), sites.append(data.site_xpos.copy())
+        reference.append(loop_constraints(model, data)[1])
+    batched = loop_jacobians(model, _connect_pairs(model), np.array(cdof), np.array(com), np.array(sites))
+    assert np.max(np.abs(np.moveaxis(batched, -1, 0) - np.array(reference))) < 1e-15

@@ -61,7 +61,7 @@ from capaman_sim.simulation.replay import (DynamicReplay, ReplaySet, ReplaySetti
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
 
 TOLERANCES = {
-    "inverse_max_rel": 1e-12,
+    "inverse_max_rel": 1e-13,
     "feedback_rms_rel": 1e-2,
     "feedback_energy_rel": 1e-2,
     "feedback_tracking": 1e-3,
@@ -73,9 +73,10 @@ TOLERANCES = {
 PINOCCHIO_TOLERANCE = 1e-13  # held as pinocchio_max_rel when Pinocchio is installed
 TOLERANCE_REASONS = {  # measured with every figure of judge() (module docstring, "Tolerances")
     "inverse_max_rel": "the same physics evaluated twice (MuJoCo's inverse dynamics at the assembled states, split "
-                       "by the loop Jacobian): round-off only; measured 4.1e-15 to 5.2e-15 on the cases, 4.5e-15 to "
-                       "7.4e-15 on the five optima, at most 8.5e-15 on every optimum and 4.3e-15 on the tests' model "
-                       "variants: about 100 times that",
+                       "by the loop Jacobian): round-off only; measured 6.3e-16 to 9.1e-16 on the cases and at most "
+                       "1.1e-15 on the tests' model variants (the loop forces from the passive rows by batched "
+                       "normal equations; a null-space basis by SVD per sample left 4.1e-15 to 8.5e-15): about 100 "
+                       "times that",
     "pinocchio_max_rel": "the same inertial parameters through an independent recursion (Pinocchio's RNEA of the "
                          "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
                          "6.8e-16 on the cases, 1.3e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
