@@ -1,13 +1,12 @@
 """Trajectory evaluations per second, side by side: the absolute work of full trajectories (N_p = 80,
 three legs, 201 samples, a population around case 3's initial trajectory) by numpy (the one
 implementation, dense basis product or 4-tap gather), JAX (the same code, jit with the batch axes
-carried through, or lax.map one trajectory at a time) and the compiled numba kernel (serial,
-parallel), at batches of 1, 200 and 2000, on one core and on every core this process may use.
+carried through, or lax.map one trajectory at a time), at batches of 1, 200 and 2000, on one core and on every core this process may use.
 Also the cost of one exact gradient against today's central differences.
 
     python3 benchmarks/energy_rate.py [--seconds 1.0] [--reps 3] [--batches 1,200,2000]
 
-Each core count runs in a child process of its own (CPU affinity, and BLAS, XLA and numba held to
+Each core count runs in a child process of its own (CPU affinity, and BLAS and XLA held to
 that many threads before they load). Prints the figures; asserts nothing. Cells are wall-clock
 evaluations/s, the best of the repeats, and in brackets evaluations per CPU-second of the process
 (on a shared machine the second says what the code costs, the first what it got).
@@ -21,7 +20,7 @@ import sys
 import time
 
 IMPLEMENTATIONS = ("numpy, dense basis product (default)", "numpy, 4-tap gather", "JAX jit, batch axes",
-                   "JAX jit, lax.map over trajectories", "numba kernel, serial", "numba kernel, parallel")
+                   "JAX jit, lax.map over trajectories")
 
 
 def worker(args):
@@ -31,7 +30,7 @@ def worker(args):
     from capaman_sim.cases import load_case
     from capaman_sim.evaluation import energy_and_validity, finite_energy
     from capaman_sim.model import RobotParameters
-    from optimize import gradients, kernel
+    from optimize import gradients
 
     params = RobotParameters.load()
     base = load_case(3).initial_trajectory(n_points=80)
@@ -49,9 +48,6 @@ def worker(args):
         IMPLEMENTATIONS[2]: lambda c, T: gradients.batch_energy(params, c, T, S, "absolute"),
         IMPLEMENTATIONS[3]: lambda c, T: gradients.batch_energy(params, c, T, S, "absolute", loop=True),
     }
-    if kernel.available():
-        functions[IMPLEMENTATIONS[4]] = lambda c, T: kernel.energy(params, c, T, S)
-        functions[IMPLEMENTATIONS[5]] = lambda c, T: kernel.energy(params, c, T, S, parallel=True)
 
     for name, function in functions.items():
         for B, (control, T) in populations.items():
@@ -93,7 +89,7 @@ def worker(args):
 
 def child_environment(cores: int) -> dict:
     env = dict(os.environ)
-    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env[variable] = str(cores)
     if cores == 1:  # XLA's CPU client: no intra-op thread pool
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false "
@@ -135,9 +131,6 @@ def main():
     header = "".join(f" | B={B} {c}c".ljust(22) for c in counts for B in batches)
     print(f"{'implementation':<38}{header}")
     for name in IMPLEMENTATIONS:
-        if not any(key[0] == name for key in results):
-            print(f"{name:<38} | not measured (numba is not installed: pip install 'capaman-sim[kernel]')")
-            continue
         cells = []
         for cores in counts:
             for B in batches:

@@ -4,8 +4,7 @@ import platform
 from importlib import metadata
 
 PACKAGES = ("capaman-sim", "mujoco", "numpy", "scipy", "pymoo", "cma", "foxglove-sdk", "mcap",
-            "jax", "jaxlib",  # the exact gradients of slsqp
-            "numba")  # the optional batch kernel (None where not installed)
+            "jax", "jaxlib")  # the exact gradients of slsqp
 
 
 def versions() -> dict:

@@ -25,7 +25,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 HEAVY = {"foxglove", "imageio", "imageio_ffmpeg", "matplotlib", "mcap", "pymoo", "cma", "dask", "distributed",
-         "pinocchio", "jax", "jaxlib", "numba", "llvmlite", "threadpoolctl", "PIL", "tqdm", "mcap_protobuf"}
+         "pinocchio", "jax", "jaxlib", "threadpoolctl", "PIL", "tqdm", "mcap_protobuf"}
 THIRD_PARTY = {  # layer -> the packages outside the standard library and this project it may import
     "core": {"mujoco", "numpy", "scipy"},
     "simulation": {"mujoco", "numpy", "scipy"},

@@ -81,7 +81,7 @@ from ..kinematics import PlatformMotion, platform_motion
 from ..limits import check_limit, check_steps
 from ..model import RobotParameters
 from ..trajectory import CubicBSplineTrajectory
-from .assembly import loop_constraints, mjcf_acceleration, mjcf_state
+from .assembly import _connect_sites, mjcf_acceleration, mjcf_state
 from .control import stage_control
 from .servo import check_timestep
 
@@ -281,8 +281,6 @@ def inverse_replay(model: mujoco.MjModel, params: RobotParameters, plan: Planned
 
 def _connect_pairs(model: mujoco.MjModel) -> list:
     """(site1, site2) of each connect equality, in order (:func:`assembly.loop_constraints`'s)."""
-    from .assembly import _connect_sites
-
     return _connect_sites(model)
 
 
