@@ -30,9 +30,11 @@ run takes about two minutes.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import platform
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +71,76 @@ QUICK = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 1_500, "cmaes": 3
 REPOSITORY = Path(__file__).resolve().parent.parent
 REST_METHODS = ("slsqp", "cmaes")  # optimised again with zero end accelerations
 CASE_STEPS = ("rest-accel replay", "replay", "full-resolution replay", "video", "figures")  # after the optimisers, per case
+
+
+IN_PROCESS = ("slsqp",)  # JAX-using runs stay in the main process (JAX and fork do not mix)
+
+
+def _run_job(method, params, case, kwargs):
+    """One optimisation run in a worker process, BLAS on one thread (each worker is one CPU's)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return run_method(method, params, case, **kwargs)
+
+
+def _render_job(model, t, qpos, path, size, label):
+    """One video in a worker process: what :func:`render_states` wrote and its wall time (s)."""
+    clock = time.perf_counter()
+    video = render_states(model, t, qpos, path, size=size, label=label)
+    return video, time.perf_counter() - clock
+
+
+def _figures_job(figures, case, shown, params, title, replays, start_window):
+    """A case's three figures in a worker process; their wall time (s)."""
+    clock = time.perf_counter()
+    plot_crank_angles(figures["angles"], case, shown)
+    plot_platform_path(figures["path"], params, case, shown)
+    plot_torques(figures["torque"], title, replays, start_window)
+    return time.perf_counter() - clock
+
+
+def pipeline_workers() -> int:
+    """Worker processes for the independent runs: the CPUs this process may use (1: none)."""
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(usable, int(os.environ.get("CAPAMAN_WORKERS", usable))))
+
+
+class Ahead:
+    """Independent jobs started ahead of need: optimisation runs (every method but the
+    JAX-using ones, :data:`IN_PROCESS`) and videos go to a pool of ``workers`` spawned processes
+    (spawn: a forked copy of a process with JAX loaded may deadlock) while the main process goes
+    on; a job runs where it is, when asked for, with ``workers`` = 1. Each job is a pure function
+    of its arguments (seeded), so where it runs changes no result."""
+
+    def __init__(self, workers: int):
+        self.pool = None
+        if workers > 1:
+            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        self.jobs = {}
+
+    def run(self, key, method, params, case, **kwargs):
+        """Start (or note) run ``key`` of ``method`` (:func:`~optimize.methods.run_method` arguments)."""
+        if self.pool is not None and method not in IN_PROCESS:
+            self.jobs[key] = self.pool.submit(_run_job, method, params, case, kwargs)
+        else:
+            self.jobs[key] = (_run_job, (method, params, case, kwargs))
+
+    def call(self, key, function, *args):
+        """Start (or note) ``function(*args)``, a module-level function (a video, figures)."""
+        self.jobs[key] = self.pool.submit(function, *args) if self.pool is not None else (function, args)
+
+    def result(self, key):
+        """The job's result, waiting for it (or running it here)."""
+        job = self.jobs.pop(key)
+        if isinstance(job, Future):
+            return job.result()
+        function, args = job
+        return function(*args)
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def validated_optimum(runs: dict):
@@ -187,12 +259,47 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     verdicts = {}
     full_resolution = {}  # key: verdict of the full-resolution optimum, reported, not in the exit status
     settings_replay = ReplaySettings()
+    ahead = Ahead(pipeline_workers())
+    try:
+        return _reproduce(ahead, locals())
+    finally:
+        ahead.close()
+
+
+def _submit_runs(ahead, cases, table_cases, settings, params, record, paper_params, paper_record):
+    """Every optimisation run of a reproduction, started ahead in the order the pipeline needs them."""
+    for case in cases:
+        for method, budget in settings["budgets"].items():
+            ahead.run((case.key, method), method, params, case, seed=0, budget=budget, calibration=record)
+        for method in REST_METHODS:
+            ahead.run((case.key, method, "accel"), method, params, case, seed=0, budget=settings["budgets"][method],
+                      rest="accel", calibration=record)
+    for case in table_cases:
+        for method, budget in settings["budgets"].items():
+            if record.name != "paper":  # else the calibrated table reuses this run's own
+                ahead.run(("paper", case.key, method), method, paper_params, case, seed=0, budget=budget,
+                          calibration=paper_record)
+        for seed in range(1, int(settings["ga_seeds"])):
+            ahead.run(("paper", case.key, "ga", seed), "ga", paper_params, case, seed=seed,
+                      budget=settings["budgets"]["ga"])
+
+
+def _reproduce(ahead, scope) -> dict:
+    """The body of :func:`reproduce` (its local names in ``scope``), with the runs on ``ahead``."""
+    (settings, out, folders, model_path, model, params, record, model_xml, model_assets, start, cases, fronts,
+     result_file, table_cases, step, data, results, all_runs, fine_grid, verdicts, full_resolution,
+     settings_replay, progress, steps) = (scope[name] for name in (
+        "settings", "out", "folders", "model_path", "model", "params", "record", "model_xml", "model_assets",
+        "start", "cases", "fronts", "result_file", "table_cases", "step", "data", "results", "all_runs",
+        "fine_grid", "verdicts", "full_resolution", "settings_replay", "progress", "steps"))
+    _, paper_params, paper_record = calibrated_parameters(model_path, "paper")
+    _submit_runs(ahead, cases, table_cases, settings, params, record, paper_params, paper_record)
     for case in cases:
         n, key = case.name, case.key
         runs, timings = {}, {}
         for method, budget in settings["budgets"].items():
             step(f"{n} {method}")
-            result = run_method(method, params, case, seed=0, budget=budget, calibration=record)
+            result = ahead.result((key, method))
             result.save(out / result_file(case, method))
             runs[method] = result
             all_runs[(key, method)] = result
@@ -202,8 +309,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
         rest_runs = {}
         for method in REST_METHODS:
             step(f"{n} {method}, rest accel")
-            result = run_method(method, params, case, seed=0, budget=settings["budgets"][method], rest="accel",
-                                calibration=record)
+            result = ahead.result((key, method, "accel"))
             result.save(out / result_file(case, method, "accel"))
             rest_runs[method] = result
             fine_grid[f"{n}/{method}/rest accel"] = _bounds_hold(result, case, data)
@@ -226,27 +332,23 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
         if full is not None:
             full_resolution[key] = full[1]
         step(f"{n} video")
-        clock = time.perf_counter()
-        video = render_states(model, replays.feedback.t, replays.feedback.qpos, folders["videos"] / f"{key}.mp4",
-                              size=settings["video_size"], label=f"{case.name}, {best.method} optimum")
-        timings["video"] = time.perf_counter() - clock
+        ahead.call(("video", key), _render_job, model, replays.feedback.t, replays.feedback.qpos, folders["videos"] / f"{key}.mp4",
+                     settings["video_size"], f"{case.name}, {best.method} optimum")
+        timings["video"] = None  # filled in with the video (below)
         step(f"{n} figures")
-        clock = time.perf_counter()
         figures = {"angles": folders["figures"] / f"{key}_angles.png", "path": folders["figures"] / f"{key}_path.png",
                    "torque": folders["figures"] / f"{key}_torque.png"}
         shown = {"initial": case.initial_trajectory(), f"optimum ({best.method})": best.trajectory,
                  "paper's GA": runs["ga"].trajectory, f"rest accel ({rest_best.method})": rest_best.trajectory}
-        plot_crank_angles(figures["angles"], case, shown)
-        plot_platform_path(figures["path"], params, case, shown)
-        plot_torques(figures["torque"], f"{n} ({best.method} optimum)", replays, verdict.figures["start_window"])
-        timings["figures"] = time.perf_counter() - clock
+        ahead.call(("figures", key), _figures_job, figures, case, shown, params, f"{n} ({best.method} optimum)",
+                   replays, verdict.figures["start_window"])
+        timings["figures"] = None  # filled in with the figures (below)
         data["cases"][key] = {
             "name": case.name, "best_method": best.method, "objective": {m: r.objective for m, r in runs.items()},
             "T": best.T, "energy": best.energy, "E0": best.E0, "T0": best.T0, "validation": verdict.to_json(),
             "peak_torque": max(best.peak_torque),
             "log": log_path.relative_to(out).as_posix(), "log_bytes": log_path.stat().st_size,
-            "video": Path(video["path"]).relative_to(out).as_posix(), "video_frames": video["frames"],
-            "video_seconds": video["seconds"], "video_speed": video["speed"], "video_fps": video["fps"],
+            "video": None, "video_frames": None, "video_seconds": None, "video_speed": None, "video_fps": None,
             "figures": {k: v.relative_to(out).as_posix() for k, v in figures.items()},
             "results": {m: result_file(case, m) for m in runs},
             "wall_time": {**{m: r.wall_time for m, r in runs.items()}, **timings},
@@ -274,7 +376,13 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     data["comparison"] = comparison_lines(results, cases)
     reuse = all_runs if record.name == "paper" else {}
     data["paper_calibration"] = paper_table(model_path, table_cases, settings, out, step, result_file, data, fine_grid,
-                                            verdicts, reuse, full_resolution)
+                                            verdicts, reuse, full_resolution, ahead)
+    for key, case in data["cases"].items():  # the videos and figures, made meanwhile
+        video, seconds = ahead.result(("video", key))
+        case.update({"video": Path(video["path"]).relative_to(out).as_posix(), "video_frames": video["frames"],
+                     "video_seconds": video["seconds"], "video_speed": video["speed"], "video_fps": video["fps"]})
+        case["wall_time"]["video"] = seconds
+        case["wall_time"]["figures"] = ahead.result(("figures", key))
     data["bounds_on_finer_grid"] = fine_grid
     data["all_passed"] = (all(v.all_passed for v in verdicts.values()) and all(fine_grid.values()))
     data["full_resolution_all_passed"] = all(v.all_passed for v in full_resolution.values())
@@ -313,14 +421,21 @@ def _summary(result) -> dict:
 
 
 def paper_table(model_path, cases, settings, out, step, result_file, data, fine_grid, verdicts, reuse,
-                full_resolution) -> dict:
+                full_resolution, ahead: Ahead | None = None) -> dict:
     """The paper's table on the ``paper`` calibration of the model file: every method of
     ``settings["budgets"]`` per case (reusing ``reuse[(case key, method)]`` where this run is that
     calibration already), the GA over ``settings["ga_seeds"]`` seeds, and the validated optimum
     of each case (:func:`validated_optimum`) replayed and judged (its verdict added to
     ``verdicts`` as ``<key>_calpaper``), the full-resolution one too (added to
-    ``full_resolution`` under the same key)."""
+    ``full_resolution`` under the same key). Runs started on ``ahead`` (keys ``("paper", case
+    key, method)`` and ``("paper", case key, "ga", seed)``) are taken from it; others run here."""
     model, params, calibration = calibrated_parameters(model_path, "paper")
+
+    def run(key, method, case, **kwargs):
+        if ahead is not None and key in ahead.jobs:
+            return ahead.result(key)
+        return run_method(method, params, case, **kwargs)
+
     report = calibration_report(calibrated_parameters(model_path, "nominal")[1], shown_path(model_path, out))
     seeds = int(settings["ga_seeds"])
     table = {"calibration": calibration.to_json(), "report": report, "ga_seeds": seeds, "cases": {}}
@@ -331,13 +446,14 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
             if (case.key, method) in reuse:
                 runs[method] = reuse[(case.key, method)]
             else:
-                runs[method] = run_method(method, params, case, seed=0, budget=budget, calibration=calibration)
+                runs[method] = run(("paper", case.key, method), method, case, seed=0, budget=budget,
+                                   calibration=calibration)
                 runs[method].save(out / result_file(case, method, calibration="paper"))
                 fine_grid[f"{case.name}/{method}/paper calibration"] = _bounds_hold(runs[method], case, data)
             files[method] = result_file(case, method, calibration="paper")
         step(f"{case.name} faithful GA over {seeds} seeds, paper calibration")
-        ga = [runs["ga"]] + [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"])
-                             for seed in range(1, seeds)]
+        ga = [runs["ga"]] + [run(("paper", case.key, "ga", seed), "ga", case, seed=seed,
+                                 budget=settings["budgets"]["ga"]) for seed in range(1, seeds)]
         best = validated_optimum(runs)
         # on a run that is on the paper calibration already, these are the optima replayed and judged above
         judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))

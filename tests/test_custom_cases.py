@@ -81,7 +81,8 @@ def test_settings_that_change_the_result_name_its_file(capsys, tmp_path):
     assert json.loads((tmp_path / "case1_timescale_w0-1.json").read_text())["weights"] == [0.0, 1.0]
 
 
-def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch):
+def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch,
+                                                           small_reproduce):
     code, text, err = run(capsys, "validate", "--cases", unnumbered, "--no-convergence", "--out", tmp_path / "v")
     assert code == 0, err
     assert "my_motion" in (tmp_path / "v" / "report.md").read_text() and (tmp_path / "v" / "my_motion_torque.png").is_file()
