@@ -100,6 +100,13 @@ def _figures_job(figures, case, shown, params, title, replays, start_window):
     return time.perf_counter() - clock
 
 
+def _worker_start():
+    """A worker leaves Ctrl-C to the main process, which stops the pool (no traceback per worker)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def pipeline_workers() -> int:
     """Worker processes for the independent runs: the CPUs this process may use (1: none)."""
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -116,7 +123,8 @@ class Ahead:
     def __init__(self, workers: int):
         self.pool = None
         if workers > 1:
-            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_worker_start)
         self.jobs = {}
 
     def run(self, key, method, params, case, **kwargs):
@@ -138,9 +146,16 @@ class Ahead:
         function, args = job
         return function(*args)
 
-    def close(self):
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, failed: bool = False):
+        """Stop the pool: after a failure (an error, Ctrl-C) without waiting for running jobs."""
+        if self.pool is None:
+            return
+        if failed:
+            processes = list((getattr(self.pool, "_processes", None) or {}).values())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:  # the executor has no public way to stop a running job
+                process.terminate()
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def validated_optimum(runs: dict):
@@ -261,9 +276,12 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     settings_replay = ReplaySettings()
     ahead = Ahead(pipeline_workers())
     try:
-        return _reproduce(ahead, locals())
-    finally:
-        ahead.close()
+        result = _reproduce(ahead, locals())
+    except BaseException:
+        ahead.close(failed=True)
+        raise
+    ahead.close()
+    return result
 
 
 def _submit_runs(ahead, cases, table_cases, settings, params, record, paper_params, paper_record):
