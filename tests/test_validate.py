@@ -43,16 +43,17 @@ def test_validation_writes_report_figures_and_json(model, params, cases, tmp_pat
 
 
 def test_validate_command_exit_status(capsys, tmp_path, monkeypatch):
-    assert main(["validate", "--cases", "4", "--no-convergence", "--out", str(tmp_path)]) == 0
+    # case 1, the shortest motion (0.3 s: 601 steps a run, against case 4's 2001)
+    assert main(["validate", "--cases", "1", "--no-convergence", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out  # a summary and where the report is, not the report
-    assert re.search(r"^case 4: all \d+ held figures within tolerance$", out, re.M) and f"report: {tmp_path / 'report.md'}" in out
+    assert re.search(r"^case 1: all \d+ held figures within tolerance$", out, re.M) and f"report: {tmp_path / 'report.md'}" in out
     assert "| figure |" not in out
     # a tolerance nobody can meet makes the command fail
     from validate import verdict
     monkeypatch.setitem(verdict.TOLERANCES, "inverse_max_rel", 0.0)
-    assert main(["validate", "--cases", "4", "--no-convergence", "--out", str(tmp_path)]) == 1
+    assert main(["validate", "--cases", "1", "--no-convergence", "--out", str(tmp_path)]) == 1
     out = capsys.readouterr().out
-    assert "case 4: OVER TOLERANCE: inverse_max_rel" in out and "SOME FIGURES EXCEED THEIR TOLERANCE" in out
+    assert "case 1: OVER TOLERANCE: inverse_max_rel" in out and "SOME FIGURES EXCEED THEIR TOLERANCE" in out
 
 
 def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp_path):
