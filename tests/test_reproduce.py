@@ -154,3 +154,21 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
     assert f"{table['calibration']['gravity']:.5f} m/s^2" in section
 
 
+
+
+def test_a_run_on_the_worker_pool_is_the_run_in_process(params, cases):
+    # reproduce starts its GA, CMA-ES and time-scaling runs on spawned workers: where a seeded
+    # run goes must change nothing in its result
+    from capaman.reproduce import Ahead
+    from optimize.methods import run_method
+
+    jobs = {("ga",): ("ga", 400), ("cmaes",): ("cmaes", 300), ("timescale",): ("timescale", None)}
+    ahead = Ahead(2)
+    try:
+        for key, (method, budget) in jobs.items():
+            ahead.run(key, method, params, cases[1], seed=3, budget=budget)
+        for key, (method, budget) in jobs.items():
+            pooled, here = ahead.result(key), run_method(method, params, cases[1], seed=3, budget=budget)
+            assert pooled.objective == here.objective and (pooled.control_points == here.control_points).all()
+    finally:
+        ahead.close()
