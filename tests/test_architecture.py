@@ -39,8 +39,6 @@ HEAVY = {
     "pinocchio",
     "jax",
     "jaxlib",
-    "numba",
-    "llvmlite",
     "threadpoolctl",
     "PIL",
     "tqdm",
