@@ -20,7 +20,15 @@ input run on concrete (numpy) arrays only, after the computation.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+#: The static type of an array the core computes on: a numpy array, a JAX array or tracer, or an
+#: ``array_api_strict`` array. The Array API standard defines no static type that numpy and JAX
+#: share, so it is ``Any``, defined once here: an annotation ``Array`` says "an array of the
+#: caller's namespace" where ``np.ndarray`` would be false for JAX.
+Array = Any
 
 
 def namespace(*arrays):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -104,7 +105,7 @@ def _measure(params, case, T, measure) -> float:
     return float(trajectory_energy(params, case.initial_trajectory(duration=T), FIT_SAMPLES, measure))
 
 
-def hypotheses(g: float, g_eff: float) -> list[tuple[str, object]]:
+def hypotheses(g: float, g_eff: float) -> list[tuple[str, Callable[..., float]]]:
     """(name, energy(params, case, T)) of each unit hypothesis: the nominal model (gravity ``g``)
     read in the paper program's supposed units. With masses fixed, lengths x L give L^2 E(g / L);
     masses x c give c E; the degree hypotheses change the rates fed to the dynamics."""
@@ -206,6 +207,7 @@ def calibration_report(nominal: RobotParameters, model_name: str = "") -> dict:
     cases = _paper(None)
     fit = fit_gravity(nominal, cases.values())
     record = paper_calibration_of(nominal, cases.values())
+    assert record.unit_factor is not None  # the paper calibration always carries its unit factor
     calibrated = with_gravity(nominal, record.gravity)
     g_model = fit["model_gravity"]
     return {

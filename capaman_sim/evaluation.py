@@ -42,7 +42,7 @@ class TrajectoryEvaluation:
     platform_position: np.ndarray  # (S, 3) m
     platform_quaternion: np.ndarray  # (S, 4) w, x, y, z
     energy: dict  # measure -> float, units in capaman_sim.energy.MEASURES
-    slider: np.ndarray | None = None  # (S, 3) slider travel s_k (m)
+    slider: np.ndarray  # (S, 3) slider travel s_k (m): limit_figures judges the slider ranges by it
 
     @property
     def duration(self) -> float:

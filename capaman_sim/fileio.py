@@ -41,6 +41,7 @@ import os
 import secrets
 import stat
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import CapamanError
@@ -175,7 +176,7 @@ def replaced_file(path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(path, commit_on: tuple = ()):
+def atomic_path(path, commit_on: tuple = ()) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; when the block ends normally, move the file written
     there onto ``path``; when it raises, remove it and re-raise -- except for the exception types in
     ``commit_on``, for which what was written is moved into place first. An :class:`OSError`

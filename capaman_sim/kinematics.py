@@ -31,10 +31,11 @@ every error message.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
-from .arrays import namespace, safe_reciprocal, safe_sqrt
+from .arrays import Array, namespace, safe_reciprocal, safe_sqrt
 from .errors import WorkspaceError
 from .model import RobotParameters
 
@@ -130,13 +131,13 @@ class ClosedForm:
     need: position (3, ...), R (3, 3, ...), valid (...), and the terms that say why a sample is
     not (``outside`` (legs, ...) per leg, ``cos2_phi`` and ``sin_sum`` (...))."""
 
-    position: object
-    rotation: object
-    valid: object
-    in_range: object
-    outside: object
-    cos2_phi: object
-    sin_sum: object
+    position: Array
+    rotation: Array
+    valid: Array
+    in_range: Array
+    outside: Array
+    cos2_phi: Array
+    sin_sum: Array
 
     def check(self, params: RobotParameters, alpha) -> None:
         """Raise :class:`WorkspaceError` naming the first sample that is not valid (numpy)."""
@@ -311,12 +312,12 @@ class LoopBlocks:
     finite and meaningless, and its sample is not valid.
     """
 
-    R: object
-    rho: object
+    R: Array
+    rho: Array
     r_p: float
-    cos_g: object  # cos gamma_k, shaped (3, 1, ...) to broadcast against (legs, ...)
-    sin_g: object
-    xp: object = np  # the array namespace
+    cos_g: Array  # cos gamma_k, shaped (3, 1, ...) to broadcast against (legs, ...)
+    sin_g: Array
+    xp: ModuleType = np  # the array namespace
 
     def __post_init__(self):
         pivot_v, pivot_t = self.pivots
@@ -376,19 +377,19 @@ class LegFirstMotion:
     """Component-first results of :func:`motion_leg_first` (leading axis: component or leg), the
     layout the vectorised dynamics works in."""
 
-    position: np.ndarray  # (3, ...)
-    rotation: np.ndarray  # (3, 3, ...)
-    valid: np.ndarray  # (...)
-    velocity: np.ndarray
-    omega: np.ndarray
-    acceleration: np.ndarray
-    omega_dot: np.ndarray
-    slider: np.ndarray  # (legs, ...)
-    slider_velocity: np.ndarray
-    slider_acceleration: np.ndarray
+    position: Array  # (3, ...)
+    rotation: Array  # (3, 3, ...)
+    valid: Array  # (...)
+    velocity: Array
+    omega: Array
+    acceleration: Array
+    omega_dot: Array
+    slider: Array  # (legs, ...)
+    slider_velocity: Array
+    slider_acceleration: Array
     blocks: LoopBlocks
-    cos_alpha: np.ndarray  # (legs, ...)
-    sin_alpha: np.ndarray
+    cos_alpha: Array  # (legs, ...)
+    sin_alpha: Array
 
     def public(self) -> PlatformMotion:
         """The public, component-last view (NaN where the pose is not valid)."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import TypeGuard
 
 from .errors import CapamanError
 
@@ -120,7 +121,7 @@ def limit_text(name: str) -> str:
     return f"{_format(limit.low)}..{_format(limit.high)} {limit.unit}".rstrip()
 
 
-def is_finite_number(x) -> bool:
+def is_finite_number(x: object) -> TypeGuard[float]:
     """A finite int or float as JSON or TOML gives it, not a boolean (true is 1 to Python)."""
     if isinstance(x, int) and not isinstance(x, bool):
         return x.bit_length() <= 1023  # an integer beyond a float's range (401 digits) is not finite as a float

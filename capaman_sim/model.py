@@ -132,7 +132,7 @@ class JointLayout:
     # names, not numbers (so not traced by optimize.gradients): see RobotParameters.crank_range_joint
     crank_range_joint: tuple = ((None, None),) * 3
     slider_range_joint: tuple = ((None, None),) * 3
-    joint_limits: tuple = ()  # JointLimit of every limited crank, follower, coupler and slider joint
+    joint_limits: tuple[JointLimit, ...] = ()  # JointLimit of every limited crank, follower, coupler and slider joint
     motor_names: tuple = ()  # the actuator driving crank k, by name
 
 
@@ -231,7 +231,7 @@ class RobotParameters:
         return self.layout.slider_range_joint
 
     @property
-    def joint_limits(self) -> tuple:
+    def joint_limits(self) -> tuple[JointLimit, ...]:
         """Every limited crank, follower, coupler and slider joint as a :class:`JointLimit`."""
         return self.layout.joint_limits
 
@@ -495,7 +495,7 @@ def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
                  f"joint '{name}' has damping")
         _require(not np.any(model.dof_frictionloss[dof:dof + ndof]), f"joint '{name}' has friction")
 
-    per_leg = {key: [] for key in (
+    per_leg: dict[str, list] = {key: [] for key in (
         "radial", "tangential", "r_f", "a", "b", "h", "range", "slider_range", "J", "mass_moment", "m_t", "m_s", "m_sb",
         "crank_qpos", "coupler_qpos", "follower_qpos", "slider_qpos", "crank_dof", "coupler_dof",
         "follower_dof", "slider_dof", "coupler_ref", "crank_ref", "actuator", "joint_limits", "range_joint",

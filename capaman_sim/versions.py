@@ -9,7 +9,7 @@ PACKAGES = ("capaman-sim", "mujoco", "numpy", "scipy", "pymoo", "cma", "foxglove
 
 
 def versions() -> dict:
-    out = {"python": platform.python_version()}
+    out: dict[str, str | None] = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)

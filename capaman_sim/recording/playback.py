@@ -16,6 +16,7 @@ is one :class:`~capaman_sim.recording.mcap_reader.LogError` line.
 from __future__ import annotations
 
 import math
+from typing import Literal, overload
 
 import mujoco
 import numpy as np
@@ -68,6 +69,10 @@ def trajectory_from_log(log) -> CubicBSplineTrajectory:
         raise LogError(str(exc) if str(exc).startswith(str(log.path)) else f"{where}: {exc}") from None
 
 
+@overload
+def _metadata_number(meta: dict, key: str, limit: str, where: str, optional: Literal[False] = ...) -> float: ...
+@overload
+def _metadata_number(meta: dict, key: str, limit: str, where: str, optional: bool) -> float | None: ...
 def _metadata_number(meta: dict, key: str, limit: str, where: str, optional: bool = False) -> float | None:
     if key not in meta:
         if optional:

@@ -32,6 +32,7 @@ import functools
 import math
 import warnings
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -379,8 +380,9 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
         # PNG stills are encoded in memory and written atomically: no half-written video is left
         with (atomic_path(path) if suffix == ".mp4" else contextlib.nullcontext()) as temp:
             writer = (imageio.get_writer(temp, fps=fps, codec="libx264", quality=7, macro_block_size=1,
-                                         ffmpeg_log_level="quiet") if suffix == ".mp4" else None)
-            gif_frames, previous = [], (None, None)
+                                         ffmpeg_log_level="quiet") if temp is not None else None)
+            gif_frames: list[np.ndarray] = []
+            previous: tuple[tuple[object, str] | None, Any] = (None, None)  # (state, phase) and its image
             try:
                 for k, (i, phase) in enumerate(plan):
                     if previous[0] != (i, phase):  # a held pose is rendered once
@@ -411,7 +413,7 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
                         writer.close()
                     except OSError:
                         pass  # reported just above, or found by the frame count below
-            if writer is not None:
+            if temp is not None:
                 _check_frames(path, temp, frames)
         if suffix == ".gif":  # imageio's pillow writer takes the delays in milliseconds
             atomic_write(path, iio.imwrite("<bytes>", np.stack(gif_frames), extension=".gif", duration=delays, loop=0))

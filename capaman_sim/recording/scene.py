@@ -111,8 +111,9 @@ def geom_primitives(model: mujoco.MjModel, g: int) -> dict:
                                         size=_vector(2 * (size[0] or half), 2 * (size[1] or half), PLANE_THICKNESS))]}
     if kind in (_G.mjGEOM_CYLINDER, _G.mjGEOM_CAPSULE):
         radius, half_length = size[0], size[1]
-        out = {"cylinders": [CylinderPrimitive(pose=pose, size=_vector(2 * radius, 2 * radius, 2 * half_length),
-                                               bottom_scale=1.0, top_scale=1.0, color=color)]}
+        out: dict[str, list] = {"cylinders": [CylinderPrimitive(
+            pose=pose, size=_vector(2 * radius, 2 * radius, 2 * half_length), bottom_scale=1.0, top_scale=1.0,
+            color=color)]}
         if kind == _G.mjGEOM_CAPSULE:
             out["spheres"] = [SpherePrimitive(pose=_pose(_in_geom_frame(pos, quat, [0, 0, end * half_length]), quat),
                                               size=_vector(*[2 * radius] * 3), color=color) for end in (1, -1)]
