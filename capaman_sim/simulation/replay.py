@@ -135,6 +135,14 @@ class ReplaySettings:
             check_limit("transient", self.transient, "the start window")
         return replace(self, timestep=timestep)
 
+    @property
+    def dt(self) -> float:
+        """The timestep (s) of settings that are :meth:`resolved`; raises :class:`CapamanError` on
+        settings that are not."""
+        if self.timestep is None:
+            raise CapamanError("replay settings used before they were resolved against a model")
+        return self.timestep
+
     def describe(self, model: mujoco.MjModel, mode: str) -> dict:
         """The flat record of what a ``mode`` run on ``model`` uses (logs, result files)."""
         resolved = self.resolved(model)
@@ -313,15 +321,15 @@ def _jacobian_chains(model: mujoco.MjModel, pairs) -> list:
     Jacobians (the dofs on the chain from each site's body to the world)."""
     chains = []
     for side, sign in ((0, 1.0), (1, -1.0)):
-        rows, dofs, sites = [], [], []
+        entries = []  # (row, dof, site) for every dof on the chain from the site to the world
         for n, pair in enumerate(pairs):
             site = pair[side]
             body = model.site_bodyid[site]
             while body > 0:
                 for j in range(model.body_dofadr[body], model.body_dofadr[body] + model.body_dofnum[body]):
-                    rows.append(3 * n), dofs.append(j), sites.append(site)
+                    entries.append((3 * n, j, site))
                 body = model.body_parentid[body]
-        rows, dofs, sites = (np.array(x, dtype=int) for x in (rows, dofs, sites))
+        rows, dofs, sites = np.array(entries, dtype=int).reshape(-1, 3).T
         chains.append((sign, rows, dofs, sites, model.body_rootid[model.site_bodyid[sites]]))
     return chains
 
@@ -572,7 +580,7 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
     check_every = 50  # steps between vectorised divergence checks (warnings are checked every step)
     ctrl, energy = data.ctrl, data.energy  # fixed buffers; efc_pos is laid out anew at every forward pass
     two_over_h, last_row = 2.0 / timestep, len(rows) - 1
-    step = [0, 0.0]  # index and start time of the step being taken
+    step: list = [0, 0.0]  # index and start time of the step being taken
 
     def set_stage_control(d):
         n, start_time = step
@@ -591,7 +599,7 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
             data.ctrl[:] = hold
             mujoco.mj_step(sim, data)
             if warnings or _violation(data.efc_pos[:ne]) > divergence:
-                failure = _failure_text(warnings, _violation(data.efc_pos[:ne]), divergence,
+                failure = _failure_text(warnings, float(_violation(data.efc_pos[:ne])), divergence,
                                         "while settling before the motion")
                 break
         data.time = 0.0
@@ -675,11 +683,11 @@ def replay_trajectory(model: mujoco.MjModel, params: RobotParameters, trajectory
     ends, however it ends.
     """
     settings = (settings or ReplaySettings()).resolved(model)
-    check_steps(float(trajectory.duration), settings.timestep, settings.settle, "the replay")
+    check_steps(float(trajectory.duration), settings.dt, settings.settle, "the replay")
     modes = MODES if open_loop else MODES[:2]
     for mode in modes:  # refuse a timestep too large for any servo before anything runs
-        check_timestep(params, trajectory, settings.gains[mode], settings.timestep, f"{mode.replace('_', ' ')} servo")
-    plan = plan_simulation(params, trajectory, settings.timestep)
+        check_timestep(params, trajectory, settings.gains[mode], settings.dt, f"{mode.replace('_', ' ')} servo")
+    plan = plan_simulation(params, trajectory, settings.dt)
     inverse = inverse_replay(model, params, plan)
     runs = {}
     for i, mode in enumerate(modes):
