@@ -185,11 +185,16 @@ def state_at(logged, ns) -> np.ndarray:
     return np.array(states[ns])
 
 
-def test_the_scene_is_sent_once_at_the_first_log_time_and_log_times_are_the_present(logged):
+def test_the_whole_scene_is_sent_at_the_first_log_time_and_every_tf_time_and_log_times_are_the_present(logged):
+    """A viewer that clears its scene (Foxglove Studio 1.48 on its first playback tick after a
+    layout change) has it back at the next /tf message: the same whole scene at each /tf time."""
     messages = logged["messages"]
-    assert len(messages["/scene"]) == 1
     first = min(items[0][0] for items in messages.values())
     assert messages["/scene"][0][0] == first
+    assert [ns for ns, _ in messages["/scene"]] == [ns for ns, _ in messages["/tf"]]
+    scenes = [[(e.id, e.frame_id, str(e.cubes), str(e.cylinders), str(e.spheres), str(e.triangles)) for e in m.entities]
+              for _, m in messages["/scene"]]
+    assert len(scenes[0]) == logged["model"].ngeom and all(scene == scenes[0] for scene in scenes)
     assert logged["before"] <= first <= logged["after"]  # the wall clock of the run, not 1970
     states = messages["/capaman/state"]
     np.testing.assert_array_equal([ns - first for ns, _ in states],
@@ -299,8 +304,8 @@ def test_tf_is_the_kinematic_tree_at_500_hz_with_the_last_step(logged):
 
 def test_any_seek_point_backfills_the_whole_scene_and_every_body(logged):
     """Foxglove's player on a seek reads, per subscribed topic, the last message at or before the
-    seek time: at the start, a third in, the end and past the end that is the one /scene message
-    with every geom, and a /tf message with every body."""
+    seek time: at the start, a third in, the end and past the end that is a /scene message with
+    every geom, and a /tf message with every body."""
     model = logged["model"]
     states = [ns for ns, _ in logged["messages"]["/capaman/state"]]
     with open(logged["path"], "rb") as stream:

@@ -122,7 +122,7 @@ def test_crafted_joint_messages_are_refused_before_the_summary_reads_them(good, 
     assert [m for _, m in log.messages["/capaman/joints"]] == [m for _, m in joints]
     # a joint message without tau_sim, then one with a string where a number belongs
     for message, match in (({k: v for k, v in joints[0][1].items() if k != "tau_sim"}, "'tau_sim' must be 3 finite"),
-                           ({**joints[0][1], "loop_violation": "x"}, "'loop_violation' must be a finite number")):
+                           ({**joints[0][1], "loop_violation_nm": "x"}, "'loop_violation_nm' must be a finite number")):
         crafted = tmp_path / "crafted.mcap"
         rewrite(good, crafted, extra_messages=[("/capaman/joints", json.dumps(message).encode())])
         refused(capsys, crafted, match=match)

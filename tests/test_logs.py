@@ -32,8 +32,8 @@ def test_log_opens_with_an_independent_reader_and_valid_crcs(recorded):
         reader = make_reader(stream, validate_crcs=True)
         summary = reader.get_summary()
         counts = {summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()}
-        # 0.2 s at 0.5 ms: one message per step; /tf at 500 Hz (every 4th step); the scene once
-        assert counts == {**{topic: 401 for topic in STEP_TOPICS}, "/tf": 101, "/scene": 1} and set(counts) == set(TOPICS)
+        # 0.2 s at 0.5 ms: one message per step; /tf at 500 Hz (every 4th step); the scene with each /tf
+        assert counts == {**{topic: 401 for topic in STEP_TOPICS}, "/tf": 101, "/scene": 101} and set(counts) == set(TOPICS)
         schemas = {summary.channels[i].topic: summary.schemas[summary.channels[i].schema_id].name for i in summary.channels}
         assert schemas["/tf"] == "foxglove.FrameTransforms" and schemas["/scene"] == "foxglove.SceneUpdate"
         assert {a.name for a in reader.iter_attachments()} == {"capaman.xml", "trajectory.json"}
@@ -61,12 +61,12 @@ def test_log_contents_match_the_replay(recorded, replayed, model):
     np.testing.assert_array_equal([m["qvel"] for m in states], fb.qvel)
     joints = {name: np.array([m[name] for _, m in contents.messages["/capaman/joints"]])
               for name in ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", "alpha_dot_sim",
-                           "tau_analytic", "tau_inverse", "tau_sim", "loop_violation")}
+                           "tau_analytic", "tau_inverse", "tau_sim", "loop_violation_nm")}
     for name, expected in (("alpha_plan", plan.alpha), ("alpha_dot_plan", plan.alpha_dot),
                            ("alpha_ddot_plan", plan.alpha_ddot), ("alpha_sim", fb.alpha),
                            ("alpha_dot_sim", fb.alpha_dot), ("tau_analytic", plan.tau),
                            ("tau_inverse", replayed.inverse.tau), ("tau_sim", fb.tau),
-                           ("loop_violation", fb.loop_violation)):
+                           ("loop_violation_nm", fb.loop_violation * 1e9)):
         np.testing.assert_array_equal(joints[name], expected, err_msg=name)
     energy = {name: contents.series("/capaman/energy", name) for name in
               ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")}

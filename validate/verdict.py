@@ -442,6 +442,8 @@ def recorded_torque_agreement(log, transient: float) -> dict | None:
     model): the simulated against the analytic torque after ``transient`` seconds (None when no
     step lies after it) and over the whole run, the inverse replay against the analytic torque,
     and the largest loop violation (m); None without joint messages."""
+    from capaman_sim.recording.logs import LOOP_FIELD, NM_PER_M
+
     joints = [m for _, m in log.messages.get("/capaman/joints", [])]
     if not joints:
         return None
@@ -452,4 +454,4 @@ def recorded_torque_agreement(log, transient: float) -> dict | None:
     return {"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
             "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
             "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
-            "max_loop_violation": float(max(m["loop_violation"] for m in joints))}
+            "max_loop_violation": float(max(m[LOOP_FIELD] for m in joints)) / NM_PER_M}

@@ -8,15 +8,18 @@ in seconds, so its series need no log time at all.
 
 Topics:
 
-* ``/scene`` -- ``foxglove.SceneUpdate``, one message at the first log time: every geom of the
-  model as primitives locked to its body's frame, kept until replaced (Foxglove's seek backfill
-  finds it, as the last message before any seek point, wherever one seeks);
+* ``/scene`` -- ``foxglove.SceneUpdate``: every geom of the model as primitives locked to its
+  body's frame, kept until replaced; the whole scene at the first log time and again at every
+  /tf time, so that a viewer that clears its scene (Foxglove Studio 1.48's 3D panel does, on the
+  first playback tick after a layout change) has it back within one /tf period, and Foxglove's
+  seek backfill finds it as the last message before any seek point. Compressed, the repetition
+  costs little (case 1: 150 more copies, 423,001 -> 446,887 bytes, +5.6 %);
 * ``/tf`` -- ``foxglove.FrameTransforms`` at :data:`~capaman_sim.recording.scene.TF_RATE` (every
   4th step at 0.5 ms, and the last step): each body's pose in its MuJoCo parent body's frame;
 * ``/capaman/joints`` -- JSON (schema ``capaman.Joints``), every step: ``t`` (s), ``alpha_plan``,
   ``alpha_dot_plan``, ``alpha_ddot_plan``, ``alpha_sim``, ``alpha_dot_sim`` (rad, rad/s, rad/s^2),
   ``tau_analytic``, ``tau_inverse``, ``tau_sim`` (N m), each a list of three, and
-  ``loop_violation`` (m);
+  ``loop_violation_nm`` (nm: its values, 1e-9 to 1e-7 m, read on a viewer's three-decimal axis);
 * ``/capaman/energy`` -- JSON (``capaman.Energy``), every step: ``t`` (s), ``mechanical_plan``,
   ``mechanical_sim`` (J, MuJoCo's kinetic + potential energy of the planned and of the simulated
   state), ``power_analytic``, ``power_sim`` (W, sum tau alpha_dot), ``work_analytic``,
@@ -93,6 +96,8 @@ JOINT_FIELDS = ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", 
 ENERGY_FIELDS = ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")
 TOPICS = ("/tf", "/scene", "/capaman/joints", "/capaman/energy", "/capaman/state")
 STEP_TOPICS = ("/capaman/joints", "/capaman/energy", "/capaman/state")  # one message per recorded step
+LOOP_FIELD = "loop_violation_nm"  # /capaman/joints: the largest loop-constraint error, in nm
+NM_PER_M = 1e9
 
 
 def _vector_schema(description: str) -> dict:
@@ -113,7 +118,7 @@ SCHEMAS = {
             "tau_analytic": _vector_schema("Newton-Euler crank torques of the plan (N m)"),
             "tau_inverse": _vector_schema("crank torques from MuJoCo's inverse dynamics of the plan (N m)"),
             "tau_sim": _vector_schema("crank torques the simulated servo applied (N m)"),
-            "loop_violation": {"type": "number", "description": "largest loop-constraint error (m)"},
+            LOOP_FIELD: {"type": "number", "description": "largest loop-constraint error (nm)"},
         },
     },
     "capaman.Energy": {
@@ -241,8 +246,10 @@ class ReplayLog:
             raise WriteError(f"cannot write {self.path}: {reason}") from None
         self.tf = FrameTransformsChannel("/tf", context=self.context)
         self.scene = SceneUpdateChannel("/scene", context=self.context)
-        # the geometry never changes: sent once, at the first log time, kept until replaced
+        # the geometry never changes, but a viewer may clear it: sent now (a truncated log keeps
+        # it) and again with every /tf message
         self.scene.log(scene_update(self.model, start), log_time=start)
+        self._scene_ns = start
         self.json_channels = {
             topic: foxglove.Channel(topic, message_encoding="json", context=self.context,
                                     schema=foxglove.Schema(name=name, encoding="jsonschema",
@@ -259,6 +266,9 @@ class ReplayLog:
         self.data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, self.data)
         self.tf.log(frame_transforms(self.model, self.data, ns, self.names), log_time=ns)
+        if ns != self._scene_ns:
+            self.scene.log(scene_update(self.model, ns), log_time=ns)
+            self._scene_ns = ns
 
     def write_steps(self, t, qpos, qvel, joints: dict, energy: dict, loop_violation) -> None:
         """Messages of a block of steps: t (n,), qpos (n, nq), qvel (n, nv); ``joints`` maps
@@ -280,7 +290,7 @@ class ReplayLog:
             else:
                 self._last = (ns, np.array(qpos[i]))
             message = {"t": ti, **{name: [float(v) for v in joints[name][i]] for name in JOINT_FIELDS}}
-            message["loop_violation"] = float(loop_violation[i])
+            message[LOOP_FIELD] = float(loop_violation[i]) * NM_PER_M
             self.json_channels["/capaman/joints"].log(message, log_time=ns)
             self.json_channels["/capaman/energy"].log({"t": ti, **{name: float(energy[name][i]) for name in ENERGY_FIELDS}},
                                                       log_time=ns)

@@ -25,7 +25,7 @@ from ..limits import check_limit, check_steps, is_finite_number
 from ..model import RobotParameters
 from ..simulation.replay import MODES, ServoGains, dynamic_replay
 from ..trajectory import CubicBSplineTrajectory, parse_json
-from .logs import (ENERGY_FIELDS, JOINT_FIELDS, METADATA_NAME, MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT, LogError,
+from .logs import (ENERGY_FIELDS, JOINT_FIELDS, LOOP_FIELD, METADATA_NAME, MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT, LogError,
                    read_log, require_replay_log)
 from .portable_model import attached_assets, load_attached_model
 
@@ -141,7 +141,7 @@ def _check_messages(log, topic: str, fields: dict) -> None:
 def check_recorded_messages(log) -> None:
     """Refuse, in one line, a ``/capaman/joints``, ``/capaman/energy`` or ``/capaman/state``
     message that lacks a field or holds a value of the wrong type or length (what the summary reads)."""
-    _check_messages(log, "/capaman/joints", {**{name: 3 for name in JOINT_FIELDS}, "loop_violation": 0})
+    _check_messages(log, "/capaman/joints", {**{name: 3 for name in JOINT_FIELDS}, LOOP_FIELD: 0})
     _check_messages(log, "/capaman/energy", {name: 0 for name in ENERGY_FIELDS})
     recorded_states(log)  # every state: a finite t, never decreasing, qpos and qvel of one length
 
