@@ -410,3 +410,38 @@ def test_every_message_path_of_the_shipped_layout_resolves_in_a_real_log(capaman
             assert values and np.all(np.isfinite(values)), path["value"]
             series += 1
     assert series >= 3 + 3 + 1 + 1  # analytic and simulated torque per leg, loop violation, energy
+
+
+def test_the_shipped_layout_reads_in_foxglove_and_lichtblick(capaman_logged):
+    """What a first look needs, in both apps and in older releases: every panel titled for
+    Foxglove (``foxglovePanelTitle``) and Lichtblick (``lichtblickPanelTitle``); the 3D panel's
+    frame axes off for every body of the log; every plot's legend beside its chart (a floating one
+    covers curves); every curve with its own colour, analytic and plan in one hue family,
+    simulated in another (Foxglove 1.48 ignores ``lineSize``); the loop violation in nm alone on
+    its axis, and values that read on a three-decimal axis (above 1e-3 somewhere)."""
+    import colorsys
+
+    layout = json.loads(LAYOUT.read_text())
+    messages = capaman_logged["messages"]
+    frames = {t.child_frame_id for t in messages["/tf"][0][1].transforms} | {"world"}
+    for panel, config in layout["configById"].items():
+        assert config.get("foxglovePanelTitle") and config.get("lichtblickPanelTitle") == config["foxglovePanelTitle"], panel
+        if panel.startswith("3D"):
+            assert {f"frame:{f}" for f in frames} <= set(config["transforms"])
+            assert all(config["transforms"][f"frame:{f}"]["visible"] is False for f in frames)
+            continue
+        assert config["legendDisplay"] in ("left", "top"), panel
+        colours = [path["color"] for path in config["paths"]]
+        assert len(set(colours)) == len(colours), panel
+        for path in config["paths"]:
+            r, g, b = (int(path["color"][i:i + 2], 16) / 255 for i in (1, 3, 5))
+            hue = colorsys.rgb_to_hls(r, g, b)[0] * 360
+            simulated = "_sim" in path["value"] or "loop_violation" in path["value"]
+            assert (15 <= hue <= 60) if simulated else (200 <= hue <= 280), (path["value"], path["color"])
+            topic, field = path["value"].split(".", 1)
+            name = field.split("[")[0]
+            index = int(field.split("[")[1][:-1]) if "[" in field else None
+            values = np.abs([m[name] if index is None else m[name][index] for _, m in messages[topic]])
+            assert values.max() > 1e-3, path["value"]  # not a flat 0 on a three-decimal axis
+    loop = layout["configById"]["Plot!loop"]
+    assert [p["value"] for p in loop["paths"]] == ["/capaman/joints.loop_violation_nm"] and "(nm)" in loop["foxglovePanelTitle"]
