@@ -281,7 +281,7 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     data["wall_time"] = time.perf_counter() - start
     data["machine"]["load_average_at_end"] = machine_facts()["load_average_1_5_15_min"]
     write_json(out / "reproduce.json", data)  # NaN and infinities refused: JSON has neither
-    atomic_write(out / "report.md", report_markdown(data, verdicts, full_resolution))
+    atomic_write(out / "report.md", report_markdown(data, verdicts, full_resolution, out))
     if progress is not None:
         progress(steps, steps, "report written")
     return data
@@ -611,7 +611,40 @@ def full_resolution_lines(cases: dict, full_resolution: dict) -> list[str]:
     return lines
 
 
-def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
+VIEWER_SHOT = "viewer/{stem}_3_played.png"  # scripts/viewer_check.py LOG --out OUT/viewer, after Play
+
+
+def summary_lines(data: dict, verdicts: dict, out: Path | None = None) -> list[str]:
+    """The screen a reviewer reads first: per case the best optimum, its f against the paper's
+    (section 6; none for a case the paper does not optimise) and the verdict of its replay in
+    MuJoCo, with its log, video and result; then the viewer screenshot of the first case, shown
+    when ``out`` holds one (the job opens no browser: see :data:`VIEWER_SHOT`)."""
+    paper = data.get("paper_calibration", {}).get("cases", {})
+    lines = ["## Summary", "", "| case | best optimum | f | paper's f | replay in MuJoCo | files |", "|---|---|---|---|---|---|"]
+    for key, c in data["cases"].items():
+        f, paper_f = c["objective"][c["best_method"]], paper.get(key, {}).get("paper", {}).get("f")
+        verdict = verdicts[key]
+        judged = ("all figures within tolerance" if verdict.all_passed
+                  else "**fails** " + ", ".join(f"`{name}`" for name in verdict.failed))
+        lines.append(f"| {c['name']} | {c['best_method']}, T = {c['T']:.4f} s | {f:.5f} | "
+                     + (f"{paper_f:.5f}" if paper_f is not None else "none") + f" | {judged} | "
+                     f"[log]({c['log']}), [video]({c['video']}), [result]({c['results'][c['best_method']]}) |")
+    lines += ["", "f = K1 E/E0 + K2 T/T0 (eq. 13) of the case's validated optimum; the tables below give every",
+              "method, the calibrated model and every figure of each replay."]
+    if data["cases"]:
+        first = next(iter(data["cases"].values()))
+        shot = VIEWER_SHOT.format(stem=Path(first["log"]).stem)
+        shown = out is not None and (out / shot).is_file()
+        lines += ["", f"Seen in Foxglove Studio 1.48 (headless chromium, the shipped layout, after Play): "
+                  f"`python3 scripts/viewer_check.py {first['log']} --out viewer` in this folder writes "
+                  + (f"[{shot}]({shot})" if shown else f"`{shot}`")
+                  + " and checks it; the job itself opens no browser (a minute a log, past its time budget)."]
+        if shown:
+            lines += ["", f"![{first['name']} in Foxglove]({shot})"]
+    return lines + [""]
+
+
+def report_markdown(data: dict, verdicts: dict, full_resolution: dict, out: Path | None = None) -> str:
     """The report of a reproduction: its data, the verdict of each case's validated optimum
     (``{key: Verdict}``) and of its full-resolution optimum (``{key: Verdict}``, where it differs)."""
     numbers = list(data["cases"])
@@ -619,8 +652,9 @@ def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
              "Saramago, Rosa and Oliveira, *Optimal trajectory of a parallel structure for different combinations",
              f"of the input angles*, section 6, rerun on the model `{data['settings']['model']}`"
              + _calibration_words(data["settings"]["calibration"])
-             + (" (**quick run: small budgets**)." if data["quick"] else "."), "",
-             "## Optimisation: the paper's table beside ours", "",
+             + (" (**quick run: small budgets**)." if data["quick"] else "."), ""]
+    lines += summary_lines(data, verdicts, out)
+    lines += ["## Optimisation: the paper's table beside ours", "",
              "The objective is eq. 13, f = K1 E/E0 + K2 T/T0, with E the absolute actuator work. Our joules are",
              "not the paper's: its dimensions, masses and units are unknown (`docs/cases.md`), so compare the",
              "optimal times, the relative energy change and f; the next section explains the gap and reproduces",

@@ -154,3 +154,22 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
     assert f"{table['calibration']['gravity']:.5f} m/s^2" in section
 
 
+
+
+def test_the_report_opens_with_one_summary_screen(reproduced):
+    """Before any table: per case its best optimum, f beside the paper's, its replay's verdict and
+    the links to its log, video and result; the viewer screenshot's place is named."""
+    out, data = reproduced
+    report = (out / "report.md").read_text()
+    summary = report[report.index("## Summary"):report.index("## Optimisation")]
+    assert report.index("## Summary") < report.index("```")  # the first screen, before any table
+    paper = data["paper_calibration"]["cases"]
+    for key, case in data["cases"].items():
+        row = next(line for line in summary.splitlines() if line.startswith(f"| {case['name']} |"))
+        assert f"{case['objective'][case['best_method']]:.5f}" in row and case["best_method"] in row
+        if key in paper:
+            assert f"{paper[key]['paper']['f']:.5f}" in row
+        assert ("all figures within tolerance" in row) == case["validation"]["all_passed"]
+        for link in (case["log"], case["video"], case["results"][case["best_method"]]):
+            assert f"]({link})" in row and (out / link).is_file(), link
+    assert "scripts/viewer_check.py" in summary and "viewer/case1_3_played.png" in summary
