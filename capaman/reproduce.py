@@ -634,7 +634,8 @@ def summary_lines(data: dict, verdicts: dict, out: Path | None = None) -> list[s
     if data["cases"]:
         first = next(iter(data["cases"].values()))
         shot = VIEWER_SHOT.format(stem=Path(first["log"]).stem)
-        shown = out is not None and (out / shot).is_file()
+        shown = (out is not None and (out / shot).is_file()  # and of this run's log, not an older one
+                 and (out / shot).stat().st_mtime >= (out / first["log"]).stat().st_mtime)
         lines += ["", f"Seen in Foxglove Studio 1.48 (headless chromium, the shipped layout, after Play): "
                   f"`python3 scripts/viewer_check.py {first['log']} --out viewer` in this folder writes "
                   + (f"[{shot}]({shot})" if shown else f"`{shot}`")
