@@ -400,6 +400,7 @@ def scrub(page, fraction: float) -> None:
       return best;
     }""")
     page.mouse.click(bar["x"] + fraction * bar["width"], bar["y"] + bar["height"] / 2)
+    page.mouse.move(200, 12)  # away from the timeline: its hover tooltip would hang over a chart
 
 
 def check_log(browser, base: str, route: str, log: Path, out: Path, layout_file: Path) -> Check:
