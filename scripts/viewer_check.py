@@ -426,8 +426,7 @@ def check_log(browser, base: str, route: str, log: Path, out: Path, layout_file:
     check.measured["timeline"] = found.groups() if found else None
     if not found or found.groups() != (date, duration):
         check.fail(f"timeline shows {found.groups() if found else None}, the log starts {date} and lasts {duration}")
-    page.get_by_role("tab", name="Problems").click() if page.get_by_role("tab", name="Problems").count() else \
-        page.get_by_text("Problems", exact=True).click()
+    page.get_by_text("Problems", exact=True).first.click()  # the sidebar's Problems tab
     time.sleep(0.5)
     if "No problems found" not in page.locator("body").inner_text():
         check.fail("the data source lists problems")
