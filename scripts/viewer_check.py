@@ -356,7 +356,7 @@ class Check:
                 self.measured[f"{panel} {value}"] = (count, round(extent, 3))
                 if count < CURVE_PIXELS and not self._covered(panel, value, paths, image, chart):
                     self.fail(f"{panel}: no curve of {value} ({colour}) in its chart ({count} pixels)")
-                if value.endswith("loop_violation_nm") and extent < 0.2:
+                if "loop_violation" in value and extent < 0.2:
                     self.fail(f"{panel}: the loop violation is a flat line ({extent:.2f} of the axis height)")
             for legend in root.locator('input[type="checkbox"]').all():
                 box = legend.bounding_box()
