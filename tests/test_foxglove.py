@@ -185,11 +185,16 @@ def state_at(logged, ns) -> np.ndarray:
     return np.array(states[ns])
 
 
-def test_the_scene_is_sent_once_at_the_first_log_time_and_log_times_are_the_present(logged):
+def test_the_whole_scene_is_sent_at_the_first_log_time_and_every_tf_time_and_log_times_are_the_present(logged):
+    """A viewer that clears its scene (Foxglove Studio 1.48 on its first playback tick after a
+    layout change) has it back at the next /tf message: the same whole scene at each /tf time."""
     messages = logged["messages"]
-    assert len(messages["/scene"]) == 1
     first = min(items[0][0] for items in messages.values())
     assert messages["/scene"][0][0] == first
+    assert [ns for ns, _ in messages["/scene"]] == [ns for ns, _ in messages["/tf"]]
+    scenes = [[(e.id, e.frame_id, str(e.cubes), str(e.cylinders), str(e.spheres), str(e.triangles)) for e in m.entities]
+              for _, m in messages["/scene"]]
+    assert len(scenes[0]) == logged["model"].ngeom and all(scene == scenes[0] for scene in scenes)
     assert logged["before"] <= first <= logged["after"]  # the wall clock of the run, not 1970
     states = messages["/capaman/state"]
     np.testing.assert_array_equal([ns - first for ns, _ in states],
@@ -299,8 +304,8 @@ def test_tf_is_the_kinematic_tree_at_500_hz_with_the_last_step(logged):
 
 def test_any_seek_point_backfills_the_whole_scene_and_every_body(logged):
     """Foxglove's player on a seek reads, per subscribed topic, the last message at or before the
-    seek time: at the start, a third in, the end and past the end that is the one /scene message
-    with every geom, and a /tf message with every body."""
+    seek time: at the start, a third in, the end and past the end that is a /scene message with
+    every geom, and a /tf message with every body."""
     model = logged["model"]
     states = [ns for ns, _ in logged["messages"]["/capaman/state"]]
     with open(logged["path"], "rb") as stream:
@@ -405,3 +410,38 @@ def test_every_message_path_of_the_shipped_layout_resolves_in_a_real_log(capaman
             assert values and np.all(np.isfinite(values)), path["value"]
             series += 1
     assert series >= 3 + 3 + 1 + 1  # analytic and simulated torque per leg, loop violation, energy
+
+
+def test_the_shipped_layout_reads_in_foxglove_and_lichtblick(capaman_logged):
+    """What a first look needs, in both apps and in older releases: every panel titled for
+    Foxglove (``foxglovePanelTitle``) and Lichtblick (``lichtblickPanelTitle``); the 3D panel's
+    frame axes off for every body of the log; every plot's legend beside its chart (a floating one
+    covers curves); every curve with its own colour, analytic and plan in one hue family,
+    simulated in another (Foxglove 1.48 ignores ``lineSize``); the loop violation in nm alone on
+    its axis, and values that read on a three-decimal axis (above 1e-3 somewhere)."""
+    import colorsys
+
+    layout = json.loads(LAYOUT.read_text())
+    messages = capaman_logged["messages"]
+    frames = {t.child_frame_id for t in messages["/tf"][0][1].transforms} | {"world"}
+    for panel, config in layout["configById"].items():
+        assert config.get("foxglovePanelTitle") and config.get("lichtblickPanelTitle") == config["foxglovePanelTitle"], panel
+        if panel.startswith("3D"):
+            assert {f"frame:{f}" for f in frames} <= set(config["transforms"])
+            assert all(config["transforms"][f"frame:{f}"]["visible"] is False for f in frames)
+            continue
+        assert config["legendDisplay"] in ("left", "top"), panel
+        colours = [path["color"] for path in config["paths"]]
+        assert len(set(colours)) == len(colours), panel
+        for path in config["paths"]:
+            r, g, b = (int(path["color"][i:i + 2], 16) / 255 for i in (1, 3, 5))
+            hue = colorsys.rgb_to_hls(r, g, b)[0] * 360
+            simulated = "_sim" in path["value"] or "loop_violation" in path["value"]
+            assert (15 <= hue <= 60) if simulated else (200 <= hue <= 280), (path["value"], path["color"])
+            topic, field = path["value"].split(".", 1)
+            name = field.split("[")[0]
+            index = int(field.split("[")[1][:-1]) if "[" in field else None
+            values = np.abs([m[name] if index is None else m[name][index] for _, m in messages[topic]])
+            assert values.max() > 1e-3, path["value"]  # not a flat 0 on a three-decimal axis
+    loop = layout["configById"]["Plot!loop"]
+    assert [p["value"] for p in loop["paths"]] == ["/capaman/joints.loop_violation_nm"] and "(nm)" in loop["foxglovePanelTitle"]
