@@ -204,3 +204,120 @@ def batch_energy(params: RobotParameters, control_points, duration, samples: int
         return np.asarray(function(model_values(params), jnp.asarray(control_points, dtype=jnp.float64),
                                    jnp.asarray(duration, dtype=jnp.float64)))
 
+
+
+# Smoothness of the torque and slider constraints SLSQP sees: each is the Kreisselmeier-Steinhauser
+# aggregate KS(z) = max z + ln(sum exp(rho (z - max z))) / rho of a normalised quantity z (tau /
+# tau_ref, s / b) over the grid, an upper bound on max z by at most ln(S) / rho (0.011 at 201
+# samples: 0.02 N m of torque, 0.9 mm of slider travel, in the worst case of S equal peaks; a
+# smooth peak is shared by a few samples, ln(3) / rho = 0.0022 tau_ref).
+KS_RHO = 500.0
+SLSQP_MARGIN = 1e-7  # relative: SLSQP's final point may violate its constraints by round-off
+
+
+def _limit_function(structure, samples: int):
+    """Jitted (values, control, duration, scales) -> (KS of tau/tau_ref, -tau/tau_ref, s/b, -s/b
+    per leg (12,), their Jacobian w.r.t. control (12, 3, N_p + 2) and duration (12,), valid)."""
+    key = ("limits", structure, int(samples), KS_RHO)
+    if key not in _COMPILED:
+        _configure()
+        from capaman_sim.dynamics import rnea_leg_first
+        from capaman_sim.trajectory import spline_samples
+
+        def aggregates(values, control, duration, scales):
+            params = TracedParameters(structure, values)
+            _, a, a_dot, a_ddot = spline_samples(control, duration, samples, True)
+            tau_platform, tau_legs, _, motion = rnea_leg_first(params, a, a_dot, a_ddot, None, False)
+            z = jnp.concatenate([(tau_platform + tau_legs) * scales[0], -(tau_platform + tau_legs) * scales[0],
+                                 motion.slider * scales[1], -motion.slider * scales[1]])  # (12, S)
+            top = jax.lax.stop_gradient(jnp.max(z, axis=-1, keepdims=True))
+            ks = top[:, 0] + jnp.log(jnp.sum(jnp.exp(KS_RHO * (z - top)), axis=-1)) / KS_RHO
+            return ks, jnp.all(motion.valid)
+
+        def function(values, control, duration, scales):
+            ks, pullback, valid = jax.vjp(lambda c, d: aggregates(values, c, d, scales), control, duration,
+                                          has_aux=True)
+            d_control, d_duration = jax.vmap(pullback)(jnp.eye(ks.shape[0], dtype=ks.dtype))
+            return ks, d_control, d_duration, valid
+
+        _COMPILED[key] = jax.jit(function)
+    return _COMPILED[key]
+
+
+class LimitConstraints:
+    """The robot's limits of a :class:`~optimize.problem.TrajectoryProblem` as smooth inequality
+    constraints g(x) >= 0 for SLSQP, with their exact Jacobian (``optimize.limits``):
+
+    * acceleration at every knot, both signs: x_T^2 -+ alpha_ddot_knot(T = T0) / a_max >= 0
+      (alpha_ddot scales as 1 / T^2, so each row is a polynomial of the genes, exact);
+    * jerk in every span likewise with x_T^3 and j_max;
+    * torque and slider travel per leg and side: the bound less the KS aggregate of the grid
+      (:data:`KS_RHO`), differentiated by JAX through the one Newton-Euler implementation.
+
+    Rows of limits that are off (infinite) are left out; each row keeps a relative margin
+    :data:`SLSQP_MARGIN` so that SLSQP's final point is feasible, not at round-off beyond."""
+
+    def __init__(self, problem):
+        self.problem = problem
+        limits = problem.limits
+        self.A, self.c = problem.gene_map()
+        n = problem.n_points
+        legs = [g[0] for g in problem.groups]  # equal legs give equal rows
+        eye = np.eye(3 * (n + 2)).reshape(-1, 3, n + 2)
+        self.linear = []  # (rows on the flattened control points, power of x_T, scale)
+        from .limits import knot_accelerations, span_jerks
+        for bound, operator, power in ((limits.accel, knot_accelerations, 2), (limits.jerk, span_jerks, 3)):
+            if np.isfinite(bound):
+                rows = operator(eye, problem.T0)[:, legs, :].reshape(3 * (n + 2), -1).T  # (rows, 3 (N + 2))
+                self.linear.append((rows / bound, power))
+        self.dynamic = []  # (index in the 12 KS values, bound / scale) of the finite torque and slider bounds
+        tau_ref, b = problem.params.torque_scale, float(np.mean(problem.params.crank_length))
+        for block, (bounds, scale) in enumerate(((limits.torque, tau_ref), (limits.slider, b))):
+            for k in range(3):
+                if np.isfinite(bounds[k, 1]):
+                    self.dynamic.append((6 * block + k, bounds[k, 1] / scale))
+                if np.isfinite(bounds[k, 0]):
+                    self.dynamic.append((6 * block + 3 + k, -bounds[k, 0] / scale))
+        self.scales = np.array([1.0 / tau_ref, 1.0 / b])
+        if self.dynamic:
+            self._function = _limit_function(problem.params.structure, problem.samples)
+            self._values = model_values(problem.params)
+        self.calls = 0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.linear or self.dynamic)
+
+    def __call__(self, x):
+        """(g (m,), dg/dx (m, n_var)) at genes ``x`` (n_var,); g >= 0 where every limit holds."""
+        self.calls += 1
+        p, x = self.problem, np.asarray(x, dtype=float)
+        control = self.A @ x[:-1] + self.c
+        values, jacobians = [], []
+        for rows, power in self.linear:
+            level = rows @ control  # alpha_ddot (or jerk) at T = T0, over its bound
+            grad_genes = rows @ self.A
+            for sign in (1.0, -1.0):
+                values.append(x[-1] ** power * (1 - SLSQP_MARGIN) - sign * level)
+                jac = np.empty((len(level), len(x)))
+                jac[:, :-1] = -sign * grad_genes
+                jac[:, -1] = power * x[-1] ** (power - 1) * (1 - SLSQP_MARGIN)
+                jacobians.append(jac)
+        if self.dynamic:
+            with jax.enable_x64(True):
+                ks, d_control, d_duration, valid = (np.asarray(v) for v in self._function(
+                    self._values, control.reshape(3, p.n_points + 2), np.float64(x[-1] * p.T0), self.scales))
+            index = [i for i, _ in self.dynamic]
+            bound = np.array([v for _, v in self.dynamic])
+            if bool(valid) and np.all(np.isfinite(ks)):
+                values.append(bound * (1 - SLSQP_MARGIN) - ks[index] - SLSQP_MARGIN)
+                jac = np.empty((len(index), len(x)))
+                jac[:, :-1] = -(d_control[index].reshape(len(index), -1) @ self.A)
+                jac[:, -1] = -d_duration[index] * p.T0
+            else:  # outside the workspace: infeasible, no direction (the objective returns its cap)
+                values.append(np.full(len(index), -1.0))
+                jac = np.zeros((len(index), len(x)))
+            jacobians.append(jac)
+        if not values:
+            return np.zeros(0), np.zeros((0, len(x)))
+        return np.concatenate(values), np.vstack(jacobians)

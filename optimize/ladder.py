@@ -75,7 +75,10 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     of ``problem``; ``tracker`` (:class:`~optimize.methods.Tracker`) scores every stage exactly,
     keeps the best feasible point and counts evaluations against its budget. Returns one record
     per stage (N_p, iterations, objective calls, f after it, seconds, SLSQP's message)."""
+    from .gradients import LimitConstraints
     from .methods import reduced_points  # the reduced basis: the first rung
+
+    limits = LimitConstraints(problem)
 
     levels = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(m for m in levels if m <= problem.n_points and m >= problem.pinned + 2)
@@ -94,7 +97,7 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
         else:
             rung = TrajectoryProblem(problem.params, problem.case, n_points=level, samples=problem.samples,
                                      measure=problem.measure, weights=problem.weights, T_bounds=problem.T_bounds,
-                                     rest=problem.rest)
+                                     rest=problem.rest, limits=problem.limits)
             M, m0 = lift_map(rung, problem)
         if x_current is None:
             y0 = start_x_of(rung)
@@ -118,10 +121,23 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
                 best.update(f=f, y=np.array(y, dtype=float))
             return f, gradient if M is None else M.T @ gradient
 
+        constraints = ()
+        if limits.active:  # the robot's limits on the full genes, pulled back to the rung's
+            cache = {}
+
+            def limit_values(y):
+                key = np.asarray(y, dtype=float).tobytes()
+                if key not in cache:
+                    cache.clear()
+                    g, jac = limits(lift(y))
+                    cache[key] = (g, jac if M is None else jac @ M)
+                return cache[key]
+
+            constraints = ({"type": "ineq", "fun": lambda y: limit_values(y)[0], "jac": lambda y: limit_values(y)[1]},)
         message, nit = "budget exhausted", 0
         try:
             found = minimize(fun, y0, jac=True, method="SLSQP", bounds=list(zip(rung.xl, rung.xu)),
-                             options={"maxiter": maxiter, "ftol": FTOL})
+                             constraints=constraints, options={"maxiter": maxiter, "ftol": FTOL})
             y, message, nit = found.x, str(found.message), int(found.nit)
         except BudgetExhausted:
             y = best["y"]

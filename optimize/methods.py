@@ -107,10 +107,10 @@ def check_seed(seed) -> int:
     return int(check_limit("seed", int(seed), "the seed"))
 
 
-def _problem(params, case, n_points, weights, measure, samples, T_bounds, rest=DEFAULT_REST):
+def _problem(params, case, n_points, weights, measure, samples, T_bounds, rest=DEFAULT_REST, limits=None):
     kwargs = {} if T_bounds is None else {"T_bounds": T_bounds}
     return TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                             weights=weights, rest=rest, **kwargs)
+                             weights=weights, rest=rest, limits=limits, **kwargs)
 
 
 SCAN_DURATIONS = 64  # the time scaling's batch scan over the duration bounds
@@ -166,11 +166,11 @@ def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0)
 
 
 def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None,
-                  seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST):
+                  seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST, limits=None):
     """The initial shape with its duration optimised. Deterministic: ``seed`` is checked like every
     method's but changes nothing, and the result records none."""
     check_seed(seed)
-    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest, limits)
     budget = run_budget("timescale", budget, *minimum_budget("timescale"))
     tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
@@ -179,14 +179,14 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
 
 
 def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-           progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST):
+           progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST, limits=None):
     from pymoo.core.callback import Callback
     from pymoo.optimize import minimize as pymoo_minimize
 
     seed = check_seed(seed)
     budget = run_budget("ga", budget, *minimum_budget("ga", pop_size=pop_size))
     generations = budget // pop_size
-    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest, limits)
     tracker = Tracker(problem, budget, f"ga {case.name}", None)
     start = time.perf_counter()
 
@@ -226,7 +226,8 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
     rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores on the check grid."""
     trajectory = problem_reduced.decode(x)
     T = float(trajectory.duration)
-    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest)
+    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest,
+                       problem_reduced.limits)
     if problem.rest == "accel":
         genes = problem.closest_x(trajectory)
     else:
@@ -241,7 +242,7 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
 
 
 def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, rest=DEFAULT_REST):
+              progress=None, T_bounds=None, n_points=None, rest=DEFAULT_REST, limits=None):
     """SLSQP by the ladder from the time-scaled initial trajectory. Deterministic: ``seed`` is
     checked like every method's but changes nothing, and the result records none."""
     from threadpoolctl import threadpool_limits
@@ -251,7 +252,7 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
 
     check_seed(seed)
     budget = run_budget("slsqp", budget, *minimum_budget("slsqp"))
-    problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest)
+    problem = _problem(params, case, n_points or DEFAULT_POINTS, weights, measure, samples, T_bounds, rest, limits)
     tracker = Tracker(problem, budget, f"slsqp {case.name}", progress)
     setup = time.perf_counter()
     objective = ExactObjective(problem)
@@ -270,15 +271,18 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     return make_result(problem, "slsqp", tracker.best_x, None, tracker.evaluations, tracker.wall(), tracker.history,
                        {"budget": budget, "ladder_iterations": list(ITERATIONS),
                         "gradient": "exact, reverse mode (JAX) of the one implementation; d|x|/dx = 1 at x = 0",
-                        "constraints": "the gene box, which implies the angle bounds on every time grid"}, extra)
+                        "constraints": "the gene box, which implies the angle bounds on every time grid; the "
+                                       "robot's limits (settings.limits) as smooth inequalities with exact "
+                                       "Jacobians (optimize.gradients.LimitConstraints)"}, extra)
 
 
 def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, sigma0=0.1, rest=DEFAULT_REST):
+              progress=None, T_bounds=None, n_points=None, sigma0=0.1, rest=DEFAULT_REST, limits=None):
     import cma
 
     seed = check_seed(seed)
-    problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest)
+    problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest,
+                       limits)
     popsize = cmaes_population(problem.n_var)
     budget = run_budget("cmaes", budget, *minimum_budget("cmaes", problem.n_var))
     tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)

@@ -58,11 +58,15 @@ import numpy as np
 from pymoo.core.problem import Problem
 
 from capaman_sim.cases import Case
-from capaman_sim.energy import check_measure
+from capaman_sim.dynamics import rnea_leg_first
+from capaman_sim.energy import check_measure, energy
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import initial_energy, trajectory_energy
 from capaman_sim.limits import LIMITS
-from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest
+from capaman_sim.trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest,
+                                    spline_samples)
+
+from .limits import TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, problem_limits, span_jerks
 
 DEFAULT_SAMPLES = 201
 # The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
@@ -142,10 +146,18 @@ class Evaluation:
     energy: np.ndarray  # E in the problem's measure (inf where outside the workspace)
     T: np.ndarray  # s
     violation: np.ndarray  # rad beyond the angle bounds on the grid (0 when within)
+    # relative excess beyond the robot's limits (optimize.limits: torque / tau_ref, slider travel
+    # / b, acceleration / its bound, jerk / its bound; the largest of them, 0 when within)
+    limit_violation: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.limit_violation is None:
+            self.limit_violation = np.zeros_like(np.asarray(self.violation, dtype=float))
 
     @property
     def feasible(self) -> np.ndarray:
-        return np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL)
+        return (np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL)
+                & (self.limit_violation <= LIMIT_TOLERANCE))
 
     @property
     def objective(self) -> np.ndarray:
@@ -155,7 +167,7 @@ class Evaluation:
     def penalised(self, penalty: float = PENALTY) -> np.ndarray:
         """f plus ``penalty`` per radian of bound violation: finite for any candidate inside the
         workspace, so that an optimiser can rank infeasible ones (inf outside it)."""
-        return np.where(np.isfinite(self.energy), self.f + penalty * self.violation, np.inf)
+        return np.where(np.isfinite(self.energy), self.f + penalty * (self.violation + self.limit_violation), np.inf)
 
 
 class TrajectoryProblem:
@@ -165,8 +177,11 @@ class TrajectoryProblem:
     """
 
     def __init__(self, params, case: Case, n_points: int = DEFAULT_POINTS, samples: int = DEFAULT_SAMPLES,
-                 measure: str = "absolute", weights=None, T_bounds=DEFAULT_T_BOUNDS, rest: str = DEFAULT_REST):
+                 measure: str = "absolute", weights=None, T_bounds=DEFAULT_T_BOUNDS, rest: str = DEFAULT_REST,
+                 limits: Limits | None = None):
         self.params, self.case = params, case
+        self.limits = problem_limits(params) if limits is None else limits
+        self._check_ends_in_range()
         self.n_points, self.samples = int(n_points), int(samples)
         self.rest = check_rest(rest)
         self.pinned = 3 if self.rest == "accel" else 2  # control points fixed at each end
@@ -191,6 +206,24 @@ class TrajectoryProblem:
         self.E0 = initial_energy(params, case, self.samples, self.measure, DEFAULT_POINTS)
         check_e0(params, case, self.E0, self.measure)
         self._basis = basis_matrix(self.n_points, self.samples, 0)
+
+    def _check_ends_in_range(self) -> None:
+        """Refuse, in one line naming the joint, a case whose start or end angle lies outside the
+        effective crank range: no trajectory between them can stay inside it (the gene box holds
+        every alpha_k(t) within [start, end], module docstring, so a range that holds both ends
+        holds the whole motion)."""
+        crank = self.limits.crank
+        joints = getattr(self.params, "crank_range_joint", None)
+        for k in range(3):
+            for label, angle in (("start", self.case.start[k]), ("end", self.case.end[k])):
+                if not crank[k, 0] - VIOLATION_TOL <= angle <= crank[k, 1] + VIOLATION_TOL:
+                    side = 0 if angle < crank[k, 0] else 1
+                    joint = f"joint {np.asarray(joints)[k, side]}" if joints is not None else f"crank_{k + 1}"
+                    raise CapamanError(
+                        f"{self.case.name}: alpha_{k + 1}'s {label} angle {np.degrees(angle):.2f} deg lies outside "
+                        f"the range [{np.degrees(crank[k, 0]):.2f}, {np.degrees(crank[k, 1]):.2f}] deg that "
+                        f"{joint} allows (margins applied): no motion from start to end stays inside it "
+                        "(--limits none optimises without the model's limits)")
 
     # -- parameterisation -----------------------------------------------------------------
     def decode(self, x) -> CubicBSplineTrajectory:
@@ -280,16 +313,48 @@ class TrajectoryProblem:
         return np.maximum(np.max(beyond, axis=(-2, -1)), 0.0)
 
     def evaluate(self, x) -> Evaluation:
-        """Objective, energy, duration and bound violation of every candidate in ``x`` (B, n_var)."""
+        """Objective, energy, duration, bound violation and limit violation of every candidate in
+        ``x`` (B, n_var)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         trajectories = self.decode(x)
-        energy = trajectory_energy(self.params, trajectories, self.samples, self.measure, check=False)
+        limits, T = self.limits, trajectories.duration
+        if limits.dynamic_active:  # energy, torques and slider travel from one Newton-Euler pass
+            energies, beyond = self._energy_and_dynamic_excess(trajectories.control_points, T)
+        else:
+            energies = trajectory_energy(self.params, trajectories, self.samples, self.measure, check=False)
+            beyond = np.zeros(len(x))
+        control = trajectories.control_points
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if np.isfinite(limits.accel):
+                beyond = np.maximum(beyond, np.max(np.abs(knot_accelerations(control, T)), axis=(-2, -1))
+                                    / limits.accel - 1.0)
+            if np.isfinite(limits.jerk):
+                beyond = np.maximum(beyond, np.max(np.abs(span_jerks(control, T)), axis=(-2, -1))
+                                    / limits.jerk - 1.0)
         violation = self.bound_violation(x)
-        T = trajectories.duration
         k1, k2 = self.weights
         with np.errstate(over="ignore"):  # huge weights: f = inf, ranked last, never a result (make_result)
-            f = k1 * energy / self.E0 + k2 * T / self.T0
-        return Evaluation(f=f, energy=energy, T=T, violation=violation)
+            f = k1 * energies / self.E0 + k2 * T / self.T0
+        return Evaluation(f=f, energy=energies, T=T, violation=violation, limit_violation=np.maximum(beyond, 0.0))
+
+    def _energy_and_dynamic_excess(self, control, T):
+        """E (B,) (+inf outside the workspace) and the relative excess beyond the torque and
+        slider limits on the grid (B,): :func:`~capaman_sim.evaluation.energy_and_validity`'s
+        pass, with the torques and slider travel it computes kept."""
+        t, alpha, alpha_dot, alpha_ddot = spline_samples(control, T, self.samples)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            tau_platform, tau_legs, _, motion = rnea_leg_first(self.params, alpha, alpha_dot, alpha_ddot, None, False)
+            tau = tau_platform + tau_legs
+            value = energy(t, tau, alpha_dot, self.measure, leg_axis=0)
+        valid = np.all(motion.valid, axis=-1)
+        energies = np.where(valid & np.isfinite(value), value, np.inf)
+        beyond = np.zeros(len(T))
+        if self.limits.torque_active:
+            beyond = np.maximum(beyond, excess(tau, self.limits.torque, self.params.torque_scale))
+        if self.limits.slider_active:
+            beyond = np.maximum(beyond, excess(motion.slider, self.limits.slider,
+                                               float(np.mean(self.params.crank_length))))
+        return energies, beyond
 
     def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
         """:meth:`Evaluation.penalised` of the candidates ``x``."""
@@ -302,7 +367,7 @@ class TrajectoryProblem:
             fine = check_samples(self.samples, self.n_points)
             self._checked = self if fine == self.samples else TrajectoryProblem(
                 self.params, self.case, n_points=self.n_points, samples=fine, measure=self.measure,
-                weights=self.weights, T_bounds=self.T_bounds, rest=self.rest)
+                weights=self.weights, T_bounds=self.T_bounds, rest=self.rest, limits=self.limits)
         return self._checked
 
 
@@ -318,16 +383,19 @@ class PymooProblem(Problem):
 
 
 class ParetoProblem(Problem):
-    """Two objectives, (E / E0, T / T0), with the angle bounds as a constraint (G <= 0): the
-    violation beyond :data:`VIOLATION_TOL`, the round-off :attr:`Evaluation.feasible` allows too
-    (a leg that holds still sits exactly on both its bounds)."""
+    """Two objectives, (E / E0, T / T0), with the angle bounds and the robot's limits as
+    constraints (G <= 0): the angle violation beyond :data:`VIOLATION_TOL`, the round-off
+    :attr:`Evaluation.feasible` allows too (a leg that holds still sits exactly on both its
+    bounds), and the relative limit violation beyond :data:`~optimize.limits.TOLERANCE`."""
 
     def __init__(self, problem: TrajectoryProblem):
-        super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
+        super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=2, xl=problem.xl, xu=problem.xu)
         self.inner = problem
 
     def _evaluate(self, x, out, *args, **kwargs):
         e = self.inner.evaluate(x)
         energy = np.where(np.isfinite(e.energy), e.energy, 1e6 * self.inner.E0)
         out["F"] = np.column_stack([energy / self.inner.E0, e.T / self.inner.T0])
-        out["G"] = np.where(np.isfinite(e.energy), e.violation - VIOLATION_TOL, 1.0)[:, None]
+        finite = np.isfinite(e.energy)
+        out["G"] = np.column_stack([np.where(finite, e.violation - VIOLATION_TOL, 1.0),
+                                    np.where(finite, e.limit_violation - LIMIT_TOLERANCE, 1.0)])

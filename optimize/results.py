@@ -50,6 +50,8 @@ NAME_PARTS = {
     "model": lambda value, case: None if value is None else f"model-{Path(value).stem}",
     "calibration": lambda value, case: None if _calibration_name(value) in (None, "nominal")
     else f"cal{_calibration_name(value)}",
+    # optimize.limits.Limits.label: "none" (the paper's problem), "amax<deg/s^2>", "tau<N m>", ...
+    "limits_label": lambda value, case: None if value is None else f"lim{value}",
 }
 
 
@@ -163,14 +165,16 @@ def make_result(problem, method: str, x, seed, evaluations: int, wall_time: floa
     for grid, on in ((problem, scores), (checked, check)):
         if not on.feasible[0]:
             raise CapamanError(f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
-                               f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad): no result")
+                               f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad, limit "
+                               f"violation {on.limit_violation[0]:.3g} of the bound's scale): no result")
     if not (np.isfinite(check.objective[0]) and np.isfinite(scores.objective[0])):
         raise CapamanError(f"{case_method}: f of eq. 13 = {check.objective[0]} is not finite (weights K1 K2 = "
                            f"{problem.weights[0]:g} {problem.weights[1]:g}): no result")
     trajectory = problem.decode(x)
     evaluation = evaluate_trajectory(problem.params, trajectory, checked.samples)
     settings = dict(settings, samples=checked.samples, search_samples=problem.samples, n_points=problem.n_points,
-                    T_bounds=list(problem.T_bounds), energy_measure=problem.measure, rest=problem.rest)
+                    T_bounds=list(problem.T_bounds), energy_measure=problem.measure, rest=problem.rest,
+                    limits=problem.limits.to_json(), limits_label=problem.limits.label)
     search = {"samples": problem.samples, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
               "E0": problem.E0, "energy_error": float(scores.energy[0]) - evaluation.energy[problem.measure]}
     return OptimizationResult(

@@ -1,0 +1,146 @@
+"""The robot's limits as constraints of eq. 13: motor torques, joint ranges and a servo bound.
+
+A trajectory the optimisers return must be one the robot of the model can run and the reference
+servo can follow (``docs/energy-and-optimisation.md``, "Limits"):
+
+* **motor torque**: tau_k(t) within ``torque`` [low, high] (N m, (3, 2)), the model's
+  ``RobotParameters.torque_limit`` (its motors' force ranges; +-inf where unlimited) unless
+  ``--torque-limit`` sets |tau| <= value for every motor;
+* **joint ranges**: alpha_k(t) within ``crank`` (rad, (3, 2): the effective crank range, where
+  the crank, follower and coupler ranges of the model meet) and the slider travel s_k(t) within
+  ``slider`` (m, (3, 2));
+* **servo bound**: |alpha_ddot_k(t)| <= ``accel`` (rad/s^2) and |alpha_dddot_k(t)| <= ``jerk``
+  (rad/s^3), so that the reference feedback servo follows the motion at the model's timestep.
+
+A cubic B-spline's acceleration is piecewise linear and its jerk piecewise constant, so both
+peak at the knots (the acceleration at t = 0 is the start step of a rest-to-rest spline): the
+bounds are checked there, exactly, by :func:`knot_accelerations` and :func:`span_jerks`, linear in
+the control points. ``--limits none`` is the paper's problem: every limit off (the angle bounds of
+eq. 13 always hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from capaman_sim.errors import CapamanError
+
+# The servo bound (docs/energy-and-optimisation.md, "The servo bound"): the reference feedback
+# servo (kp 10000 N m/rad, kv 9.5 N m s/rad, RK4 at 0.5 ms) follows a rest-to-rest motion within
+# its 1 % RMS torque figure where the crank accelerations stay within DEFAULT_MAX_ACCEL.
+DEFAULT_MAX_ACCEL = 500.0  # rad/s^2
+DEFAULT_MAX_JERK = np.inf  # rad/s^3: off unless asked for
+MODES = ("model", "none")
+TOLERANCE = 1e-9  # relative excess tolerated (round-off at an active bound)
+
+
+def _pairs(value, what: str) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    if array.shape != (3, 2):
+        raise CapamanError(f"{what} must be (3, 2) [low, high] per leg, got shape {array.shape}")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Limits:
+    """The limits one problem is optimised under (SI units; +-inf where a limit is off)."""
+
+    torque: np.ndarray  # (3, 2) N m
+    crank: np.ndarray  # (3, 2) rad
+    slider: np.ndarray  # (3, 2) m
+    accel: float  # rad/s^2
+    jerk: float  # rad/s^3
+    mode: str = "model"
+    label: str | None = None  # the part of a result's name when not the default limits (None at it)
+
+    @property
+    def torque_active(self) -> bool:
+        return bool(np.any(np.isfinite(self.torque)))
+
+    @property
+    def slider_active(self) -> bool:
+        return bool(np.any(np.isfinite(self.slider)))
+
+    @property
+    def dynamic_active(self) -> bool:
+        """Whether the torques or the slider travel need the dynamics on the grid."""
+        return self.torque_active or self.slider_active
+
+    def to_json(self) -> dict:
+        """The record a result carries (``settings["limits"]``): SI units, null where off."""
+        finite = lambda a: [[float(v) if np.isfinite(v) else None for v in row] for row in np.asarray(a)]  # noqa: E731
+        scalar = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
+        return {"mode": self.mode, "torque_nm": finite(self.torque), "crank_rad": finite(self.crank),
+                "slider_m": finite(self.slider), "max_accel_rad_s2": scalar(self.accel),
+                "max_jerk_rad_s3": scalar(self.jerk)}
+
+
+def _positive(value, what: str, unit: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise CapamanError(f"{what} must be a number of {unit}, got {value!r}") from None
+    if not value > 0:  # NaN too
+        raise CapamanError(f"{what} must be positive ({unit}; 'inf' for no bound), got {value:g}")
+    return value
+
+
+def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, torque_limit=None) -> Limits:
+    """The limits of a problem on ``params``: ``mode`` "model" (the model's motor and joint limits
+    and the servo bound) or "none" (the paper's problem: no limit beyond the angle bounds).
+    ``max_accel`` (rad/s^2), ``max_jerk`` (rad/s^3) and ``torque_limit`` (N m, |tau| for every
+    motor) override one bound each, in either mode (``inf`` relaxes it); None keeps the mode's."""
+    if mode not in MODES:
+        raise CapamanError(f"limits must be one of {', '.join(MODES)}, got {mode!r}")
+    off = np.tile([-np.inf, np.inf], (3, 1))
+    if mode == "none":
+        torque, crank, slider, accel, jerk = off, off, off, np.inf, np.inf
+    else:
+        torque = _pairs(getattr(params, "torque_limit", off), "the torque limit")
+        crank, slider = _pairs(params.crank_range, "the crank range"), _pairs(params.slider_range, "the slider range")
+        accel, jerk = DEFAULT_MAX_ACCEL, DEFAULT_MAX_JERK
+    parts = [] if mode == "model" else ["none"]
+    if max_accel is not None:
+        accel = _positive(max_accel, "the acceleration bound", "rad/s^2")
+        parts.append(f"amax{np.degrees(accel):g}")
+    if max_jerk is not None:
+        jerk = _positive(max_jerk, "the jerk bound", "rad/s^3")
+        parts.append(f"jmax{np.degrees(jerk):g}")
+    if torque_limit is not None:
+        value = _positive(torque_limit, "the torque limit", "N m")
+        torque = np.tile([-value, value], (3, 1))
+        parts.append(f"tau{value:g}")
+    return Limits(torque=torque, crank=crank, slider=slider, accel=float(accel), jerk=float(jerk), mode=mode,
+                  label="-".join(parts) or None)
+
+
+def knot_accelerations(control_points, duration):
+    """alpha_ddot (rad/s^2) at the N_p knots of cubic B-splines, (..., 3, N_p): exact peaks of
+    the piecewise-linear acceleration (numpy or JAX)."""
+    p = control_points
+    n = p.shape[-1] - 2
+    second = p[..., :-2] - 2 * p[..., 1:-1] + p[..., 2:]
+    T = duration[..., None, None] if hasattr(duration, "ndim") and duration.ndim else duration
+    return second * (n - 1) ** 2 / T**2
+
+
+def span_jerks(control_points, duration):
+    """alpha_dddot (rad/s^3) in the N_p - 1 spans, (..., 3, N_p - 1): constant in each span."""
+    p = control_points
+    n = p.shape[-1] - 2
+    third = p[..., 3:] - 3 * p[..., 2:-1] + 3 * p[..., 1:-2] - p[..., :-3]
+    T = duration[..., None, None] if hasattr(duration, "ndim") and duration.ndim else duration
+    return third * (n - 1) ** 3 / T**3
+
+
+def excess(values, bounds, scale):
+    """Largest excursion of ``values`` (3, ..., S) leg-first beyond ``bounds`` (3, 2), over the
+    samples, divided by ``scale``: (...) >= 0 (0 within). Infinite bounds never bind."""
+    lo = bounds[:, 0].reshape((3,) + (1,) * (values.ndim - 1))
+    hi = bounds[:, 1].reshape((3,) + (1,) * (values.ndim - 1))
+    with np.errstate(invalid="ignore"):
+        beyond = np.maximum(values - hi, lo - values)
+    beyond = np.where(np.isnan(beyond), 0.0, beyond)  # inf - inf cannot happen: bounds are (low, high)
+    return np.maximum(np.max(beyond, axis=(0, -1)), 0.0) / scale
