@@ -549,21 +549,28 @@ def cmd_validate(args) -> int:
 
 def cmd_optimize(args) -> int:
     from capaman_sim.evaluation import check_trajectory
-    from optimize.problem import check_weights
+    from capaman_sim.trajectory import DEFAULT_POINTS
+    from optimize.problem import TrajectoryProblem, check_weights
     from optimize.report import comparison_lines
     from optimize.sweep import run_sweep
 
     methods = list(METHODS) if args.method == "all" else [args.method]
     if args.weights is not None:
         check_weights(args.weights)  # not both zero (each is within its limit already)
+    from optimize.limits import overrides_label, resolve_limits
+
+    limits = _limit_overrides(args)
     cases = _load_cases(args.case)
     _, params, calibration = _calibrated(args)
     for case in cases:  # refuse an infeasible case before any run
         check_trajectory(params, case.initial_trajectory(rest=args.rest or DEFAULT_REST))
+        TrajectoryProblem(params, case, n_points=DEFAULT_POINTS, rest=args.rest or DEFAULT_REST,
+                          limits=resolve_limits(params, case, limits))  # ends outside a joint range: one line
     _check_outputs({}, _inputs(args, cases), folders={"--out": args.out})
     jobs = [{"case": case.source, "case_key": case.key, "case_definition": case.to_dict(), "method": method,
              "weights": args.weights, "seed": args.seed, "rest": args.rest, "budget": args.budget,
-             "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json()}
+             "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json(),
+             "limits": limits, "limits_label": overrides_label(limits)}
             for case in cases for method in methods]
     if args.dask:  # workers on other machines get the model's text (calibrated), not a path on this one
         from capaman_sim.recording.portable_model import portable_mjcf
@@ -598,22 +605,28 @@ def cmd_pareto(args) -> int:
     from optimize.pareto import front_marks, pareto_study, plot_front
     from optimize.results import settings_suffix
 
+    from optimize.limits import overrides_label, resolve_limits
+
+    limits = _limit_overrides(args)
     _, params, calibration = _calibrated(args)
     case = load_case(args.case)
     check_trajectory(params, case.initial_trajectory())
+    limits = resolve_limits(params, case, limits)  # one line where the case's ends leave a joint range
     out = Path(args.out)
     _check_outputs({}, _inputs(args, [case]), folders={"--out": out})
     from .progress import Steps
 
     with Steps(f"pareto {case.name}", 1, "steps") as bar:
-        study = pareto_study(params, case, measure=args.energy, seed=args.seed, progress=bar, budget=args.budget)
+        study = pareto_study(params, case, measure=args.energy, seed=args.seed, progress=bar, budget=args.budget,
+                             limits=limits)
         bar.note(f"pareto {case.name}: our weighted optimum (slsqp)")
         ours = run_method("slsqp", params, case, measure=args.energy, seed=args.seed, budget=args.budget,
-                          calibration=calibration)
+                          calibration=calibration, limits=limits)
     marks = front_marks(params, case, study, ours)
     stem = f"pareto_{case.key}" + settings_suffix(case, {"measure": args.energy, "budget": args.budget,
                                                          "model": _custom_model(args),
-                                                         "calibration": calibration.name}) \
+                                                         "calibration": calibration.name,
+                                                         "limits_label": overrides_label(_limit_overrides(args))}) \
         + ("" if args.seed == 0 else f"_seed{args.seed}")
     plot_front(out / f"{stem}.png", study, case, marks)
     study["marks"] = {k: list(v) for k, v in marks.items()}
@@ -676,6 +689,37 @@ def cmd_calibrate(args) -> int:
     if args.json is not None:
         _write_json(args.json, report)
     return 0
+
+
+def _limit_options(parser) -> None:
+    """--limits, --max-accel, --max-jerk, --torque-limit (optimize.limits; degrees here, SI inside)."""
+    parser.add_argument("--limits", choices=("model", "none"), default=None,
+                        help="the robot's limits the optimiser honours: model (its motor torques, joint ranges and "
+                             "the servo's acceleration bound; the default) or none (the paper's problem: the angle "
+                             "bounds only)")
+    parser.add_argument("--max-accel", type=_number, default=None, metavar="DEG/S^2",
+                        help="peak crank acceleration bound in deg/s^2 ('inf' relaxes it; default: the servo "
+                             "bound, 500 rad/s^2, with --limits model)")
+    parser.add_argument("--max-jerk", type=_number, default=None, metavar="DEG/S^3",
+                        help="peak crank jerk bound in deg/s^3 (default none)")
+    parser.add_argument("--torque-limit", type=_number, default=None, metavar="NM",
+                        help="|tau| bound of every crank motor in N m (default: the model's motor limits)")
+
+
+def _limit_overrides(args) -> dict | None:
+    """The limit settings of the command line as optimize.limits keywords (SI), checked; None
+    when none is given."""
+    import numpy as np
+
+    from optimize.limits import overrides_label
+
+    overrides = {"mode": args.limits,
+                 "max_accel": None if args.max_accel is None else float(np.radians(args.max_accel)),
+                 "max_jerk": None if args.max_jerk is None else float(np.radians(args.max_jerk)),
+                 "torque_limit": args.torque_limit}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    overrides_label(overrides)  # one line on a bound that is not positive
+    return overrides or None
 
 
 def _rest_option(parser, what: str = "of a case's initial trajectory") -> None:
@@ -787,6 +831,7 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--budget", type=_limited(_integer, "budget"), default=None, help="objective evaluations per run (default per method)")
     op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
     _rest_option(op, "of the optimised trajectories")
+    _limit_options(op)
     op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
     op.add_argument("--dask", default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
@@ -800,6 +845,7 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("--budget", type=_limited(_integer, "budget"), default=None, metavar="EVALUATIONS",
                     help="objective evaluations for each front and for the weighted optimum (default: NSGA-II "
                          "100 x 100, SLSQP up to 200 iterations per duration)")
+    _limit_options(pa)
     pa.add_argument("--out", type=_path, default="out/pareto", help="output folder (default %(default)s)")
     pa.set_defaults(run=cmd_pareto)
 

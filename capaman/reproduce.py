@@ -1,8 +1,10 @@
 """``capaman reproduce``: the paper's section 6 end to end, and a report a researcher would read.
 
 For each of the five cases: optimise (the time-scaling baseline, the faithful GA, SLSQP and
-CMA-ES), replay the best optimum on the reduced basis (:func:`validated_optimum`) in MuJoCo and
-cross-validate it against the analytic torques,
+CMA-ES, each under the robot's limits: ``optimize.limits``), replay the best optimum whatever its
+method and basis (:func:`validated_optimum`) in MuJoCo and cross-validate it against the analytic
+torques, optimise it once more by SLSQP without the limits (``limits="none"``, the paper's
+problem) to show what the limits cost in f,
 log that replay to MCAP, render it to MP4, and plot the crank angles, the platform path and the
 torques; then optimise again with zero end accelerations as well (``rest="accel"``: SLSQP and
 CMA-ES) and cross-validate that optimum too, reported beside the paper-faithful one (f, T, peak
@@ -68,37 +70,38 @@ QUICK = {"budgets": {"timescale": None, "ga": 40_000, "slsqp": 1_500, "cmaes": 3
          "ga_seeds": 1}
 REPOSITORY = Path(__file__).resolve().parent.parent
 REST_METHODS = ("slsqp", "cmaes")  # optimised again with zero end accelerations
-CASE_STEPS = ("rest-accel replay", "replay", "full-resolution replay", "video", "figures")  # after the optimisers, per case
+CASE_STEPS = ("rest-accel replay", "replay", "slsqp without limits", "video", "figures")  # after the optimisers, per case
 
 
-def validated_optimum(runs: dict):
-    """The optimum reproduce replays and cross-validates: the best of SLSQP and CMA-ES on the
-    reduced basis (N_p = 8, 10 under rest accel). SLSQP's full-resolution optimum (N_p = 80) has
-    the lower f, reached by a start and a stop about three times sharper (peak crank acceleration
-    ~900 rad/s^2 against ~300), which the reference feedback-alone servo follows to 1.1-2.2 % RMS
-    torque, beyond the 1 % its figure allows (README, "capaman optimize"); replayed, its verdict
-    says so. The reduced basis keeps the optimum smooth enough for that servo."""
-    reduced = [r for r in (runs["slsqp"], runs["cmaes"]) if r.n_points < DEFAULT_POINTS]
-    return min(reduced, key=lambda r: r.objective)
+def validated_optimum(runs: dict, within=None):
+    """The optimum reproduce replays and cross-validates: the lowest f on the check grid among
+    all the ``runs`` (every method, every basis). Under the robot's limits (``optimize.limits``,
+    the default problem) every one of them is a motion the reference servo follows, so the best
+    one is the one proved. ``within(result) -> bool``, if given, keeps only the runs it accepts
+    (the calibrated table, which optimises the paper's problem without the limits, validates its
+    best optimum within the model's limits)."""
+    candidates = [r for r in runs.values() if within is None or within(r)]
+    if not candidates:
+        raise CapamanError("no optimum lies within the robot's limits: nothing to validate")
+    return min(candidates, key=lambda r: r.objective)
 
 
-def peak_acceleration(trajectory, samples: int = 2001) -> float:
-    """The largest |alpha_ddot_k| (rad/s^2) of a trajectory on ``samples`` instants."""
-    return float(np.max(np.abs(trajectory.sample(samples).alpha_ddot)))
+def within_limits(params, case, result) -> bool:
+    """Whether ``result``'s trajectory keeps the model's limits (``optimize.limits``, the default
+    problem) on its check grid."""
+    from optimize.problem import TrajectoryProblem, check_samples
+
+    problem = TrajectoryProblem(params, case, n_points=result.n_points, rest=result.rest,
+                                samples=check_samples(result.settings.get("search_samples", 201), result.n_points))
+    return bool(problem.evaluate(problem.encode(result.trajectory)[None]).feasible[0])
 
 
-def full_resolution_verdict(model, params, runs: dict, validated, model_path):
-    """The best optimum of SLSQP and CMA-ES whatever its basis, replayed and judged as the
-    validated one is, or ``None`` when it is the validated one. Its verdict is reported as it
-    is, failing figures marked, beside the validated optimum's; it does not enter reproduce's
-    exit status, which the validated optima decide (the report says so)."""
-    best = min((runs["slsqp"], runs["cmaes"]), key=lambda r: r.objective)
-    if best is validated:
-        return None
-    verdict = judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path)
-    return {"method": best.method, "n_points": best.n_points, "objective": best.objective, "T": best.T,
-            "peak_acceleration": peak_acceleration(best.trajectory),
-            "validation": verdict.to_json()}, verdict
+def peak_acceleration(trajectory) -> float:
+    """The largest |alpha_ddot_k| (rad/s^2) of a trajectory: at its knots, where the piecewise-linear
+    acceleration of a cubic B-spline peaks (the start step of a rest-to-rest spline included)."""
+    from optimize.limits import knot_accelerations
+
+    return float(np.max(np.abs(knot_accelerations(trajectory.control_points, trajectory.duration))))
 
 
 def machine_facts() -> dict:
@@ -159,16 +162,16 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     cases = list(cases) if cases is not None else all_cases()
     fronts = front_cases(cases)
 
-    def result_file(case, method, rest="velocity", calibration=record.name):
+    def result_file(case, method, rest="velocity", calibration=record.name, limits=None):
         """The results/ path of a run, named by what made it (optimize.results.result_name)."""
         budget = settings["budgets"][method]
         return "results/" + result_name(case, method, 0, {
             "rest": rest, "budget": None if budget in (None, DEFAULT_BUDGETS[method]) else budget,
-            "model": model_setting, "calibration": calibration})
+            "model": model_setting, "calibration": calibration, "limits_label": limits})
 
     table_cases = paper_table_cases(cases)
     steps = len(cases) * (len(settings["budgets"]) + len(REST_METHODS) + len(CASE_STEPS)) + len(fronts) \
-        + len(table_cases) * (len(settings["budgets"]) + 3)
+        + len(table_cases) * (len(settings["budgets"]) + 2)
     done = 0
 
     def step(text):
@@ -185,7 +188,6 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
     all_runs = {}  # (case key, method): result, reused by the calibrated table when it is this run's calibration
     fine_grid = {}
     verdicts = {}
-    full_resolution = {}  # key: verdict of the full-resolution optimum, reported, not in the exit status
     settings_replay = ReplaySettings()
     for case in cases:
         n, key = case.name, case.key
@@ -221,10 +223,10 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
         verdict = judge(replays, model_path)
         verdicts[key] = verdict
         timings["replay_and_validation"] = time.perf_counter() - clock
-        step(f"{n} replay of the full-resolution optimum, validation")
-        full = full_resolution_verdict(model, params, runs, best, model_path)
-        if full is not None:
-            full_resolution[key] = full[1]
+        step(f"{n} slsqp without the robot's limits (the paper's problem)")
+        unlimited = run_method("slsqp", params, case, seed=0, budget=settings["budgets"]["slsqp"],
+                               calibration=record, limits={"mode": "none"})
+        unlimited.save(out / result_file(case, "slsqp", limits="none"))
         step(f"{n} video")
         clock = time.perf_counter()
         video = render_states(model, replays.feedback.t, replays.feedback.qpos, folders["videos"] / f"{key}.mp4",
@@ -250,8 +252,12 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
             "figures": {k: v.relative_to(out).as_posix() for k, v in figures.items()},
             "results": {m: result_file(case, m) for m in runs},
             "wall_time": {**{m: r.wall_time for m, r in runs.items()}, **timings},
-            "full_resolution": full[0] if full is not None else None,
             "n_points": best.n_points, "peak_acceleration": peak_acceleration(best.trajectory),
+            "limits": best.settings.get("limits"),
+            "without_limits": {"method": "slsqp", "objective": unlimited.objective, "T": unlimited.T,
+                               "peak_acceleration": peak_acceleration(unlimited.trajectory),
+                               "peak_torque": max(unlimited.peak_torque),
+                               "result": result_file(case, "slsqp", limits="none")},
             "rest_accel": {"best_method": rest_best.method, "objective": {m: r.objective for m, r in rest_runs.items()},
                            "T": rest_best.T, "energy": rest_best.energy, "peak_torque": max(rest_best.peak_torque),
                            "n_points": rest_best.n_points, "validation": rest_verdict.to_json(),
@@ -272,16 +278,15 @@ def reproduce(out_dir, quick: bool = False, model_path=None, progress=None, case
                                     "epsilon_constraint": {"T": study["epsilon_constraint"]["T"],
                                                            "E": study["epsilon_constraint"]["E"]}}
     data["comparison"] = comparison_lines(results, cases)
-    reuse = all_runs if record.name == "paper" else {}
+    reuse = {}  # the calibrated table is the paper's problem (no limits): this run's optima are not its
     data["paper_calibration"] = paper_table(model_path, table_cases, settings, out, step, result_file, data, fine_grid,
-                                            verdicts, reuse, full_resolution)
+                                            verdicts, reuse)
     data["bounds_on_finer_grid"] = fine_grid
     data["all_passed"] = (all(v.all_passed for v in verdicts.values()) and all(fine_grid.values()))
-    data["full_resolution_all_passed"] = all(v.all_passed for v in full_resolution.values())
     data["wall_time"] = time.perf_counter() - start
     data["machine"]["load_average_at_end"] = machine_facts()["load_average_1_5_15_min"]
     write_json(out / "reproduce.json", data)  # NaN and infinities refused: JSON has neither
-    atomic_write(out / "report.md", report_markdown(data, verdicts, full_resolution))
+    atomic_write(out / "report.md", report_markdown(data, verdicts))
     if progress is not None:
         progress(steps, steps, "report written")
     return data
@@ -312,14 +317,13 @@ def _summary(result) -> dict:
             "evaluations": result.evaluations, "wall_time": result.wall_time}
 
 
-def paper_table(model_path, cases, settings, out, step, result_file, data, fine_grid, verdicts, reuse,
-                full_resolution) -> dict:
+def paper_table(model_path, cases, settings, out, step, result_file, data, fine_grid, verdicts, reuse) -> dict:
     """The paper's table on the ``paper`` calibration of the model file: every method of
     ``settings["budgets"]`` per case (reusing ``reuse[(case key, method)]`` where this run is that
     calibration already), the GA over ``settings["ga_seeds"]`` seeds, and the validated optimum
-    of each case (:func:`validated_optimum`) replayed and judged (its verdict added to
-    ``verdicts`` as ``<key>_calpaper``), the full-resolution one too (added to
-    ``full_resolution`` under the same key)."""
+    of each case (:func:`validated_optimum`: the best within the model's limits, since the table
+    optimises the paper's problem, ``limits="none"``) replayed and judged (its verdict added to
+    ``verdicts`` as ``<key>_calpaper``)."""
     model, params, calibration = calibrated_parameters(model_path, "paper")
     report = calibration_report(calibrated_parameters(model_path, "nominal")[1], shown_path(model_path, out))
     seeds = int(settings["ga_seeds"])
@@ -331,29 +335,21 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
             if (case.key, method) in reuse:
                 runs[method] = reuse[(case.key, method)]
             else:
-                runs[method] = run_method(method, params, case, seed=0, budget=budget, calibration=calibration)
-                runs[method].save(out / result_file(case, method, calibration="paper"))
+                runs[method] = run_method(method, params, case, seed=0, budget=budget, calibration=calibration,
+                                          limits={"mode": "none"})
+                runs[method].save(out / result_file(case, method, calibration="paper", limits="none"))
                 fine_grid[f"{case.name}/{method}/paper calibration"] = _bounds_hold(runs[method], case, data)
-            files[method] = result_file(case, method, calibration="paper")
+            files[method] = result_file(case, method, calibration="paper", limits="none")
         step(f"{case.name} faithful GA over {seeds} seeds, paper calibration")
-        ga = [runs["ga"]] + [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"])
-                             for seed in range(1, seeds)]
-        best = validated_optimum(runs)
+        ga = [runs["ga"]] + [run_method("ga", params, case, seed=seed, budget=settings["budgets"]["ga"],
+                                        limits={"mode": "none"}) for seed in range(1, seeds)]
+        best = validated_optimum(runs, within=lambda r: within_limits(params, case, r))
         # on a run that is on the paper calibration already, these are the optima replayed and judged above
         judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))
         step(f"{case.name} replay of the validated calibrated optimum, validation")
         verdict = (verdicts[case.key] if judged
                    else judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path))
-        step(f"{case.name} replay of the full-resolution calibrated optimum, validation")
-        if not judged:
-            full = full_resolution_verdict(model, params, runs, best, model_path)
-        elif data["cases"][case.key]["full_resolution"] is None:
-            full = None
-        else:
-            full = data["cases"][case.key]["full_resolution"], full_resolution[case.key]
         verdicts[f"{case.key}_calpaper"] = verdict
-        if full is not None:
-            full_resolution[f"{case.key}_calpaper"] = full[1]
         p, (k1, k2) = case.paper_optimum, case.weights
         f = np.array([r.objective for r in ga])
         table["cases"][case.key] = {
@@ -370,8 +366,7 @@ def paper_table(model_path, cases, settings, out, step, result_file, data, fine_
                              r.control_points - case.initial_trajectory().control_points)))) for r in ga],
                          "wall_time": [r.wall_time for r in ga]},
             "best_method": best.method, "validation": verdict.to_json(), "n_points": best.n_points,
-            "peak_acceleration": peak_acceleration(best.trajectory),
-            "full_resolution": full[0] if full is not None else None}
+            "peak_acceleration": peak_acceleration(best.trajectory)}
     rows = table["cases"]
     table["time_scaling_dT"] = {k: rows[k]["methods"]["timescale"]["T"] - rows[k]["paper"]["T"]
                                 for k in TIME_SCALING_CASES if k in rows}
@@ -459,7 +454,7 @@ def _list(values, fmt: str = "{:.3f}") -> str:
     return " / ".join(fmt.format(v) for v in values)
 
 
-def paper_calibration_markdown(data: dict, verdicts: dict, full_resolution: dict) -> list[str]:
+def paper_calibration_markdown(data: dict, verdicts: dict) -> list[str]:
     """The report's section on the calibrated model: why our table differs from the paper's, in
     the report's own words and numbers, then the calibrated table, the GA over its seeds and the
     cross-validation of the calibrated optima."""
@@ -534,7 +529,6 @@ def paper_calibration_markdown(data: dict, verdicts: dict, full_resolution: dict
     lines += ["Each case's validated calibrated optimum (the best on the reduced basis), replayed in MuJoCo on the calibrated model:", ""]
     lines += figure_table({k: verdicts[k] for k in keys},
                           {f"{k}_calpaper": f"{c['name']} ({c['best_method']})" for k, c in table["cases"].items()})
-    lines += [""] + full_resolution_lines({f"{k}_calpaper": c for k, c in table["cases"].items()}, full_resolution)
     lines += [""]
     return lines
 
@@ -586,34 +580,30 @@ def rest_accel_lines(data: dict) -> list[str]:
     return lines
 
 
-def full_resolution_lines(cases: dict, full_resolution: dict) -> list[str]:
-    """The full-resolution optima (``cases[key]["full_resolution"]``) beside the validated ones:
-    f, N_p, peak crank acceleration, then every figure of their replays (``{key: Verdict}``), a
-    failing one marked as failing."""
-    keys = [k for k in cases if k in full_resolution]
+def limits_cost_lines(cases: dict) -> list[str]:
+    """What the robot's limits cost in f: each case's validated optimum (under the limits) beside
+    SLSQP's optimum of the paper's problem without them (``--limits none``), with the peak crank
+    acceleration and torque of each."""
+    keys = [k for k in cases if cases[k].get("without_limits")]
     if not keys:
         return []
-    lines = ["The best optimum of each case whatever its basis, replayed and judged the same way (its failing",
-             "figures are failures of the reference servo to follow the sharper motion, reported as they are;",
-             "`capaman reproduce` exits on the validated optima above):", "",
-             "| case | validated: f | N_p | peak accel (rad/s^2) | full resolution: f | N_p | peak accel (rad/s^2) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["What the robot's limits cost: each case's validated optimum (under the motor, joint and servo",
+             "limits of `optimize.limits`) beside SLSQP's optimum of the paper's problem without them",
+             "(`capaman optimize --limits none`), which the reference servo need not be able to follow:", "",
+             "| case | f with limits | peak accel (rad/s^2) | peak torque (N m) | f without | peak accel (rad/s^2) | "
+             "peak torque (N m) | cost in f |", "|---|---|---|---|---|---|---|---|"]
     for k in keys:
-        c, full = cases[k], cases[k]["full_resolution"]
-        validated_f = c["objective"][c["best_method"]] if "objective" in c else c["methods"][c["best_method"]]["f"]
-        lines.append(f"| {c['name']} | {validated_f:.4f} ({c['best_method']}) | {c['n_points']} | "
-                     f"{c['peak_acceleration']:.0f} | {full['objective']:.4f} ({full['method']}) | {full['n_points']} | "
-                     f"{full['peak_acceleration']:.0f} |")
-    lines += ["", "Every figure of the full-resolution optima:", ""]
-    lines += figure_table({k: full_resolution[k] for k in keys},
-                          {k: f"{cases[k]['name']} ({cases[k]['full_resolution']['method']}, N_p = "
-                              f"{cases[k]['full_resolution']['n_points']})" for k in keys})
+        c, free = cases[k], cases[k]["without_limits"]
+        f = c["objective"][c["best_method"]]
+        lines.append(f"| {c['name']} | {f:.4f} ({c['best_method']}, N_p = {c['n_points']}) | "
+                     f"{c['peak_acceleration']:.0f} | {c['peak_torque']:.3f} | {free['objective']:.4f} | "
+                     f"{free['peak_acceleration']:.0f} | {free['peak_torque']:.3f} | {f - free['objective']:+.4f} |")
     return lines
 
 
-def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
-    """The report of a reproduction: its data, the verdict of each case's validated optimum
-    (``{key: Verdict}``) and of its full-resolution optimum (``{key: Verdict}``, where it differs)."""
+def report_markdown(data: dict, verdicts: dict) -> str:
+    """The report of a reproduction: its data and the verdict of each case's validated optimum
+    (``{key: Verdict}``)."""
     numbers = list(data["cases"])
     lines = ["# CaPaMan: optimal trajectories reproduced and cross-validated in MuJoCo", "",
              "Saramago, Rosa and Oliveira, *Optimal trajectory of a parallel structure for different combinations",
@@ -630,14 +620,11 @@ def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
     lines += [("Every optimum, here and on the calibrated model below, keeps alpha_k within [alpha_k^l, alpha_k^u] "
                "on a grid ten times finer than the optimiser's." if not failed
                else f"**Angle bounds broken on the finer grid by: {', '.join(failed)}.**"), ""]
-    lines += paper_calibration_markdown(data, verdicts, full_resolution)
+    lines += paper_calibration_markdown(data, verdicts)
     lines += ["## Cross-validation of each optimum in MuJoCo", "",
-              "Each case's best optimum on the reduced basis (N_p = 8; 10 with zero end accelerations) is",
-              "replayed in the closed-chain MJCF model. SLSQP's optimum of the full problem (N_p = 80) has the",
-              "lower f above, reached by a start and a stop about three times sharper, which the reference",
-              "feedback-alone servo does not follow within the 1 % its figure allows (its verdict follows the",
-              "table below, failing figures marked); the reduced basis keeps the motion smooth enough for that",
-              "servo, and these validated optima decide the exit status. The replay: inverse replay, a",
+              "Each case's best optimum (the lowest f on the check grid of every method and basis above, each",
+              "optimised under the robot's motor, joint and servo limits) is replayed in the closed-chain MJCF",
+              "model, and these verdicts decide the exit status. The replay: inverse replay, a",
               "feedback-alone servo with no analytic input, feed-forward plus a soft servo, and open loop",
               "(`validate/verdict.py` gives each tolerance and its reason). Every figure is taken at the",
               "model's own timestep with its own integrator (RK4, the plan looked up at every stage); the",
@@ -645,7 +632,7 @@ def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
               "the step in planned acceleration at t = 0, derived from the servo's bandwidth, and the whole",
               "motion is reported beside them.", ""]
     lines += figure_table({key: verdicts[key] for key in numbers}, {key: data["cases"][key]["name"] for key in numbers})
-    lines += [""] + full_resolution_lines(data["cases"], full_resolution)
+    lines += [""] + limits_cost_lines(data["cases"])
     lines += ["", "### Zero end accelerations (`--rest accel`)", "",
               "The paper's splines start and stop at rest with zero rates but not zero accelerations, so an",
               "optimum starts with a step in acceleration that no servo follows at once (the start window",
@@ -659,11 +646,7 @@ def report_markdown(data: dict, verdicts: dict, full_resolution: dict) -> str:
     lines += figure_table({key: verdicts[key] for key in rest_keys},
                           {key: data["cases"][key.removesuffix("_restaccel")]["name"] + " rest accel" for key in rest_keys})
     lines += ["", ("**All validation figures of the validated optima within tolerance.**" if data["all_passed"]
-               else "**Some validation figures of the validated optima exceed their tolerance.**")
-              + ("" if not full_resolution else " The full-resolution optima: "
-                 + ("every figure within tolerance." if data["full_resolution_all_passed"] else
-                    "some figures beyond their tolerance (marked ✗ above); they do not enter the exit status."))
-              , ""]
+               else "**Some validation figures of the validated optima exceed their tolerance.**"), ""]
     lines += ["## Each case: angles, path, torques", "",
               "Crank angles against time (the paper's Fig. 3, 5, 6, 8, 9), the platform centre's path with equal",
               "scales on the three axes (Fig. 4, 7), and the analytic torque against MuJoCo's for the best optimum.",

@@ -23,7 +23,9 @@ CASE_DIR = Path(__file__).resolve().parent / "cases"
 CASE_NUMBERS = (1, 2, 3, 4, 5)
 PACKAGED_CASES = ("case3_fitted",)  # case files of this package loaded by name: case 3 with fitted directions
 PAPER_FIGURES = ("E0", "T_opt", "E_opt")  # the [paper] table of a case file, in the paper's units
-CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper")  # of a case file
+# of a case file; the last four set the limits the optimisers honour (optimize.limits)
+CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper",
+             "limits", "max_accel_deg", "max_jerk_deg", "torque_limit")
 MAX_ANGLE_DEG = 360.0  # |angle| in a case file: a crank angle is one turn at most (the workspace is far smaller)
 
 
@@ -128,6 +130,25 @@ def _leg_groups(data: dict, where: str) -> list:
     return groups
 
 
+def _limit_keys(data: dict, where: str) -> dict:
+    """The limit keys of a case file, checked: ``limits`` "model" or "none", ``max_accel_deg``
+    (deg/s^2), ``max_jerk_deg`` (deg/s^3) and ``torque_limit`` (N m) positive numbers or "inf"."""
+    out = {}
+    if "limits" in data:
+        if data["limits"] not in ("model", "none"):
+            raise CaseError(f"{where}: 'limits' must be \"model\" or \"none\", got {repr(data['limits'])[:40]}")
+        out["limits"] = data["limits"]
+    for key in ("max_accel_deg", "max_jerk_deg", "torque_limit"):
+        if key in data:
+            value = data[key]
+            if value == "inf":
+                value = float("inf")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise CaseError(f"{where}: '{key}' must be a positive number or \"inf\", got {repr(value)[:40]}")
+            out[key] = value if np.isfinite(value) else "inf"
+    return out
+
+
 def case_from_dict(data: dict, source: str = "") -> Case:
     """Validate a parsed case file and build its :class:`Case`. A case whose key is one of this
     package's cases (``case1`` .. ``case5``, ``case3_fitted``) must be that case: results are named
@@ -177,6 +198,7 @@ def case_from_dict(data: dict, source: str = "") -> Case:
                   "T0": float(T0), "equal_legs": [list(g) for g in groups], "paper": dict(paper)}
     if number is not None:
         definition["number"] = number
+    definition.update(_limit_keys(data, where))
     case = Case(number=number, title=title, start=start, end=end,
                 weights=(float(weights[0]), float(weights[1])), T0=float(T0),
                 equal_legs=tuple(tuple(g) for g in groups), paper=dict(paper), source=source,

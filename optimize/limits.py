@@ -116,6 +116,50 @@ def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, t
                   label="-".join(parts) or None)
 
 
+# A case file's keys for the limits (degrees there, SI here): capaman_sim.cases reads them.
+CASE_LIMIT_KEYS = {"limits": "mode", "max_accel_deg": "max_accel", "max_jerk_deg": "max_jerk",
+                   "torque_limit": "torque_limit"}
+
+
+def case_overrides(case) -> dict:
+    """The limit settings a case file gives (``limits``, ``max_accel_deg`` deg/s^2, ``max_jerk_deg``
+    deg/s^3, ``torque_limit`` N m) as :func:`problem_limits` keywords in SI units."""
+    definition = getattr(case, "definition", None) or {}
+    out = {}
+    for key, name in CASE_LIMIT_KEYS.items():
+        if key in definition:
+            value = definition[key]
+            value = float(value) if key != "limits" else value  # "inf" as text in a case file
+            out[name] = float(np.radians(value)) if key.endswith("_deg") else value
+    return out
+
+
+def resolve_limits(params, case, overrides=None) -> Limits:
+    """The limits of a problem of ``case`` on ``params``: the model's, then the case file's
+    settings (:func:`case_overrides`), then ``overrides`` (a :class:`Limits`, which is taken as it
+    is, or a dict of :func:`problem_limits` keywords, e.g. from the command line; None values
+    keep the case's)."""
+    if isinstance(overrides, Limits):
+        return overrides
+    settings = case_overrides(case)
+    settings.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    return problem_limits(params, **settings)
+
+
+def overrides_label(overrides) -> str | None:
+    """The name part of results optimised under ``overrides`` (a dict of :func:`problem_limits`
+    keywords; None or all None: the default limits, no part)."""
+    settings = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if not settings or settings == {"mode": "model"}:
+        return None
+    off = np.tile([-np.inf, np.inf], (3, 1))
+
+    class Unlimited:  # the label does not depend on the model
+        torque_limit, crank_range, slider_range = off, off, off
+
+    return problem_limits(Unlimited, **settings).label
+
+
 def knot_accelerations(control_points, duration):
     """alpha_ddot (rad/s^2) at the N_p knots of cubic B-splines, (..., 3, N_p): exact peaks of
     the piecewise-linear acceleration (numpy or JAX)."""

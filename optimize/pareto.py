@@ -59,7 +59,7 @@ def front_minimum_budget(problem: TrajectoryProblem, durations) -> tuple[int, st
 
 
 def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absolute", samples=DEFAULT_SAMPLES,
-                       n_points=REDUCED_POINTS, progress=None, budget=None) -> dict:
+                       n_points=REDUCED_POINTS, progress=None, budget=None, limits=None) -> dict:
     """Minimum energy at each fixed duration (s). Returns T, E (J) and E0 on the check grid
     (:meth:`~optimize.problem.TrajectoryProblem.checked`; ``search``: on the optimiser's grid),
     the genes and evaluations. ``budget``, if given, is the number of objective evaluations to
@@ -69,7 +69,7 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
     durations = np.asarray(sorted(durations), dtype=float)
     bounds = (min(durations.min(), case.T0) * 0.999, max(durations.max(), case.T0) * 1.001)
     problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                                weights=(1.0, 0.0), T_bounds=bounds)
+                                weights=(1.0, 0.0), T_bounds=bounds, limits=limits)
     share = None if budget is None else _front_budget(problem, durations, budget) // len(durations)
     tracker = Tracker(problem, 10**9, f"pareto {case.name}")
     G, g = problem.linear_bound_constraints()
@@ -124,7 +124,7 @@ def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
 
 
 def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=REDUCED_POINTS, pop_size=100,
-          generations=100, seed=0, T_bounds=(0.1, 3.0), progress=None) -> dict:
+          generations=100, seed=0, T_bounds=(0.1, 3.0), progress=None, limits=None) -> dict:
     """NSGA-II front on (E / E0, T / T0), its E and E0 reported on the check grid as
     :func:`epsilon_constraint`'s; the initial population holds the time-scaled initial
     trajectory over the duration range besides random candidates. ``progress(done, total,
@@ -139,7 +139,7 @@ def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=RE
                 progress(algorithm.n_iter, generations, f"NSGA-II generation {algorithm.n_iter} of {generations}")
 
     problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                                weights=(1.0, 1.0), T_bounds=T_bounds)
+                                weights=(1.0, 1.0), T_bounds=T_bounds, limits=limits)
     rng = np.random.default_rng(seed)
     seeded = np.stack([problem.initial_x(T) for T in np.geomspace(*T_bounds, pop_size // 2)])
     random = problem.xl + rng.random((pop_size - len(seeded), problem.n_var)) * (problem.xu - problem.xl)
@@ -159,32 +159,36 @@ def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=RE
 
 
 def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed=0, durations=DEFAULT_DURATIONS,
-                 progress=None, nsga_generations=100, budget=None) -> dict:
+                 progress=None, nsga_generations=100, budget=None, limits=None) -> dict:
     """Both fronts, their hypervolumes and the time-scaling curve of the initial trajectory.
     ``budget``, if given, is each front's number of objective evaluations, kept (NSGA-II: that
     many over its population of 100, so ``budget // 100`` generations instead of
     ``nsga_generations``), and at least :func:`front_minimum_budget`. ``progress(done, total,
     text)``, if given, follows the durations of the epsilon-constraint front and then the NSGA-II
-    generations."""
+    generations. ``limits`` (:func:`~optimize.limits.resolve_limits`: None for the model's and the
+    case's) constrain both fronts: candidates beyond them are infeasible (the epsilon-constraint
+    front's penalty, NSGA-II's constraint)."""
     seed = check_seed(seed)
     if budget is not None:  # both fronts keep it: refused at once if either cannot
         budget = _front_budget(TrajectoryProblem(params, case, n_points=REDUCED_POINTS, samples=samples,
-                                                 measure=measure, weights=(1.0, 0.0)), durations, budget)
+                                                 measure=measure, weights=(1.0, 0.0), limits=limits), durations,
+                              budget)
     generations = nsga_generations if budget is None else budget // NSGA_POPULATION
     steps = len(durations) + generations
     report = None if progress is None else (lambda done, total, text: progress(done, steps, text))
-    eps = epsilon_constraint(params, case, durations, measure, samples, progress=report, budget=budget)
+    eps = epsilon_constraint(params, case, durations, measure, samples, progress=report, budget=budget, limits=limits)
     shifted = None if progress is None else (lambda done, total, text: progress(len(durations) + done, steps, text))
     front = nsga2(params, case, measure, samples, pop_size=NSGA_POPULATION, seed=seed, generations=generations,
-                  progress=shifted)
+                  progress=shifted, limits=limits)
     scaling_problem = TrajectoryProblem(params, case, samples=samples, measure=measure, weights=(1.0, 0.0),
-                                        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001))
+                                        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001),
+                                        limits=limits)
     scaled = scaling_problem.checked().evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
     E0, T0 = eps["E0"], eps["T0"]
     normalise = lambda T, E: np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])  # noqa: E731
     return {
         "case": case.number, "case_key": case.key, "case_definition": case.to_dict(), "measure": measure, "E0": E0, "T0": T0, "reference_point": list(REFERENCE_POINT),
-        "epsilon_constraint": eps, "nsga2": front,
+        "epsilon_constraint": eps, "nsga2": front, "limits": scaling_problem.limits.to_json(),
         "time_scaling": {"T": list(map(float, durations)), "E": scaled.energy.tolist()},
         "hypervolume": {"epsilon_constraint": hypervolume(normalise(eps["T"], eps["E"])),
                         "nsga2": hypervolume(normalise(front["T"], front["E"])),

@@ -66,7 +66,7 @@ from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest,
                                     spline_samples)
 
-from .limits import TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, problem_limits, span_jerks
+from .limits import TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, resolve_limits, span_jerks
 
 DEFAULT_SAMPLES = 201
 # The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
@@ -178,9 +178,9 @@ class TrajectoryProblem:
 
     def __init__(self, params, case: Case, n_points: int = DEFAULT_POINTS, samples: int = DEFAULT_SAMPLES,
                  measure: str = "absolute", weights=None, T_bounds=DEFAULT_T_BOUNDS, rest: str = DEFAULT_REST,
-                 limits: Limits | None = None):
+                 limits: Limits | dict | None = None):
         self.params, self.case = params, case
-        self.limits = problem_limits(params) if limits is None else limits
+        self.limits = resolve_limits(params, case, limits)
         self._check_ends_in_range()
         self.n_points, self.samples = int(n_points), int(samples)
         self.rest = check_rest(rest)

@@ -63,7 +63,8 @@ def run_job(job: dict, progress=None) -> dict:
     saves the document (:func:`run_sweep`), so results never land on a worker's disk."""
     params = _job_parameters(job)
     case = job_case(job)
-    kwargs = {key: job[key] for key in ("weights", "budget", "measure", "samples", "rest") if job.get(key) is not None}
+    kwargs = {key: job[key] for key in ("weights", "budget", "measure", "samples", "rest", "limits")
+              if job.get(key) is not None}
     result = run_method(job["method"], params, case, seed=job.get("seed", 0), progress=progress,
                         calibration=job_calibration(job), **kwargs)
     return result.to_json()

@@ -446,3 +446,153 @@ def test_a_sweep_checks_every_budget_before_any_run(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "is below its minimum" in err, err
         assert not out.exists() or not any(out.iterdir())
+
+
+# -- the robot's limits as constraints (optimize.limits) ----------------------------------------
+
+def _limited(params, torque=None, slider=None):
+    import dataclasses
+
+    changes = {}
+    if torque is not None:
+        changes["torque_limit"] = np.tile([-torque, torque], (3, 1))
+    if slider is not None:
+        changes["slider_range"] = np.asarray(slider, dtype=float)
+    return dataclasses.replace(params, **changes)
+
+
+def _peaks(params, result):
+    from optimize.limits import knot_accelerations
+
+    from capaman_sim.evaluation import evaluate_trajectory
+
+    trajectory = result.trajectory
+    evaluation = evaluate_trajectory(params, trajectory, result.settings["samples"])
+    accel = float(np.max(np.abs(knot_accelerations(trajectory.control_points, trajectory.duration))))
+    return float(np.max(evaluation.peak_torque)), accel
+
+
+def test_the_limits_are_read_from_the_model_and_none_drops_them(params, cases):
+    from optimize.limits import DEFAULT_MAX_ACCEL, problem_limits, resolve_limits
+
+    limits = problem_limits(params)
+    np.testing.assert_array_equal(limits.crank, params.crank_range)
+    np.testing.assert_array_equal(limits.slider, params.slider_range)
+    np.testing.assert_array_equal(limits.torque, params.torque_limit)
+    assert limits.accel == DEFAULT_MAX_ACCEL and limits.label is None
+    free = problem_limits(params, "none")
+    assert not free.dynamic_active and free.accel == np.inf and free.label == "none"
+    tight = resolve_limits(_limited(params, torque=0.5), cases[0], {"max_accel": np.radians(20000.0)})
+    np.testing.assert_array_equal(tight.torque, np.tile([-0.5, 0.5], (3, 1)))
+    assert tight.accel == pytest.approx(np.radians(20000.0)) and tight.label == "amax20000"
+    with pytest.raises(CapamanError, match="must be positive"):
+        problem_limits(params, max_accel=-1.0)
+
+
+def test_a_candidate_beyond_a_limit_is_infeasible_and_ranked_by_its_excess(params, cases):
+    # the feasibility rule CMA-ES, the GA and the fronts rank by: the relative excess of torque,
+    # slider travel, acceleration and jerk, added to the penalty and a constraint of the fronts
+    from optimize.problem import ParetoProblem
+
+    case = cases[0]
+    fast = TrajectoryProblem(params, case, limits={"mode": "none"})
+    x = fast.initial_x(0.15)[None]  # the initial shape at 0.15 s: 6 x 80 deg / T^2 = 372 rad/s^2 at the start
+    peak_accel = float(np.max(np.abs(fast.decode(x[0]).sample(201).alpha_ddot)))
+    assert fast.evaluate(x).feasible[0]
+    for limits in ({"max_accel": 0.5 * peak_accel}, {"torque_limit": 0.3}, {"max_jerk": 100.0}):
+        problem = TrajectoryProblem(params, case, limits=limits)
+        scores = problem.evaluate(x)
+        assert not scores.feasible[0] and scores.limit_violation[0] > 0.1, limits
+        assert scores.penalised()[0] > fast.evaluate(x).penalised()[0] + 10, limits
+        out = {}
+        ParetoProblem(problem)._evaluate(x, out)
+        assert out["G"][0, 1] > 0 and out["G"][0, 0] <= 0, limits
+    relaxed = TrajectoryProblem(params, case, limits={"max_accel": 2 * peak_accel})
+    assert relaxed.evaluate(x).feasible[0]
+
+
+@pytest.mark.parametrize("method", ["slsqp", "cmaes"])
+def test_every_optimiser_keeps_the_motor_torque_limit(params, cases, method):
+    # each motor limited to 0.5 N m, below the 0.87 N m case 1's initial trajectory needs: the
+    # optimum's analytic peak torque on the check grid stays within it; without it, it does not
+    robot = _limited(params, torque=0.5)
+    budget = {"slsqp": 1500, "cmaes": 3000}[method]
+    free = run_method(method, params, cases[0], budget=budget)
+    assert _peaks(params, free)[0] > 0.6
+    result = run_method(method, robot, cases[0], budget=budget)
+    assert _peaks(robot, result)[0] <= 0.5 * (1 + 1e-9)
+    assert result.settings["limits"]["torque_nm"] == [[-0.5, 0.5]] * 3
+    assert result.objective > free.objective
+
+
+def test_slsqp_keeps_the_servo_bound_and_without_limits_does_not(params, cases):
+    from optimize.limits import DEFAULT_MAX_ACCEL
+
+    limited = run_slsqp(params, cases[0], budget=1500)
+    free = run_slsqp(params, cases[0], budget=1500, limits={"mode": "none"})
+    assert _peaks(params, limited)[1] <= DEFAULT_MAX_ACCEL * (1 + 1e-9) < _peaks(params, free)[1]
+    assert free.objective < limited.objective
+    assert free.settings["limits"]["mode"] == "none" and free.settings["limits_label"] == "none"
+    tighter = run_slsqp(params, cases[0], budget=1500, limits={"max_accel": 200.0, "max_jerk": 5000.0})
+    from optimize.limits import span_jerks
+
+    trajectory = tighter.trajectory
+    assert _peaks(params, tighter)[1] <= 200.0 * (1 + 1e-9)
+    assert np.max(np.abs(span_jerks(trajectory.control_points, trajectory.duration))) <= 5000.0 * (1 + 1e-9)
+
+
+def test_the_optimum_stays_inside_a_slider_range_the_initial_trajectory_crosses(params, cases):
+    from capaman_sim.dynamics import rnea
+
+    case = cases[2]  # case 3: the platform moves sideways, the sliders travel
+    grid = case.initial_trajectory().sample(401)
+    slider = rnea(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot).motion.slider
+    reach = np.max(np.abs(slider), axis=0)
+    narrow = np.column_stack([-0.8 * reach, 0.8 * reach])  # crossed by the initial trajectory
+    narrow[reach < 1e-6] = [-0.08, 0.08]
+    robot = _limited(params, slider=narrow)
+    for method, budget in (("slsqp", 1500), ("cmaes", 3000)):
+        result = run_method(method, robot, case, budget=budget)
+        grid = result.trajectory.sample(4001)
+        travel = rnea(robot, grid.alpha, grid.alpha_dot, grid.alpha_ddot).motion.slider
+        assert np.all(travel <= narrow[:, 1] + 1e-9) and np.all(travel >= narrow[:, 0] - 1e-9), method
+
+
+def test_a_case_whose_ends_leave_a_joint_range_is_refused_in_one_line(params, cases, capsys, tmp_path):
+    import dataclasses
+
+    robot = dataclasses.replace(params, crank_range=np.tile(np.radians([60.0, 120.0]), (3, 1)))
+    with pytest.raises(CapamanError, match=r"alpha_1's start angle 50.00 deg lies outside the range \[60.00, 120.00\]"):
+        TrajectoryProblem(robot, cases[0])
+    wide = dataclasses.replace(params, crank_range=np.tile(np.radians([45.0, 135.0]), (3, 1)))
+    TrajectoryProblem(wide, cases[0], n_points=8)  # a range that holds both ends holds every motion between
+
+
+def test_the_command_line_sets_and_relaxes_the_limits_and_names_the_results(capsys, tmp_path):
+    out = tmp_path / "out"
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--limits", "none"]) == 0
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--max-accel", "20000",
+                 "--torque-limit", "3"]) == 0
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["case1_timescale.json", "case1_timescale_limamax20000-tau3.json", "case1_timescale_limnone.json"]
+    document = json.loads((out / "case1_timescale_limamax20000-tau3.json").read_text())
+    assert document["settings"]["limits"]["max_accel_rad_s2"] == pytest.approx(np.radians(20000.0))
+    assert document["settings"]["limits"]["torque_nm"] == [[-3.0, 3.0]] * 3
+    capsys.readouterr()
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--max-accel", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("capaman: error: the acceleration bound must be positive")
+
+
+def test_a_case_file_sets_the_limits(params, tmp_path):
+    from capaman_sim.cases import load_case
+
+    text = (tmp_path / "slow.toml")
+    text.write_text('title = "slow"\nstart_deg = [50, 50, 50]\nend_deg = [130, 130, 130]\nequal_legs = [[1, 2, 3]]\n'
+                    'weights = [0.8, 0.2]\nT0 = 0.3\nmax_accel_deg = 5000\ntorque_limit = "inf"\n')
+    problem = TrajectoryProblem(params, load_case(str(text)))
+    assert problem.limits.accel == pytest.approx(np.radians(5000.0)) and not problem.limits.torque_active
+    text.write_text(text.read_text().replace("5000", "-1"))
+    with pytest.raises(CapamanError, match="'max_accel_deg' must be a positive number"):
+        load_case(str(text))

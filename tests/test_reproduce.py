@@ -74,24 +74,29 @@ def test_every_optimum_passes_every_figure_at_the_models_timestep(reproduced):
     assert "Zero end accelerations (`--rest accel`)" in (out / "report.md").read_text()
 
 
-def test_the_full_resolution_optima_are_replayed_and_every_failing_figure_is_marked(reproduced):
-    # the optimum with the lowest f (SLSQP at N_p = 80) is replayed too, and the report marks each
-    # of its figures beyond tolerance as failing, as it does the validated optima's
+def test_the_validated_optimum_is_the_best_of_every_method_and_basis_and_within_the_limits(reproduced):
+    # the optimum replayed is the lowest f on the check grid among all the runs of a case (SLSQP's
+    # N_p = 80 optimum among them), each run under the robot's limits; its verdict decides the exit
+    # status (all passed above), and the separate "full resolution" table is gone
     out, data = reproduced
     report = (out / "report.md").read_text()
-    rows = list(data["cases"].values()) + list(data["paper_calibration"]["cases"].values())
-    full = [row for row in rows if row["full_resolution"] is not None]
-    assert full, "SLSQP's full-resolution optimum had the lower f in no case"
-    validations = [row["validation"] for row in rows] + [row["full_resolution"]["validation"] for row in full]
+    for key, case in data["cases"].items():
+        f = case["objective"]
+        assert f[case["best_method"]] == min(f.values()), key
+        document = json.loads((out / case["results"][case["best_method"]]).read_text())
+        limits = document["settings"]["limits"]
+        assert limits["mode"] == "model" and limits["max_accel_rad_s2"] is not None
+        assert case["peak_acceleration"] <= limits["max_accel_rad_s2"] * (1 + 1e-9), key
+        free = case["without_limits"]  # the paper's problem, no limits: never worse in f
+        assert free["objective"] <= f[case["best_method"]] + 1e-9, key
+        free_document = json.loads((out / free["result"]).read_text())
+        assert free_document["settings"]["limits"]["mode"] == "none" and free["result"].endswith("_limnone.json")
+    assert "full resolution" not in report.lower() and "What the robot's limits cost" in report
+    validations = [row["validation"] for row in data["cases"].values()]
+    validations += [row["validation"] for row in data["paper_calibration"]["cases"].values()]
     validations += [case["rest_accel"]["validation"] for case in data["cases"].values()]
-    for row in full:
-        f_validated = row["objective"][row["best_method"]] if "objective" in row else row["methods"][row["best_method"]]["f"]
-        assert row["full_resolution"]["n_points"] == 80 and row["full_resolution"]["objective"] < f_validated
-        assert row["full_resolution"]["validation"]["figures"]["timestep"] == 0.0005
     failing = sum(not ok for v in validations for ok in v["passed"].values())
     assert report.count("**✗**") == failing
-    assert data["full_resolution_all_passed"] == all(row["full_resolution"]["validation"]["all_passed"] for row in full)
-    assert ("do not enter the exit status" in report) != data["full_resolution_all_passed"]
 
 
 def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reproduced):
@@ -143,9 +148,10 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
         assert row["validation"]["all_passed"]
         for method, link in row["results"].items():
             document = json.loads((out / link).read_text())
-            ending = "_calpaper_seed0.json" if method in SEEDED_METHODS else "_calpaper.json"
+            ending = "_calpaper_limnone_seed0.json" if method in SEEDED_METHODS else "_calpaper_limnone.json"
             assert link.endswith(ending) and document["settings"]["calibration"] == table["calibration"]
             assert document["objective"] == row["methods"][method]["f"]
+            assert document["settings"]["limits"]["mode"] == "none"  # the calibrated table: the paper's problem
     report = (out / "report.md").read_text()
     section = report[report.index("## The paper's table on a model calibrated"):report.index("## Cross-validation")]
     for words in ("A/G", "floor", "jointly **", "unit factor", "The unit hypothesis", "excluded",
