@@ -704,6 +704,9 @@ def _limit_options(parser) -> None:
                         help="peak crank jerk bound in deg/s^3 (default none)")
     parser.add_argument("--torque-limit", type=_number, default=None, metavar="NM",
                         help="|tau| bound of every crank motor in N m (default: the model's motor limits)")
+    parser.add_argument("--servo-error", type=_number, default=None, metavar="NM",
+                        help="bound on the reference servo's predicted RMS torque error from the plan's jerk steps, "
+                             "N m ('inf' relaxes it; default 0.35 %% of tau_ref with --limits model)")
 
 
 def _limit_overrides(args) -> dict | None:
@@ -716,7 +719,7 @@ def _limit_overrides(args) -> dict | None:
     overrides = {"mode": args.limits,
                  "max_accel": None if args.max_accel is None else float(np.radians(args.max_accel)),
                  "max_jerk": None if args.max_jerk is None else float(np.radians(args.max_jerk)),
-                 "torque_limit": args.torque_limit}
+                 "torque_limit": args.torque_limit, "servo_error": args.servo_error}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     overrides_label(overrides)  # one line on a bound that is not positive
     return overrides or None

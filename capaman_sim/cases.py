@@ -23,9 +23,9 @@ CASE_DIR = Path(__file__).resolve().parent / "cases"
 CASE_NUMBERS = (1, 2, 3, 4, 5)
 PACKAGED_CASES = ("case3_fitted",)  # case files of this package loaded by name: case 3 with fitted directions
 PAPER_FIGURES = ("E0", "T_opt", "E_opt")  # the [paper] table of a case file, in the paper's units
-# of a case file; the last four set the limits the optimisers honour (optimize.limits)
+# of a case file; the last five set the limits the optimisers honour (optimize.limits)
 CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper",
-             "limits", "max_accel_deg", "max_jerk_deg", "torque_limit")
+             "limits", "max_accel_deg", "max_jerk_deg", "torque_limit", "servo_error")
 MAX_ANGLE_DEG = 360.0  # |angle| in a case file: a crank angle is one turn at most (the workspace is far smaller)
 
 
@@ -138,7 +138,7 @@ def _limit_keys(data: dict, where: str) -> dict:
         if data["limits"] not in ("model", "none"):
             raise CaseError(f"{where}: 'limits' must be \"model\" or \"none\", got {repr(data['limits'])[:40]}")
         out["limits"] = data["limits"]
-    for key in ("max_accel_deg", "max_jerk_deg", "torque_limit"):
+    for key in ("max_accel_deg", "max_jerk_deg", "torque_limit", "servo_error"):
         if key in data:
             value = data[key]
             if value == "inf":

@@ -224,12 +224,18 @@ def _limit_function(structure, samples: int):
         from capaman_sim.dynamics import rnea_leg_first
         from capaman_sim.trajectory import spline_samples
 
+        from .limits import knot_states
+
         def aggregates(values, control, duration, scales):
             params = TracedParameters(structure, values)
             _, a, a_dot, a_ddot = spline_samples(control, duration, samples, True)
             tau_platform, tau_legs, _, motion = rnea_leg_first(params, a, a_dot, a_ddot, None, False)
-            z = jnp.concatenate([(tau_platform + tau_legs) * scales[0], -(tau_platform + tau_legs) * scales[0],
-                                 motion.slider * scales[1], -motion.slider * scales[1]])  # (12, S)
+            knots = rnea_leg_first(params, *knot_states(control, duration), None, False)  # where alpha_ddot peaks
+            tau = jnp.concatenate([tau_platform + tau_legs, knots[0] + knots[1]], axis=-1) * scales[0]
+            slider = motion.slider * scales[1]
+            pad = jnp.full((3, tau.shape[-1] - slider.shape[-1]), -jnp.inf)  # the knots hold no slider figure
+            slider = jnp.concatenate([slider, pad], axis=-1)
+            z = jnp.concatenate([tau, -tau, slider, jnp.concatenate([-motion.slider * scales[1], pad], axis=-1)])
             top = jax.lax.stop_gradient(jnp.max(z, axis=-1, keepdims=True))
             ks = top[:, 0] + jnp.log(jnp.sum(jnp.exp(KS_RHO * (z - top)), axis=-1)) / KS_RHO
             return ks, jnp.all(motion.valid)
@@ -257,7 +263,7 @@ class LimitConstraints:
     Rows of limits that are off (infinite) are left out; each row keeps a relative margin
     :data:`SLSQP_MARGIN` so that SLSQP's final point is feasible, not at round-off beyond."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, servo: bool = True):
         self.problem = problem
         limits = problem.limits
         self.A, self.c = problem.gene_map()
@@ -270,6 +276,11 @@ class LimitConstraints:
             if np.isfinite(bound):
                 rows = operator(eye, problem.T0)[:, legs, :].reshape(3 * (n + 2), -1).T  # (rows, 3 (N + 2))
                 self.linear.append((rows / bound, power))
+        self.quadratic = None  # the servo bound: (D4 rows per leg group (legs, N_p - 2, 3 (N_p + 2)), scale)
+        if servo and limits.servo_active and n >= 4:
+            from .limits import jerk_steps
+            steps = jerk_steps(eye, 1.0)[:, legs, :]  # (3 (N + 2), legs, N - 2): fourth differences x (N - 1)^3
+            self.quadratic = (np.moveaxis(steps, 0, -1), limits.servo_gain / (limits.servo_error**2 * problem.T0**7))
         self.dynamic = []  # (index in the 12 KS values, bound / scale) of the finite torque and slider bounds
         tau_ref, b = problem.params.torque_scale, float(np.mean(problem.params.crank_length))
         for block, (bounds, scale) in enumerate(((limits.torque, tau_ref), (limits.slider, b))):
@@ -286,7 +297,7 @@ class LimitConstraints:
 
     @property
     def active(self) -> bool:
-        return bool(self.linear or self.dynamic)
+        return bool(self.linear or self.dynamic or self.quadratic is not None)
 
     def __call__(self, x):
         """(g (m,), dg/dx (m, n_var)) at genes ``x`` (n_var,); g >= 0 where every limit holds."""
@@ -297,12 +308,23 @@ class LimitConstraints:
         for rows, power in self.linear:
             level = rows @ control  # alpha_ddot (or jerk) at T = T0, over its bound
             grad_genes = rows @ self.A
+            scale = x[-1] ** -power  # the level at the duration x_T T0, over the bound: 1 - it >= 0
             for sign in (1.0, -1.0):
-                values.append(x[-1] ** power * (1 - SLSQP_MARGIN) - sign * level)
+                values.append(1 - SLSQP_MARGIN - sign * level * scale)
                 jac = np.empty((len(level), len(x)))
-                jac[:, :-1] = -sign * grad_genes
-                jac[:, -1] = power * x[-1] ** (power - 1) * (1 - SLSQP_MARGIN)
+                jac[:, :-1] = -sign * scale * grad_genes
+                jac[:, -1] = sign * power * level * scale / x[-1]
                 jacobians.append(jac)
+        if self.quadratic is not None:  # 1 - r >= 0 per leg group, r = sqrt(c sum dj^2 / T) / delta
+            rows, scale = self.quadratic
+            steps = rows @ control  # (legs, N - 2): the jerk steps at T = T0 (times T0^3)
+            square = scale * np.sum(steps**2, axis=-1) / x[-1] ** 7  # r^2
+            ratio = np.sqrt(np.maximum(square, 1e-300))
+            values.append(1 - SLSQP_MARGIN - ratio)
+            jac = np.empty((len(steps), len(x)))
+            jac[:, :-1] = -(scale / x[-1] ** 7 / ratio)[:, None] * (np.einsum("li,lij->lj", steps, rows) @ self.A)
+            jac[:, -1] = 3.5 * ratio / x[-1]
+            jacobians.append(jac)
         if self.dynamic:
             with jax.enable_x64(True):
                 ks, d_control, d_duration, valid = (np.asarray(v) for v in self._function(

@@ -33,7 +33,8 @@ from scipy.optimize import minimize
 from .problem import TrajectoryProblem
 
 MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full problem
-ITERATIONS = (60, 60, 10)  # SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
+RUNGS_WITHOUT_SERVO = False
+ITERATIONS = (60, 100, 100)  # SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
 FTOL = 1e-10
 FINITE_CAP = 1e3  # f where a candidate leaves the workspace (its gradient is then zero)
 STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
@@ -78,7 +79,10 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     from .gradients import LimitConstraints
     from .methods import reduced_points  # the reduced basis: the first rung
 
-    limits = LimitConstraints(problem)
+    # the servo bound sums the squared jerk steps at the knots of the N_p = 80 spline: a rung's
+    # lifted spline has its steps only at the rung's few knots, so the bound would hold the rungs
+    # far from the optimum; the rungs get every other limit, the full genes all of them
+    limits_full, limits_rung = LimitConstraints(problem), LimitConstraints(problem, servo=False)
 
     levels = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(m for m in levels if m <= problem.n_points and m >= problem.pinned + 2)
@@ -122,6 +126,7 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
             return f, gradient if M is None else M.T @ gradient
 
         constraints = ()
+        limits = limits_full if M is None or not RUNGS_WITHOUT_SERVO else limits_rung
         if limits.active:  # the robot's limits on the full genes, pulled back to the rung's
             cache = {}
 
@@ -143,6 +148,8 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
             y = best["y"]
         x = np.clip(lift(y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
+        # the next stage starts from this one's point: the best feasible so far, or, where the
+        # rungs' limits leave the servo bound to the full genes, the rung's own optimum
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()
         stages.append({"n_points": level, "iterations": nit, "objective_calls": objective.calls - calls,

@@ -32,6 +32,10 @@ from capaman_sim.errors import CapamanError
 # its 1 % RMS torque figure where the crank accelerations stay within DEFAULT_MAX_ACCEL.
 DEFAULT_MAX_ACCEL = 500.0  # rad/s^2
 DEFAULT_MAX_JERK = np.inf  # rad/s^3: off unless asked for
+# The bound on the servo's predicted RMS torque error from the plan's jerk steps, as a fraction of
+# tau_ref (docs/energy-and-optimisation.md, "The servo bound"): 0.35 % of 1.95 N m = 6.8 mN m,
+# 0.7 of the 1 % figure on a motion whose RMS torque is half tau_ref.
+DEFAULT_SERVO_ERROR = 3.5e-3
 MODES = ("model", "none")
 TOLERANCE = 1e-9  # relative excess tolerated (round-off at an active bound)
 
@@ -52,6 +56,8 @@ class Limits:
     slider: np.ndarray  # (3, 2) m
     accel: float  # rad/s^2
     jerk: float  # rad/s^3
+    servo_error: float = np.inf  # N m: bound on the servo's predicted RMS torque error (:func:`servo_coefficient`)
+    servo_gain: float = 0.0  # N^2 m^2 s^7 / rad^2 ... : c of :func:`servo_coefficient` (0: no servo bound)
     mode: str = "model"
     label: str | None = None  # the part of a result's name when not the default limits (None at it)
 
@@ -64,6 +70,10 @@ class Limits:
         return bool(np.any(np.isfinite(self.slider)))
 
     @property
+    def servo_active(self) -> bool:
+        return bool(np.isfinite(self.servo_error) and self.servo_gain > 0)
+
+    @property
     def dynamic_active(self) -> bool:
         """Whether the torques or the slider travel need the dynamics on the grid."""
         return self.torque_active or self.slider_active
@@ -74,7 +84,9 @@ class Limits:
         scalar = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
         return {"mode": self.mode, "torque_nm": finite(self.torque), "crank_rad": finite(self.crank),
                 "slider_m": finite(self.slider), "max_accel_rad_s2": scalar(self.accel),
-                "max_jerk_rad_s3": scalar(self.jerk)}
+                "max_jerk_rad_s3": scalar(self.jerk),
+                "servo_error_nm": scalar(self.servo_error) if self.servo_active else None,
+                "servo_coefficient": self.servo_gain if self.servo_active else None}
 
 
 def _positive(value, what: str, unit: str) -> float:
@@ -87,20 +99,39 @@ def _positive(value, what: str, unit: str) -> float:
     return value
 
 
-def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, torque_limit=None) -> Limits:
+def servo_coefficient(params, case) -> float:
+    """c = mu^2 / (4 zeta omega_n^3) of the reference feedback servo on the largest reduced crank
+    inertia mu along ``case``'s initial trajectory (``capaman_sim.simulation.servo``): a step
+    dj in the planned jerk (at a knot of the spline) leaves the servo a torque error of energy
+    integral dtau^2 dt = c dj^2, so the RMS torque error over a motion of duration T is
+    sqrt(c sum dj^2 / T) (docs/energy-and-optimisation.md, "The servo bound")."""
+    from capaman_sim.simulation.replay import DEFAULT_GAINS
+    from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
+
+    gains = DEFAULT_GAINS["feedback"]
+    mu = float(np.max(np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(case.initial_trajectory())))))
+    omega = np.sqrt(gains.kp / mu)
+    zeta = gains.kv / (2 * np.sqrt(gains.kp * mu))
+    return float(mu**2 / (4 * zeta * omega**3))
+
+
+def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, torque_limit=None, servo_error=None,
+                   case=None) -> Limits:
     """The limits of a problem on ``params``: ``mode`` "model" (the model's motor and joint limits
     and the servo bound) or "none" (the paper's problem: no limit beyond the angle bounds).
     ``max_accel`` (rad/s^2), ``max_jerk`` (rad/s^3) and ``torque_limit`` (N m, |tau| for every
-    motor) override one bound each, in either mode (``inf`` relaxes it); None keeps the mode's."""
+    motor) and ``servo_error`` (N m, the servo bound, which needs ``case``) override one bound
+    each, in either mode (``inf`` relaxes it); None keeps the mode's."""
     if mode not in MODES:
         raise CapamanError(f"limits must be one of {', '.join(MODES)}, got {mode!r}")
     off = np.tile([-np.inf, np.inf], (3, 1))
     if mode == "none":
-        torque, crank, slider, accel, jerk = off, off, off, np.inf, np.inf
+        torque, crank, slider, accel, jerk, servo = off, off, off, np.inf, np.inf, np.inf
     else:
         torque = _pairs(getattr(params, "torque_limit", off), "the torque limit")
         crank, slider = _pairs(params.crank_range, "the crank range"), _pairs(params.slider_range, "the slider range")
         accel, jerk = DEFAULT_MAX_ACCEL, DEFAULT_MAX_JERK
+        servo = DEFAULT_SERVO_ERROR * params.torque_scale if hasattr(params, "moving_mass") else np.inf
     parts = [] if mode == "model" else ["none"]
     if max_accel is not None:
         accel = _positive(max_accel, "the acceleration bound", "rad/s^2")
@@ -112,13 +143,17 @@ def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, t
         value = _positive(torque_limit, "the torque limit", "N m")
         torque = np.tile([-value, value], (3, 1))
         parts.append(f"tau{value:g}")
-    return Limits(torque=torque, crank=crank, slider=slider, accel=float(accel), jerk=float(jerk), mode=mode,
-                  label="-".join(parts) or None)
+    if servo_error is not None:
+        servo = _positive(servo_error, "the servo error bound", "N m")
+        parts.append(f"servo{servo:g}")
+    gain = servo_coefficient(params, case) if np.isfinite(servo) and case is not None else 0.0
+    return Limits(torque=torque, crank=crank, slider=slider, accel=float(accel), jerk=float(jerk),
+                  servo_error=float(servo), servo_gain=gain, mode=mode, label="-".join(parts) or None)
 
 
 # A case file's keys for the limits (degrees there, SI here): capaman_sim.cases reads them.
 CASE_LIMIT_KEYS = {"limits": "mode", "max_accel_deg": "max_accel", "max_jerk_deg": "max_jerk",
-                   "torque_limit": "torque_limit"}
+                   "torque_limit": "torque_limit", "servo_error": "servo_error"}
 
 
 def case_overrides(case) -> dict:
@@ -143,7 +178,7 @@ def resolve_limits(params, case, overrides=None) -> Limits:
         return overrides
     settings = case_overrides(case)
     settings.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    return problem_limits(params, **settings)
+    return problem_limits(params, case=case, **settings)
 
 
 def overrides_label(overrides) -> str | None:
@@ -160,6 +195,23 @@ def overrides_label(overrides) -> str | None:
     return problem_limits(Unlimited, **settings).label
 
 
+def knot_states(control_points, duration):
+    """alpha, alpha_dot, alpha_ddot leg-first (3, ..., N_p) at the N_p knots of cubic B-splines
+    (control points (..., 3, N_p + 2) rad, durations (...) s; numpy or JAX). The acceleration,
+    piecewise linear, peaks there, and with it the inertial torque: the torque limit is checked at
+    the knots besides the time grid, which need not hold them."""
+    from capaman_sim.arrays import namespace
+
+    xp = namespace(control_points, duration)
+    p = xp.moveaxis(control_points, -2, 0)  # (3, ..., N + 2)
+    n = p.shape[-1] - 2
+    T = xp.asarray(duration)[..., None]
+    alpha = (p[..., :-2] + 4 * p[..., 1:-1] + p[..., 2:]) / 6
+    rate = (p[..., 2:] - p[..., :-2]) / 2 * (n - 1) / T
+    accel = (p[..., :-2] - 2 * p[..., 1:-1] + p[..., 2:]) * (n - 1) ** 2 / T**2
+    return alpha, rate, accel
+
+
 def knot_accelerations(control_points, duration):
     """alpha_ddot (rad/s^2) at the N_p knots of cubic B-splines, (..., 3, N_p): exact peaks of
     the piecewise-linear acceleration (numpy or JAX)."""
@@ -168,6 +220,24 @@ def knot_accelerations(control_points, duration):
     second = p[..., :-2] - 2 * p[..., 1:-1] + p[..., 2:]
     T = duration[..., None, None] if hasattr(duration, "ndim") and duration.ndim else duration
     return second * (n - 1) ** 2 / T**2
+
+
+def jerk_steps(control_points, duration):
+    """The steps of alpha_dddot (rad/s^3) at the N_p - 2 inner knots, (..., 3, N_p - 2): the
+    fourth differences of the control points over (T / (N_p - 1))^3."""
+    p = control_points
+    n = p.shape[-1] - 2
+    fourth = p[..., 4:] - 4 * p[..., 3:-1] + 6 * p[..., 2:-2] - 4 * p[..., 1:-3] + p[..., :-4]
+    T = duration[..., None, None] if hasattr(duration, "ndim") and duration.ndim else duration
+    return fourth * (n - 1) ** 3 / T**3
+
+
+def servo_error(limits: Limits, control_points, duration):
+    """The servo's predicted RMS torque error (N m) per leg, (..., 3): sqrt(c sum dj^2 / T)
+    (:func:`servo_coefficient`; 0 without jerk steps)."""
+    steps = jerk_steps(control_points, duration)
+    T = duration[..., None] if hasattr(duration, "ndim") and duration.ndim else duration
+    return np.sqrt(limits.servo_gain * np.sum(steps**2, axis=-1) / T)
 
 
 def span_jerks(control_points, duration):

@@ -66,7 +66,8 @@ from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest,
                                     spline_samples)
 
-from .limits import TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, resolve_limits, span_jerks
+from .limits import (TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, knot_states, resolve_limits,
+                     servo_error, span_jerks)
 
 DEFAULT_SAMPLES = 201
 # The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
@@ -331,6 +332,8 @@ class TrajectoryProblem:
             if np.isfinite(limits.jerk):
                 beyond = np.maximum(beyond, np.max(np.abs(span_jerks(control, T)), axis=(-2, -1))
                                     / limits.jerk - 1.0)
+            if limits.servo_active:
+                beyond = np.maximum(beyond, np.max(servo_error(limits, control, T), axis=-1) / limits.servo_error - 1.0)
         violation = self.bound_violation(x)
         k1, k2 = self.weights
         with np.errstate(over="ignore"):  # huge weights: f = inf, ranked last, never a result (make_result)
@@ -350,6 +353,9 @@ class TrajectoryProblem:
         energies = np.where(valid & np.isfinite(value), value, np.inf)
         beyond = np.zeros(len(T))
         if self.limits.torque_active:
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                knots = rnea_leg_first(self.params, *knot_states(control, T), None, False)
+            tau = np.concatenate([tau, knots[0] + knots[1]], axis=-1)  # the grid and the knots
             beyond = np.maximum(beyond, excess(tau, self.limits.torque, self.params.torque_scale))
         if self.limits.slider_active:
             beyond = np.maximum(beyond, excess(motion.slider, self.limits.slider,

@@ -240,3 +240,28 @@ def test_a_compilation_cache_that_cannot_be_a_folder_is_one_warning_line_and_the
     assert result.stderr == (f"capaman: warning: the JAX compilation cache {cache} cannot be used (it is a file, not "
                              "a folder; set $CAPAMAN_JAX_CACHE to a folder): compiling without it\n"), result.stderr
     assert cache.read_text() == "not a folder"
+
+
+def test_the_limit_constraints_have_exact_jacobians_and_bound_what_the_problem_checks(params, cases):
+    # every row SLSQP sees (knot accelerations, span jerks, the servo bound's jerk steps, KS of
+    # torque and slider travel) against central differences of the same rows, and g >= 0 where
+    # the problem calls the candidate within its limits. KS (rho 500) is stiff: measured 2.5e-6
+    # relative at h = 1e-6 (truncation), 4e-5 allowed
+    robot = dataclasses.replace(params, torque_limit=np.tile([-1.0, 1.0], (3, 1)))
+    problem = TrajectoryProblem(robot, cases[2], n_points=20,
+                                limits={"max_jerk": 1e4, "servo_error": 0.05, "max_accel": 400.0})
+    constraints = gradients.LimitConstraints(problem)
+    assert constraints.linear and constraints.dynamic and constraints.quadratic is not None
+    rng = np.random.default_rng(3)
+    x = problem.initial_x() + 0.002 * rng.standard_normal(problem.n_var)
+    x[-1] = 1.3
+    g, jac = constraints(x)
+    h = 1e-6
+    numeric = np.array([(constraints(x + h * e)[0] - constraints(x - h * e)[0]) / (2 * h)
+                        for e in np.eye(len(x))]).T
+    assert np.max(np.abs(numeric - jac)) < 4e-5 * np.max(np.abs(jac))
+    for scale in (1.3, 0.6, 0.35):  # slower to faster: within, then beyond some limit
+        x[-1] = scale
+        within = problem.evaluate(x[None]).feasible[0]
+        assert within == bool(np.all(constraints(x)[0] >= 0)), scale
+    assert not within  # the fastest breaks a limit
