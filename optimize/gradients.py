@@ -212,7 +212,7 @@ def batch_energy(params: RobotParameters, control_points, duration, samples: int
 # samples: 0.02 N m of torque, 0.9 mm of slider travel, in the worst case of S equal peaks; a
 # smooth peak is shared by a few samples, ln(3) / rho = 0.0022 tau_ref).
 KS_RHO = 500.0
-SLSQP_MARGIN = 1e-7  # relative: SLSQP's final point may violate its constraints by round-off
+SLSQP_MARGIN = 1e-6  # relative: SLSQP's final point may violate its constraints by round-off
 
 
 def _limit_function(structure, samples: int):
@@ -261,7 +261,8 @@ class LimitConstraints:
       (:data:`KS_RHO`), differentiated by JAX through the one Newton-Euler implementation.
 
     Rows of limits that are off (infinite) are left out; each row keeps a relative margin
-    :data:`SLSQP_MARGIN` so that SLSQP's final point is feasible, not at round-off beyond."""
+    :data:`SLSQP_MARGIN` so that SLSQP's final point is feasible, not at round-off beyond.
+    ``servo=False`` leaves the servo bound's rows out."""
 
     def __init__(self, problem, servo: bool = True):
         self.problem = problem

@@ -19,7 +19,11 @@ big steps cheaply and step over kinks, which the full genes then only refine.
 
 Every stage is scored with the exact f of eq. 13 (numpy, the same implementation) and the best
 point so far is kept: a stage can never make the result worse, and the objective reported is never
-anything but the paper's. Iterations per stage: 60, 60 and 10 (SLSQP, ftol 1e-10).
+anything but the paper's. Iterations per stage: 60, 100 and 100 (SLSQP, ftol 1e-10).
+
+The robot's limits (``optimize.limits``) are SLSQP's inequality constraints in every stage, on the
+full genes (:class:`~optimize.gradients.LimitConstraints`, pulled back to a rung's genes by M), so
+that only points within them are kept.
 """
 
 from __future__ import annotations
@@ -33,11 +37,14 @@ from scipy.optimize import minimize
 from .problem import TrajectoryProblem
 
 MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full problem
-RUNGS_WITHOUT_SERVO = False
-ITERATIONS = (60, 100, 100)  # SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
+# SLSQP iterations per stage: the rungs, then the full genes. Under the servo bound the rungs'
+# lifted splines carry their jerk steps at their own few knots, and the full genes do the
+# smoothing: case 5 reaches f 0.4505 with (60, 100, 40), 0.4487 with (60, 100, 100)
+ITERATIONS = (60, 100, 100)
 FTOL = 1e-10
 FINITE_CAP = 1e3  # f where a candidate leaves the workspace (its gradient is then zero)
 STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
+REPAIR_STRETCH = np.geomspace(1e-8, 1e-2, 13)  # relative lengthenings of T tried on a stage's point beyond a limit
 
 
 class BudgetExhausted(Exception):
@@ -79,10 +86,7 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     from .gradients import LimitConstraints
     from .methods import reduced_points  # the reduced basis: the first rung
 
-    # the servo bound sums the squared jerk steps at the knots of the N_p = 80 spline: a rung's
-    # lifted spline has its steps only at the rung's few knots, so the bound would hold the rungs
-    # far from the optimum; the rungs get every other limit, the full genes all of them
-    limits_full, limits_rung = LimitConstraints(problem), LimitConstraints(problem, servo=False)
+    limits = LimitConstraints(problem)  # every rung holds the full genes to the robot's limits
 
     levels = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(m for m in levels if m <= problem.n_points and m >= problem.pinned + 2)
@@ -126,7 +130,6 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
             return f, gradient if M is None else M.T @ gradient
 
         constraints = ()
-        limits = limits_full if M is None or not RUNGS_WITHOUT_SERVO else limits_rung
         if limits.active:  # the robot's limits on the full genes, pulled back to the rung's
             cache = {}
 
@@ -148,8 +151,13 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
             y = best["y"]
         x = np.clip(lift(y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
-        # the next stage starts from this one's point: the best feasible so far, or, where the
-        # rungs' limits leave the servo bound to the full genes, the rung's own optimum
+        if limits.active and tracker.evaluations + len(REPAIR_STRETCH) <= tracker.budget \
+                and not problem.evaluate(x[None]).feasible[0]:
+            # SLSQP ends within its own tolerance of the limits, a hair beyond some: the same shape
+            # a little slower (every limit but the slider travel eases with T) is scored as well
+            stretched = np.repeat(x[None], len(REPAIR_STRETCH), axis=0)
+            stretched[:, -1] = np.minimum(stretched[:, -1] * (1 + REPAIR_STRETCH), problem.xu[-1])
+            tracker.penalised_f(stretched)
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()
         stages.append({"n_points": level, "iterations": nit, "objective_calls": objective.calls - calls,
