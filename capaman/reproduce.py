@@ -49,7 +49,7 @@ from capaman_sim.recording.logs import replay_log
 from capaman_sim.recording.portable_model import portable_mjcf
 from capaman_sim.recording.rendering import render_states, speed_label
 from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
-from capaman_sim.trajectory import DEFAULT_POINTS, check_bounds
+from capaman_sim.trajectory import check_bounds
 from capaman_sim.versions import versions
 from optimize.methods import DEFAULT_BUDGETS, run_method
 from optimize.results import result_name

@@ -35,6 +35,15 @@ The coefficients are non-negative and sum to 1, so alpha is again a convex combi
 within the bounds; the end spans mirror these (with N_p = 4 the middle span reads p_1 and p_N at
 once, with the same two coefficients).
 
+**The robot's limits** (``optimize.limits``; ``limits`` of :class:`TrajectoryProblem`: the
+model's, the case file's and the caller's settings, or ``{"mode": "none"}`` for the paper's
+problem) are checked with every evaluation: motor torque on the grid and at the knots, slider
+travel on the grid, crank acceleration, jerk and the servo bound at the knots. Their relative
+excess is :attr:`Evaluation.limit_violation`: a candidate beyond them is infeasible, and the
+penalty and the fronts' constraint count it. The effective crank range is the gene box's
+concern: a case whose end angles it holds is held at every instant (above); one whose end angles
+it does not hold is refused.
+
 Time scaling makes the parameterisation cheap: all evaluations use the normalised grid
 s = t / T, whose basis matrices are computed once (``capaman_sim.trajectory.basis_matrix``).
 
