@@ -38,6 +38,10 @@ DEFAULT_MAX_JERK = np.inf  # rad/s^3: off unless asked for
 DEFAULT_SERVO_ERROR = 3.5e-3
 MODES = ("model", "none")
 TOLERANCE = 1e-9  # relative excess tolerated (round-off at an active bound)
+# relative excess a result may show on the check grid, 20 times finer than the grid searched:
+# a torque peak between two searched samples, |tau''| dt^2 / 8 (6e-6 of tau_ref measured, CMA-ES
+# on case 1 at a 0.5 N m limit); 1e-4 of tau_ref is 0.2 mN m
+CHECK_TOLERANCE = 1e-4
 
 
 def _pairs(value, what: str) -> np.ndarray:
