@@ -9,13 +9,16 @@ servo can follow (``docs/energy-and-optimisation.md``, "Limits"):
 * **joint ranges**: alpha_k(t) within ``crank`` (rad, (3, 2): the effective crank range, where
   the crank, follower and coupler ranges of the model meet) and the slider travel s_k(t) within
   ``slider`` (m, (3, 2));
-* **servo bound**: |alpha_ddot_k(t)| <= ``accel`` (rad/s^2) and |alpha_dddot_k(t)| <= ``jerk``
-  (rad/s^3), so that the reference feedback servo follows the motion at the model's timestep.
+* **servo bound**, so that the reference feedback servo follows the motion at the model's
+  timestep: |alpha_ddot_k(t)| <= ``accel`` (rad/s^2; the start and stop steps of a rest-to-rest
+  spline included), the servo's predicted RMS torque error from the plan's jerk steps
+  sqrt(c sum dj^2 / T) <= ``servo_error`` (N m, :func:`servo_coefficient`), and, if asked for,
+  |alpha_dddot_k(t)| <= ``jerk`` (rad/s^3).
 
 A cubic B-spline's acceleration is piecewise linear and its jerk piecewise constant, so both
 peak at the knots (the acceleration at t = 0 is the start step of a rest-to-rest spline): the
-bounds are checked there, exactly, by :func:`knot_accelerations` and :func:`span_jerks`, linear in
-the control points. ``--limits none`` is the paper's problem: every limit off (the angle bounds of
+bounds are checked there, exactly, by :func:`knot_accelerations`, :func:`jerk_steps` and
+:func:`span_jerks`, linear in the control points. ``--limits none`` is the paper's problem: every limit off (the angle bounds of
 eq. 13 always hold).
 """
 
