@@ -527,6 +527,9 @@ def test_every_optimiser_keeps_the_motor_torque_limit(params, cases, method):
     assert _peaks(robot, result)[0] <= 0.5 + CHECK_TOLERANCE * params.torque_scale
     assert result.settings["limits"]["torque_nm"] == [[-0.5, 0.5]] * 3
     assert result.objective > free.objective
+    # and it optimises within the limit, not only filters: well below the time-scaled initial
+    # shape under the same limit (an optimiser blind to the limit keeps that feasible start)
+    assert result.objective < run_timescale(robot, cases[0]).objective - 0.01
 
 
 def test_slsqp_keeps_the_servo_bound_and_without_limits_does_not(params, cases):
@@ -535,7 +538,7 @@ def test_slsqp_keeps_the_servo_bound_and_without_limits_does_not(params, cases):
     limited = run_slsqp(params, cases[0], budget=1500)
     free = run_slsqp(params, cases[0], budget=1500, limits={"mode": "none"})
     assert _peaks(params, limited)[1] <= DEFAULT_MAX_ACCEL * (1 + 1e-9) < _peaks(params, free)[1]
-    assert free.objective < limited.objective
+    assert free.objective < limited.objective < 0.7526  # below CMA-ES's optimum of the paper's problem
     assert free.settings["limits"]["mode"] == "none" and free.settings["limits_label"] == "none"
     tighter = run_slsqp(params, cases[0], budget=1500, limits={"max_accel": 200.0, "max_jerk": 5000.0})
     from optimize.limits import span_jerks
