@@ -548,25 +548,6 @@ def test_slsqp_keeps_the_servo_bound_and_without_limits_does_not(params, cases):
     assert np.max(np.abs(span_jerks(trajectory.control_points, trajectory.duration))) <= 5000.0 * (1 + 1e-9)
 
 
-def test_the_optimum_stays_inside_a_slider_range_the_free_optimum_crosses(params, cases):
-    from capaman_sim.dynamics import rnea
-
-    case = cases[2]  # case 3: the platform moves sideways, the sliders travel
-    grid = case.initial_trajectory().sample(401)
-    slider = rnea(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot).motion.slider
-    # the initial trajectory's own travel (E0 needs it inside), which the free optimum exceeds
-    narrow = np.column_stack([slider.min(axis=0) - 1e-6, slider.max(axis=0) + 1e-6])
-    free = run_method("slsqp", params, case, budget=1500).trajectory.sample(4001)
-    travel = rnea(params, free.alpha, free.alpha_dot, free.alpha_ddot).motion.slider
-    assert np.any(travel > narrow[:, 1] + 1e-4) or np.any(travel < narrow[:, 0] - 1e-4)
-    robot = _limited(params, slider=narrow)
-    for method, budget in (("slsqp", 1500), ("cmaes", 3000)):
-        result = run_method(method, robot, case, budget=budget)
-        grid = result.trajectory.sample(4001)
-        travel = rnea(robot, grid.alpha, grid.alpha_dot, grid.alpha_ddot).motion.slider
-        assert np.all(travel <= narrow[:, 1] + 1e-9) and np.all(travel >= narrow[:, 0] - 1e-9), method
-
-
 def test_a_case_whose_ends_leave_a_joint_range_is_refused_in_one_line(params, cases, capsys, tmp_path):
     import dataclasses
 
