@@ -19,7 +19,8 @@ big steps cheaply and step over kinks, which the full genes then only refine.
 
 Every stage is scored with the exact f of eq. 13 (numpy, the same implementation) and the best
 point so far is kept: a stage can never make the result worse, and the objective reported is never
-anything but the paper's. Iterations per stage: 60, 100 and 100 (SLSQP, ftol 1e-10).
+anything but the paper's. Iterations per stage: 60, 60 and 10 (SLSQP, ftol 1e-10); 60, 100 and
+100 where one of the robot's limits binds at the stage's start.
 
 The robot's limits (``optimize.limits``) are SLSQP's inequality constraints in every stage, on the
 full genes (:class:`~optimize.gradients.LimitConstraints`, pulled back to a rung's genes by M), so
@@ -37,10 +38,15 @@ from scipy.optimize import minimize
 from .problem import TrajectoryProblem
 
 MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full problem
-# SLSQP iterations per stage: the rungs, then the full genes. Under the servo bound the rungs'
-# lifted splines carry their jerk steps at their own few knots, and the full genes do the
-# smoothing: case 5 reaches f 0.4505 with (60, 100, 40), 0.4487 with (60, 100, 100)
-ITERATIONS = (60, 100, 100)
+# SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time).
+# Where the robot's limits bind, more: the rungs' lifted splines carry their jerk steps at their
+# own few knots and the full genes do the smoothing under the servo bound (case 5 reaches f 0.4505
+# with (60, 100, 40), 0.4487 with (60, 100, 100)); where none binds (the energy-only optimum at
+# T = 3 s) more iterations only fit the 201-sample grid closer, 7e-5 J below the gravity floor
+# on the check grid
+ITERATIONS = (60, 60, 10)
+BOUND_ITERATIONS = (60, 100, 100)  # where a limit binds at the stage's start (within BINDING of its bound)
+BINDING = 0.05
 FTOL = 1e-10
 FINITE_CAP = 1e3  # f where a candidate leaves the workspace (its gradient is then zero)
 STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
@@ -95,7 +101,9 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
     # rungs get the first counts; the full genes the last, which only refines a rung's point (a
     # problem as coarse as the first rung has no rung below it and gets the first count)
     counts = iterations[:len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
-    for level, maxiter in zip(levels, counts):
+    bound_counts = BOUND_ITERATIONS[:len(levels) - 1] + (
+        BOUND_ITERATIONS[-1] if len(levels) > 1 else BOUND_ITERATIONS[0],)
+    for level, maxiter, bound_maxiter in zip(levels, counts, bound_counts):
         if tracker.evaluations + STAGE_EVALUATIONS > tracker.budget:
             break
         start = time.perf_counter()
@@ -142,6 +150,8 @@ def climb(problem: TrajectoryProblem, objective, tracker, start_x_of, iterations
                 return cache[key]
 
             constraints = ({"type": "ineq", "fun": lambda y: limit_values(y)[0], "jac": lambda y: limit_values(y)[1]},)
+        if limits.active and iterations == ITERATIONS and np.min(limits(lift(y0))[0], initial=np.inf) < BINDING:
+            maxiter = bound_maxiter
         message, nit = "budget exhausted", 0
         try:
             found = minimize(fun, y0, jac=True, method="SLSQP", bounds=list(zip(rung.xl, rung.xu)),
