@@ -116,7 +116,10 @@ def servo_coefficient(params, case) -> float:
     from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
 
     gains = DEFAULT_GAINS["feedback"]
-    mu = float(np.max(np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(case.initial_trajectory())))))
+    try:
+        mu = float(np.max(np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(case.initial_trajectory())))))
+    except CapamanError:  # an initial trajectory outside the workspace: refused by the problem, in its words
+        return 0.0
     omega = np.sqrt(gains.kp / mu)
     zeta = gains.kv / (2 * np.sqrt(gains.kp * mu))
     return float(mu**2 / (4 * zeta * omega**3))

@@ -388,7 +388,7 @@ def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cas
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "weights" in err, err
     # K1 + K2 finite, but f of a short motion is not: no result of it
-    problem = TrajectoryProblem(params, cases[0], weights=(1e308, 0.5e308))
+    problem = TrajectoryProblem(params, cases[0], weights=(1e308, 0.5e308), limits={"mode": "none"})  # 0.1 s: 838 rad/s^2
     with pytest.raises(CapamanError, match="case 1 timescale: f of eq. 13 = inf is not finite"):
         make_result(problem, "timescale", problem.initial_x(0.1), None, 1, 0.0, [], {})
     outside = problem.initial_x()
