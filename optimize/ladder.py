@@ -19,7 +19,12 @@ big steps cheaply and step over kinks, which the full genes then only refine.
 
 Every stage is scored with the exact f of eq. 13 (numpy, the same implementation) and the best
 point so far is kept: a stage can never make the result worse, and the objective reported is never
-anything but the paper's. Iterations per stage: 60, 60 and 10 (SLSQP, ftol 1e-10).
+anything but the paper's. Iterations per stage: 60, 60 and 10 (SLSQP, ftol 1e-10); 60, 100 and
+100 where one of the robot's limits binds at the stage's start.
+
+The robot's limits (``optimize.limits``) are SLSQP's inequality constraints in every stage, on the
+full genes (:class:`~optimize.gradients.LimitConstraints`, pulled back to a rung's genes by M), so
+that only points within them are kept.
 """
 
 from __future__ import annotations
@@ -35,10 +40,18 @@ from .tracker import FINITE_CAP, Tracker
 
 REDUCED_POINTS = 8
 MIDDLE_RUNG = 20  # N_p of the rung between the reduced basis and the full problem
-# SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time)
+# SLSQP iterations per stage: the rungs, then the full genes (20 there: f -1e-4, 20 % more time).
+# Where the robot's limits bind, more: the rungs' lifted splines carry their jerk steps at their
+# own few knots and the full genes do the smoothing under the servo bound (case 5 reaches f 0.4505
+# with (60, 100, 40), 0.4487 with (60, 100, 100)); where none binds (the energy-only optimum at
+# T = 3 s) more iterations only fit the 201-sample grid closer, 7e-5 J below the gravity floor
+# on the check grid
 ITERATIONS = (60, 60, 10)
+BOUND_ITERATIONS = (60, 100, 100)  # where a limit binds at the stage's start (within BINDING of its bound)
+BINDING = 0.05
 FTOL = 1e-10
 STAGE_EVALUATIONS = 2  # the least a stage spends: one objective call and the stage's score
+REPAIR_STRETCH = np.geomspace(1e-8, 1e-2, 13)  # relative lengthenings of T tried on a stage's point beyond a limit
 
 
 def reduced_points(rest: str) -> int:
@@ -105,6 +118,25 @@ def _stage_function(objective, tracker: Tracker, M, m0, best: dict):
     return fun
 
 
+def _limit_constraints(limits, M, m0) -> tuple:
+    """SLSQP's inequality constraints of a stage's genes y: the robot's limits on the full genes
+    ``M @ y + m0`` (:class:`~optimize.gradients.LimitConstraints`, g >= 0) with their Jacobian
+    pulled back to y, evaluated once per point; none where no limit is active."""
+    if not limits.active:
+        return ()
+    cache: dict = {}
+
+    def values(y):
+        key = np.asarray(y, dtype=float).tobytes()
+        if key not in cache:
+            cache.clear()
+            g, jac = limits(_lift(M, m0, y))
+            cache[key] = (g, jac if M is None else jac @ M)
+        return cache[key]
+
+    return ({"type": "ineq", "fun": lambda y: values(y)[0], "jac": lambda y: values(y)[1]},)
+
+
 def _lift(M, m0, y):
     """The full genes of a stage's genes ``y`` (``M`` None: the stage is the full problem)."""
     return y if M is None else M @ y + m0
@@ -114,15 +146,22 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
     """Run the ladder on ``problem`` (the full N_p) from the start ``start_x_of(rung_problem)``
     gives for the first rung; ``objective`` is an :class:`~optimize.gradients.ExactObjective`
     of ``problem``; ``tracker`` scores every stage exactly, keeps the best feasible point and
-    counts evaluations against its budget. Returns one record per stage (N_p, iterations,
-    objective calls, f after it, seconds, SLSQP's message)."""
+    counts evaluations against its budget; every rung holds the full genes to the robot's limits
+    (:class:`~optimize.gradients.LimitConstraints`). Returns one record per stage (N_p,
+    iterations, objective calls, f after it, seconds, SLSQP's message)."""
+    from .gradients import LimitConstraints  # JAX: imported when SLSQP runs, not with the module
+
+    limits = LimitConstraints(problem)
     candidates = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(sorted({m for m in candidates if problem.pinned + 2 <= m <= problem.n_points}))
     stages, x_current = [], None
     # rungs get the first counts; the full genes the last, which only refines a rung's point (a
     # problem as coarse as the first rung has no rung below it and gets the first count)
     counts = iterations[: len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
-    for level, maxiter in zip(levels, counts, strict=True):
+    bound_counts = BOUND_ITERATIONS[: len(levels) - 1] + (
+        BOUND_ITERATIONS[-1] if len(levels) > 1 else BOUND_ITERATIONS[0],
+    )
+    for level, maxiter, bound_maxiter in zip(levels, counts, bound_counts, strict=True):
         if tracker.remaining() < STAGE_EVALUATIONS:
             break
         start = time.perf_counter()
@@ -139,6 +178,7 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
                 weights=problem.weights,
                 T_bounds=problem.T_bounds,
                 rest=problem.rest,
+                limits=problem.limits,
             )
             M, m0 = lift_map(rung, problem)
         if x_current is None:
@@ -149,6 +189,9 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
             y0 = np.linalg.lstsq(M, x_current - m0, rcond=None)[0]
         y0 = np.clip(y0, rung.xl, rung.xu)
         best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
+        constraints = _limit_constraints(limits, M, m0)
+        if limits.active and iterations == ITERATIONS and np.min(limits(_lift(M, m0, y0))[0], initial=np.inf) < BINDING:
+            maxiter = bound_maxiter
         message, nit = "budget exhausted", 0
         try:
             found = minimize(
@@ -157,6 +200,7 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
                 jac=True,
                 method="SLSQP",
                 bounds=list(zip(rung.xl, rung.xu, strict=True)),
+                constraints=constraints,
                 options={"maxiter": maxiter, "ftol": FTOL},
             )
             y, message, nit = found.x, str(found.message), int(found.nit)
@@ -164,6 +208,13 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
             y = best["y"]
         x = np.clip(_lift(M, m0, y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
+        if limits.active and tracker.remaining() >= len(REPAIR_STRETCH) \
+                and not problem.evaluate(x[None]).feasible[0]:
+            # SLSQP ends within its own tolerance of the limits, a hair beyond some: the same shape
+            # a little slower (every limit but the slider travel eases with T) is scored as well
+            stretched = np.repeat(x[None], len(REPAIR_STRETCH), axis=0)
+            stretched[:, -1] = np.minimum(stretched[:, -1] * (1 + REPAIR_STRETCH), problem.xu[-1])
+            tracker.penalised_f(stretched)
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()
         stages.append(
