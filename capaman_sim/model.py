@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import importlib.resources
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
@@ -201,9 +201,6 @@ class RobotParameters:
     gravity: np.ndarray  # (3,) (m/s^2)
     moving_mass: float  # every body that moves: the legs' links and the platform (kg)
     layout: JointLayout
-    # (3, 2) torque motor k can apply, [low, high] N m (-inf/+inf: unlimited; the model reader of
-    # issue 17 fills it from the motors' limits)
-    torque_limit: np.ndarray = field(default_factory=lambda: np.tile([-np.inf, np.inf], (3, 1)))
 
     @cached_property
     def structure(self) -> Structure:
