@@ -7,7 +7,8 @@ what importing the analytic core really loads and changes.
 * ``capaman_sim.simulation`` imports the core only (and the same libraries);
   ``capaman_sim.recording`` the core and the simulation; no part of ``capaman_sim`` imports
   ``optimize``, ``validate`` or ``capaman``;
-* ``optimize`` imports ``capaman_sim``'s analytic core only, never ``validate`` or ``capaman``;
+* ``optimize`` imports ``capaman_sim``'s analytic core and its simulation (the reference servo whose
+  bandwidth bounds the planned motion), never its recording, ``validate`` or ``capaman``;
 * ``validate`` may import ``capaman_sim`` and ``optimize``, never ``capaman``;
 * ``optimize/gradients.py`` is the only module that imports JAX;
 * no two modules of the project import each other, directly or through others (imports inside
@@ -105,7 +106,7 @@ ALLOWED = {  # layer -> layers of this project it may import
     "core": {"core"},
     "simulation": {"core", "simulation"},
     "recording": {"core", "simulation", "recording"},
-    "optimize": {"core", "optimize"},
+    "optimize": {"core", "simulation", "optimize"},
     "validate": {"core", "simulation", "recording", "optimize", "validate"},
     "capaman": {"core", "simulation", "recording", "optimize", "validate", "capaman"},
 }
