@@ -882,8 +882,9 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
     _rest_option(op, "of the optimised trajectories")
     op.add_argument("--ga-seeding", choices=("uniform", "initial"), default=None,
-                    help="the GA's first population: uniform in the bounds (GAOT's, the default) or with the "
-                         "case's initial trajectory as one individual")
+                    help="the GA's first population: uniform in the bounds (GAOT's) or with the case's initial "
+                         "trajectory as one individual (default: uniform under --limits none, initial under the "
+                         "servo bound, where a uniform draw holds no motion the servo follows)")
     _limit_options(op)
     op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
     op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")

@@ -42,7 +42,7 @@ from .tracker import Tracker
 
 DEFAULT_BUDGETS = {"timescale": 400, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000}
 GA_POPULATION = 200
-GA_SEEDING = "uniform"  # GAOT's initializega; "initial" puts the initial trajectory in the first population
+GA_SEEDING = None  # the GA's first population by the problem (default_seeding)
 
 
 def run_budget(method: str, budget, minimum: int, needs: str) -> int:
@@ -137,11 +137,23 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
                        tracker.history, {"budget": tracker.budget})
 
 
+def default_seeding(limits) -> str:
+    """The GA's first population when none is asked for: "uniform", GAOT's own draw in the gene
+    box, on a problem without the servo bound (the paper's, ``--limits none``); "initial", the
+    case's initial trajectory among the individuals, under it. A control polygon drawn uniformly
+    steps its acceleration and jerk at every knot, and a uniform start then finds no motion the
+    servo follows: on case 1 the best of a 40,000-evaluation run still exceeded the bound 5.9
+    times its scale, so the run had no result."""
+    bounded = limits.servo_active or bool(np.isfinite(limits.accel)) or bool(np.isfinite(limits.jerk))
+    return "initial" if bounded else "uniform"
+
+
 def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
            progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST, seeding=GA_SEEDING, limits=None):
     """GAOT's GA (``optimize.gaot``), ``budget // pop_size`` generations (GAOT's maxGen) of
     ``pop_size``. ``seeding``: "uniform", GAOT's initial population, or "initial", the case's
-    initial trajectory as one of its individuals. The result's ``extra["operators"]`` counts each
+    initial trajectory as one of its individuals; None: :func:`default_seeding` of the problem's
+    limits. The result's ``extra["operators"]`` counts each
     operator's applications and the individuals it changed."""
     from pymoo.core.callback import Callback
     from pymoo.optimize import minimize as pymoo_minimize
@@ -149,11 +161,13 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
     from .gaot import SEEDINGS
 
     seed = check_seed(seed)
-    if seeding not in SEEDINGS:
+    if seeding is not None and seeding not in SEEDINGS:
         raise CapamanError(f"unknown GA seeding '{seeding}' (choose from {', '.join(SEEDINGS)})")
     budget = run_budget("ga", budget, *minimum_budget("ga", pop_size=pop_size))
     generations = budget // pop_size
     problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, rest, limits)
+    if seeding is None:
+        seeding = default_seeding(problem.limits)
     tracker = Tracker(problem, budget, f"ga {case.name}", None)
     start = time.perf_counter()
 

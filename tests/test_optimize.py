@@ -131,8 +131,13 @@ def test_ga_is_reproducible_and_records_its_operators(params, cases):
     # operator did not overwrite before anything read them
     new = sum(entry["changed_individuals"] for entry in operators.values())
     assert first.extra["gaot_evaluations"] == 200 + new >= first.evaluations > 200
-    uniform = run_ga(params, cases[0], budget=400, seed=7)
+    # the paper's problem starts as GAOT does; under the servo bound a uniform draw holds no motion
+    # the servo follows, and the default puts the initial trajectory in the first population
+    uniform = run_ga(params, cases[0], budget=400, seed=7, limits={"mode": "none"})
     assert uniform.settings["seeding"] == "uniform" and uniform.search["objective"] > 1.5  # no initial trajectory
+    assert run_ga(params, cases[0], budget=400, seed=7).settings["seeding"] == "initial"
+    with pytest.raises(CapamanError, match="not feasible"):
+        run_ga(params, cases[0], budget=400, seed=7, seeding="uniform")
     with pytest.raises(CapamanError, match="seeding"):
         run_ga(params, cases[0], budget=400, seeding="best")
 
