@@ -55,6 +55,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -204,11 +205,11 @@ class ReplayLog:
         self.tf_stride = tf_stride(timestep, TF_RATE)
         self.tf_rate = 1.0 / (self.tf_stride * timestep)  # Hz
         self.steps = 0
-        self._writer = None
-        self._last = None  # (log time ns, qpos) of the last step if its /tf is not written yet
-        self._temp = None
-        self._target = None  # the file the log replaces: path with its links followed
-        self._sdk_errors = None
+        self._writer: Any = None  # the SDK's MCAPWriter while the log is open
+        self._last: tuple[int, np.ndarray] | None = None  # (log time ns, qpos) of the last step if its /tf is not written yet
+        self._temp: Path | None = None
+        self._target: Path | None = None  # the file the log replaces: path with its links followed
+        self._sdk_errors: _SdkErrors | None = None
 
     def __enter__(self) -> "ReplayLog":
         """Open the log under a temporary name beside :attr:`path` (renamed onto it in
@@ -261,6 +262,8 @@ class ReplayLog:
 
     def log_time(self, t: float) -> int:
         """The log time (ns since the epoch) of simulation time ``t`` (s)."""
+        if self.start_time_ns is None:
+            raise RuntimeError("log_time of a log that is not open")
         return self.start_time_ns + _nanoseconds(t)
 
     def _write_tf(self, ns: int, qpos) -> None:
@@ -304,13 +307,14 @@ class ReplayLog:
         if self._sdk_errors is not None and self._sdk_errors.first is not None:
             raise WriteError(f"cannot write {self.path}: {self._sdk_errors.reason()}")
 
-    def __exit__(self, kind, value, tb) -> bool:
+    def __exit__(self, kind, value, tb) -> Literal[False]:
         """Finalise the log -- a last metadata record ``capaman_status`` says whether the run
         completed, what stopped it and how many steps were recorded -- and rename it onto
         :attr:`path`. A run that failed to write, or stopped before its first step, leaves the
         previous file at :attr:`path` as it was."""
         if self._writer is None:
             return False
+        assert self._temp is not None and self._target is not None and self._sdk_errors is not None  # set on entry
         stopped = ("" if kind is None else "SIGTERM" if issubclass(kind, Terminated)
                    else "SIGINT" if issubclass(kind, KeyboardInterrupt) else kind.__name__)
         try:
@@ -345,7 +349,8 @@ class ReplayLog:
             except RuntimeError:
                 pass  # a writer that failed refuses to close cleanly; its file is removed below
             self._writer = None
-        remove_temporary(self._temp)
+        if self._temp is not None:
+            remove_temporary(self._temp)
 
     @contextlib.contextmanager
     def recording(self, plan, inverse):
