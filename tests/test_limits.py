@@ -1,5 +1,5 @@
 """Bounded work from any input: every number that sizes work is checked against its limit (one
-table, stated in the README) before anything is allocated, in one line."""
+table, stated in docs/limits.md) before anything is allocated, in one line."""
 
 import json
 import re
@@ -16,15 +16,13 @@ from capaman_sim.trajectory import CubicBSplineTrajectory, basis_matrix
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_the_readme_states_every_limit_with_its_range_and_reason():
-    readme = (ROOT / "README.md").read_text()
-    readme = readme[readme.index("### Limits"):]
-    readme = readme[:readme.index("\n### ", 1)]
-    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([A-Za-z_]+)` \| ([^|]+) \|", readme, re.MULTILINE)}
+def test_the_docs_state_every_limit_with_its_range_and_reason():
+    page = (ROOT / "docs" / "limits.md").read_text()
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([A-Za-z_]+)` \| ([^|]+) \|", page, re.MULTILINE)}
     for name, limit in LIMITS.items():
-        assert name in rows, f"README lacks the limit {name}"
+        assert name in rows, f"docs/limits.md lacks the limit {name}"
         assert rows[name].strip() == limit_text(name), (name, rows[name])
-        assert limit.reason.split(";")[0][:40] in readme, name
+        assert limit.reason.split(";")[0][:40] in page, name
 
 
 @pytest.mark.parametrize("argv,match", [

@@ -1,6 +1,6 @@
-"""The README's shell transcripts are what the commands print today.
+"""The shell transcripts of the README and of docs/cli.md are what the commands print today.
 
-Each ``$ capaman ...`` block of the README is run, in order, in one scratch folder (a later
+Each ``$ capaman ...`` block of those pages is run, in order, in one scratch folder (a later
 command reads what an earlier one wrote), with stdout and stderr merged as a terminal shows
 them. A transcript line ``...`` stands for lines left out; every other line must appear, in
 order, in the command's output: exactly, or, where it holds a measured time, with its numbers
@@ -21,6 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
+PAGES = (README, ROOT / "docs" / "cli.md")  # every transcript a user reads: the README's, then the reference's
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 # lines that hold a wall time: "in 0.44 s", a table row under a "wall (s)" header, a compile time
 TIMED = re.compile(r" in \d+(?:\.\d+)? s\b|\d s \(| s, [\d.]+ evaluations/s|^\S+\s+\S+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|no)$")
@@ -30,7 +31,8 @@ ANNOTATION = re.compile(r"\s+\(stderr\)$")
 def transcripts() -> list[tuple[str, list[str]]]:
     """Every command of the README's ``$ ...`` blocks: (command, the lines shown after it)."""
     shown = []
-    for block in re.findall(r"```\n(\$ .*?)```", README.read_text(), re.S):
+    blocks = [block for page in PAGES for block in re.findall(r"```\n(\$ .*?)```", page.read_text(), re.S)]
+    for block in blocks:
         for line in block.rstrip("\n").splitlines():
             if line.startswith("$ "):
                 shown.append((line.removeprefix("$ "), []))
