@@ -42,7 +42,9 @@ def transcripts() -> list[tuple[str, list[str]]]:
 
 
 def masked(line: str) -> str:
-    return NUMBER.sub("#", line).rstrip()
+    """The line with its numbers masked and its spacing collapsed: a right-aligned time column
+    that gains a digit (8.14 s here, 19.94 s on a loaded machine) shifts the spaces before it."""
+    return re.sub(r"\s+", " ", NUMBER.sub("#", line)).strip()
 
 
 def _round_off(match) -> str:
