@@ -72,34 +72,38 @@ TOLERANCES = {
 }
 PINOCCHIO_TOLERANCE = 1e-13  # held as pinocchio_max_rel when Pinocchio is installed
 TOLERANCE_REASONS = {  # measured with every figure of judge() (module docstring, "Tolerances")
+    # "the five optima": the validated optima of `capaman reproduce` (SLSQP, N_p = 80, under the
+    # robot's limits); "every optimum": the sixteen it replays (those, rest accel, calibrated table)
     "inverse_max_rel": "the same physics evaluated twice (MuJoCo's inverse dynamics at the assembled states, split "
-                       "by the loop Jacobian): round-off only; measured 6.3e-16 to 9.1e-16 on the cases and at most "
-                       "1.1e-15 on the tests' model variants (the loop forces from the passive rows by batched "
-                       "normal equations; a null-space basis by SVD per sample left 4.1e-15 to 8.5e-15): about 100 "
-                       "times that",
+                       "by the loop Jacobian): round-off only; measured 6.3e-16 to 9.1e-16 on the cases, 1.4e-15 "
+                       "to 2.1e-15 on the five optima, at most 2.3e-15 on every optimum and 1.1e-15 on the tests' "
+                       "model variants (the loop forces from the passive rows by batched normal equations; a "
+                       "null-space basis by SVD per sample left 4.1e-15 to 8.5e-15): about 40 times that",
     "pinocchio_max_rel": "the same inertial parameters through an independent recursion (Pinocchio's RNEA of the "
                          "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
-                         "6.8e-16 on the cases, 1.3e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
+                         "6.8e-16 on the cases, 1.4e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
                          "optimum and 7.9e-16 on the tests' model variants: about 60 times that",
     "feedback_rms_rel": "a PD servo makes these torques from the planned angles alone, and 1 % bounds its lag: "
-                        "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 2.3e-3 to 6.1e-3 on the "
-                        "five optima (SLSQP's full-resolution optima reach 7.4e-3 to 1.6e-2: some fail it)",
+                        "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 3.5e-3 to 7.6e-3 on the "
+                        "five optima, at most 8.0e-3 on every optimum (the optimisers' servo bound holds a plan to "
+                        "what this servo follows; without it, --limits none, SLSQP's optima reach 1.2e-2 to "
+                        "1.6e-2 and fail it)",
     "feedback_energy_rel": "the servo's torques do the plan's absolute work but for its lag, 1 %: measured 1.3e-5 "
-                           "to 1.0e-3 on the cases, 4.2e-4 to 1.4e-3 on the five optima, at most 3.7e-3 on every "
+                           "to 1.0e-3 on the cases, 1.3e-5 to 1.9e-3 on the five optima, at most 1.9e-3 on every "
                            "optimum",
     "feedback_tracking": "the servo's lag, tau / kp (rad): measured after the start window 4.3e-5 to 8.7e-5 on the "
-                         "cases, 1.5e-4 to 2.7e-4 on the five optima, at most 6.4e-4 on every optimum",
+                         "cases, 2.4e-4 to 2.9e-4 on the five optima, at most 2.9e-4 on every optimum",
     "feedback_loop_violation": "the soft loops' lag at the model's 2 ms time constant (m): measured 1.4e-8 to 2.2e-8 "
-                               "on the cases, 3.7e-8 to 5.0e-8 on the five optima (20 times that), at most 9.6e-8 "
+                               "on the cases, 4.5e-8 to 5.4e-8 on the five optima (20 times that), at most 5.4e-8 "
                                "on every optimum",
     "feedback_power_balance_rel": "energy conservation of the simulation, 1 % as the replay is required to hold it: "
-                                  "measured 1.4e-5 to 2.3e-4 on the cases, 4.6e-5 to 3.4e-4 on the five optima, at "
-                                  "most 6.0e-4 on every optimum",
+                                  "measured 1.4e-5 to 2.3e-4 on the cases, 7.2e-5 to 4.1e-4 on the five optima, at "
+                                  "most 4.5e-4 on every optimum",
     "feedforward_rms_rel": "with the analytic torque fed forward the PD corrects only the integration error: measured "
-                           "3.0e-6 to 2.3e-5 on the cases, 3.0e-5 to 4.7e-5 on the five optima (20 times that), at "
-                           "most 1.3e-4 on every optimum",
+                           "3.0e-6 to 2.3e-5 on the cases, 3.9e-5 to 5.3e-5 on the five optima (20 times that), at "
+                           "most 5.3e-5 on every optimum",
     "feedforward_energy_rel": "the same integration error in the absolute work: measured 2.4e-6 to 3.1e-5 on the "
-                              "cases, 1.0e-5 to 2.9e-5 on the five optima (30 times that), at most 8.9e-5 on every "
+                              "cases, 1.3e-5 to 3.6e-5 on the five optima (30 times that), at most 4.2e-5 on every "
                               "optimum",
 }
 TORQUE_FLOOR = 0.01  # of tau_ref: the smallest RMS torque a relative torque figure divides by
