@@ -113,7 +113,9 @@ def test_logs_have_every_topic_per_step_and_both_attachments(reproduced):
             reader = make_reader(stream, validate_crcs=True)
             summary = reader.get_summary()
             counts = {summary.channels[i].topic: c for i, c in summary.statistics.channel_message_counts.items()}
-            assert set(counts) == set(TOPICS) and len({counts[t] for t in STEP_TOPICS}) == 1 and counts["/scene"] == 1
+            # the static scene comes again with every /tf, so a viewer that clears it gets it back
+            assert set(counts) == set(TOPICS) and len({counts[t] for t in STEP_TOPICS}) == 1
+            assert counts["/scene"] == counts["/tf"] > 1
             steps = counts["/capaman/state"]
             assert steps == int(np.floor(case["T"] / 0.0005 + 1e-9)) + 1
             assert {a.name for a in reader.iter_attachments()} == {"capaman.xml", "trajectory.json"}
