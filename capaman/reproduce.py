@@ -706,7 +706,7 @@ def paper_calibration_markdown(data: dict, verdicts: dict) -> list[str]:
         f"{c['name']} " + ", ".join(f"[{m}]({path})" for m, path in c["results"].items())
         for c in table["cases"].values()) + ".", ""]
     keys = [f"{k}_calpaper" for k in table["cases"]]
-    lines += ["Each case's validated calibrated optimum (the best on the reduced basis), replayed in MuJoCo on the calibrated model:", ""]
+    lines += ["Each case's validated calibrated optimum (the best of its methods within the model's limits), replayed in MuJoCo on the calibrated model:", ""]
     lines += figure_table({k: verdicts[k] for k in keys},
                           {f"{k}_calpaper": f"{c['name']} ({c['best_method']})" for k, c in table["cases"].items()})
     lines += [""]

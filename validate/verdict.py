@@ -33,10 +33,8 @@ RMS d tau / RMS tau and the energy difference, the integration error alone.
 Tolerances. :data:`TOLERANCES` and :data:`PINOCCHIO_TOLERANCE`; :data:`TOLERANCE_REASONS` gives each
 one's reason with what it is measured at, at the model's 0.5 ms, RK4, plan looked up at every
 stage (``docs/mujoco-model.md``): on the cases' initial trajectories, on "the five optima" (the
-paper-faithful optima the full ``capaman reproduce`` validates) and on "every optimum" (those and
-the rest-accel and calibrated optima of the full run, and every optimum ``capaman reproduce
---quick`` replays: paper-faithful, rest-accel, calibrated, and SLSQP's full-resolution ones, which
-the feedback servo does not follow within 1 %).
+optima the full ``capaman reproduce`` validates: SLSQP's at N_p = 80 under the robot's limits) and
+on "every optimum" (those and the rest-accel and calibrated optima of the full run).
 
 Open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
 The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s): with
@@ -362,8 +360,8 @@ def shown_figures(verdicts) -> list[tuple[str, str, str]]:
 
 # for a plan that already starts without a step in acceleration (no start window, e.g. --rest accel)
 AT_REST_HINTS = {key: "the servo cannot follow the plan closely enough, although it starts and stops without a step "
-                      "in acceleration: a smoother, slower trajectory (fewer control points, e.g. the reduced basis "
-                      "of --method cmaes)" for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")}
+                      "in acceleration: a smoother, slower trajectory (optimised under the robot's servo bound, "
+                      "capaman optimize without --limits none, or with a smaller --max-accel or --servo-error)" for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")}
 
 
 # a run in which a motor saturated or a joint limit engaged: the figure fails because of the limit
