@@ -19,8 +19,12 @@ import subprocess
 import sys
 import time
 
-IMPLEMENTATIONS = ("numpy, dense basis product (default)", "numpy, 4-tap gather", "JAX jit, batch axes",
-                   "JAX jit, lax.map over trajectories")
+IMPLEMENTATIONS = (
+    "numpy, dense basis product (default)",
+    "numpy, 4-tap gather",
+    "JAX jit, batch axes",
+    "JAX jit, lax.map over trajectories",
+)
 
 
 def worker(args):
@@ -35,8 +39,10 @@ def worker(args):
     params = RobotParameters.load()
     base = load_case(3).initial_trajectory(n_points=80)
     rng = np.random.default_rng(0)
-    populations = {B: (base.control_points + rng.normal(0, 0.01, (B, 3, 82)), rng.uniform(0.3, 1.0, B))
-                   for B in map(int, args.batches.split(","))}
+    populations = {
+        B: (base.control_points + rng.normal(0, 0.01, (B, 3, 82)), rng.uniform(0.3, 1.0, B))
+        for B in map(int, args.batches.split(","))
+    }
     S = 201
 
     def numpy_energy(taps):
@@ -64,8 +70,19 @@ def worker(args):
                     count += B
                 rates.append(count / (time.perf_counter() - wall))
                 per_cpu.append(count / max(time.process_time() - cpu, 1e-9))
-            print(json.dumps({"name": name, "batch": B, "rate": max(rates), "per_cpu_second": max(per_cpu),
-                              "first_call_s": first_call, "max_rel_vs_numpy": error}), flush=True)
+            print(
+                json.dumps(
+                    {
+                        "name": name,
+                        "batch": B,
+                        "rate": max(rates),
+                        "per_cpu_second": max(per_cpu),
+                        "first_call_s": first_call,
+                        "max_rel_vs_numpy": error,
+                    }
+                ),
+                flush=True,
+            )
 
     # one exact gradient of f (N_p = 80, case 3: 235 genes) against 2 n + 1 numpy evaluations
     from optimize.methods import Tracker, finite_difference_gradient
@@ -76,9 +93,13 @@ def worker(args):
     exact = gradients.ExactObjective(problem)
     exact(x)
     tracker = Tracker(problem, 10**9, "benchmark")
-    for label, call in (("exact gradient (JAX reverse mode)", lambda: exact(x)),
-                        ("central differences (2 n + 1 = 471 numpy evaluations, one batch)",
-                         lambda: finite_difference_gradient(tracker.penalised_f, x))):
+    for label, call in (
+        ("exact gradient (JAX reverse mode)", lambda: exact(x)),
+        (
+            "central differences (2 n + 1 = 471 numpy evaluations, one batch)",
+            lambda: finite_difference_gradient(tracker.penalised_f, x),
+        ),
+    ):
         call()
         count, wall = 0, time.perf_counter()
         while time.perf_counter() - wall < args.seconds:
@@ -92,8 +113,9 @@ def child_environment(cores: int) -> dict:
     for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env[variable] = str(cores)
     if cores == 1:  # XLA's CPU client: no intra-op thread pool
-        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false "
-                            "intra_op_parallelism_threads=1").strip()
+        env["XLA_FLAGS"] = (
+            env.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        ).strip()
     return env
 
 
@@ -105,7 +127,7 @@ def main():
     parser.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker is not None:
-        cpus = sorted(os.sched_getaffinity(0))[:args.worker]
+        cpus = sorted(os.sched_getaffinity(0))[: args.worker]
         os.sched_setaffinity(0, cpus)
         return worker(args)
     usable = len(os.sched_getaffinity(0))
@@ -113,8 +135,18 @@ def main():
     results, gradients = {}, {}
     for cores in counts:
         print(f"measuring on {cores} core{'s' if cores > 1 else ''} ...", file=sys.stderr, flush=True)
-        command = [sys.executable, __file__, "--worker", str(cores), "--seconds", str(args.seconds),
-                   "--reps", str(args.reps), "--batches", args.batches]
+        command = [
+            sys.executable,
+            __file__,
+            "--worker",
+            str(cores),
+            "--seconds",
+            str(args.seconds),
+            "--reps",
+            str(args.reps),
+            "--batches",
+            args.batches,
+        ]
         run = subprocess.run(command, capture_output=True, text=True, env=child_environment(cores))
         if run.returncode != 0:
             sys.exit(f"energy_rate: the {cores}-core measurement failed:\n{run.stderr}")
@@ -126,8 +158,10 @@ def main():
                 results[(row["name"], row["batch"], cores)] = row
     batches = [int(b) for b in args.batches.split(",")]
     load = os.getloadavg()
-    print(f"absolute work, N_p = 80, 201 samples; evaluations/s (per CPU-second in brackets); "
-          f"{usable} usable CPUs, load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}")
+    print(
+        f"absolute work, N_p = 80, 201 samples; evaluations/s (per CPU-second in brackets); "
+        f"{usable} usable CPUs, load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}"
+    )
     header = "".join(f" | B={B} {c}c".ljust(22) for c in counts for B in batches)
     print(f"{'implementation':<38}{header}")
     for name in IMPLEMENTATIONS:
@@ -141,8 +175,10 @@ def main():
     for name in IMPLEMENTATIONS:
         rows = [results[key] for key in results if key[0] == name]
         if rows:
-            print(f"  {name:<38} first call {max(r['first_call_s'] for r in rows):6.2f} s; "
-                  f"max relative difference {max(r['max_rel_vs_numpy'] for r in rows):.1e}")
+            print(
+                f"  {name:<38} first call {max(r['first_call_s'] for r in rows):6.2f} s; "
+                f"max relative difference {max(r['max_rel_vs_numpy'] for r in rows):.1e}"
+            )
     print("one gradient of f, N_p = 80, case 3 (235 genes):")
     for (label, cores), ms in sorted(gradients.items(), key=lambda item: (item[0][1], item[0][0])):
         print(f"  {cores} core{'s' if cores > 1 else ' '}: {label:<66} {ms:8.2f} ms")

@@ -10,9 +10,9 @@ generations' operators and bookkeeping, pymoo's frame, and the result's scoring 
 import argparse
 import time
 
+import optimize.problem
 from capaman_sim.cases import load_case
 from capaman_sim.model import RobotParameters
-import optimize.problem
 from optimize.methods import run_ga
 
 
@@ -38,8 +38,10 @@ def main():
         start = time.process_time()
         result = run_ga(params, case, seed=0, seeding=args.seeding)
         total = time.process_time() - start
-        print(f"{case.name} ga ({args.seeding}): CPU {total:.2f} s, in evaluations {inside[0]:.2f} s, outside "
-              f"{total - inside[0]:.2f} s; {result.evaluations} evaluations, f = {result.objective:.4f}")
+        print(
+            f"{case.name} ga ({args.seeding}): CPU {total:.2f} s, in evaluations {inside[0]:.2f} s, outside "
+            f"{total - inside[0]:.2f} s; {result.evaluations} evaluations, f = {result.objective:.4f}"
+        )
 
 
 if __name__ == "__main__":

@@ -22,9 +22,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 GOALS = {False: 60.0, True: 20.0}  # s, the whole run on 2 idle CPUs (full, quick)
 # a split of the whole run's goal over its stages, in shares of it (the stages overlap on the workers)
-STAGE_SHARES = {"optimisers, the job's calibration": 0.25, "optimisers, rest accel": 0.1,
-                "replays, validation, logs": 0.1, "videos": 0.15, "figures": 0.1, "energy-time fronts": 0.2,
-                "calibrated table (four methods, GA seeds)": 0.35}
+STAGE_SHARES = {
+    "optimisers, the job's calibration": 0.25,
+    "optimisers, rest accel": 0.1,
+    "replays, validation, logs": 0.1,
+    "videos": 0.15,
+    "figures": 0.1,
+    "energy-time fronts": 0.2,
+    "calibrated table (four methods, GA seeds)": 0.35,
+}
 
 
 def cpu_seconds() -> float:
@@ -46,7 +52,8 @@ def stages(data: dict) -> dict:
         "figures": sum(c["wall_time"]["figures"] for c in cases),
         "energy-time fronts": sum(f["wall_time"] for f in data["fronts"].values()),
         "calibrated table (four methods, GA seeds)": sum(
-            sum(m["wall_time"] for m in c["methods"].values()) + sum(c["ga_seeds"]["wall_time"][1:]) for c in table),
+            sum(m["wall_time"] for m in c["methods"].values()) + sum(c["ga_seeds"]["wall_time"][1:]) for c in table
+        ),
     }, optimisers
 
 
@@ -102,8 +109,10 @@ def main():
     load_end = os.getloadavg()
     goal = GOALS[args.quick]
     seconds, optimisers = stages(data)
-    print(f"capaman reproduce{' --quick' if args.quick else ''}: {pipeline_workers()} worker processes, "
-          f"{os.cpu_count()} logical CPUs, load average {load_start[0]:.2f} at the start, {load_end[0]:.2f} at the end")
+    print(
+        f"capaman reproduce{' --quick' if args.quick else ''}: {pipeline_workers()} worker processes, "
+        f"{os.cpu_count()} logical CPUs, load average {load_start[0]:.2f} at the start, {load_end[0]:.2f} at the end"
+    )
     print(f"  {'stage':<44} {'time (s)':>9} {'goal (s)':>9}")
     for name, value in seconds.items():
         print(f"  {name:<44} {value:9.1f} {STAGE_SHARES[name] * goal:9.1f}")
@@ -115,8 +124,10 @@ def main():
         return
     print(f"optimisers on case {args.case} alone, one process, the job's budgets: share of the run spent evaluating")
     for method, run, evaluating, evaluations in evaluation_share(args.case, settings["budgets"]):
-        print(f"  {method:<10} {run:7.2f} s, {evaluations:6d} evaluations, evaluating {evaluating:6.2f} s "
-              f"({evaluating / run:4.0%}), the rest {run - evaluating:6.2f} s")
+        print(
+            f"  {method:<10} {run:7.2f} s, {evaluations:6d} evaluations, evaluating {evaluating:6.2f} s "
+            f"({evaluating / run:4.0%}), the rest {run - evaluating:6.2f} s"
+        )
     print(f"load average at the end: {os.getloadavg()[0]:.2f}")
 
 

@@ -59,8 +59,10 @@ def main():
     print(f"  project settings (512 px shadows, no reflection, no multisampling): {tuned:6.1f} frames/s")
     print(f"  the same with the video overlay (Pillow)                          : {with_overlay:6.1f} frames/s")
     print(f"  MuJoCo defaults (4096 px shadows, 4x multisampling, reflections)  : {slow:6.1f} frames/s")
-    print(f"  robot in the frame at the home pose: bounding box {fill['width']:.2f} x {fill['height']:.2f} "
-          f"of the frame, {100 * fill['pixels']:.0f} % of the pixels")
+    print(
+        f"  robot in the frame at the home pose: bounding box {fill['width']:.2f} x {fill['height']:.2f} "
+        f"of the frame, {100 * fill['pixels']:.0f} % of the pixels"
+    )
 
 
 if __name__ == "__main__":

@@ -21,8 +21,17 @@ import numpy as np
 from capaman_sim.cases import load_case
 from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
-from capaman_sim.simulation.replay import (DEFAULT_GAINS, DEFAULT_SETTLE, MODES, ReplaySettings, dynamic_replay,
-                                           inverse_replay, plan_motion, plan_simulation, servo_model)
+from capaman_sim.simulation.replay import (
+    DEFAULT_GAINS,
+    DEFAULT_SETTLE,
+    MODES,
+    ReplaySettings,
+    dynamic_replay,
+    inverse_replay,
+    plan_motion,
+    plan_simulation,
+    servo_model,
+)
 from capaman_sim.simulation.servo import check_timestep
 from capaman_sim.trajectory import check_bounds
 
@@ -72,15 +81,21 @@ def long_replay(model, params, case="3", T=3.0, dt=1e-4):
             pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, plan.t)
     samples = len(plan.t)
     print(f"capaman replay {case} --T {T:g} --dt {dt:g} ({samples} samples), wall (CPU) s:")
-    print(f"  before the first simulated step: {prepare.wall:6.2f} ({prepare.cpu:.2f}); of it the plan "
-          f"{planning.wall:.2f} ({planning.cpu:.2f}), the inverse replay {inverse.wall:.2f} ({inverse.cpu:.2f}): "
-          f"{samples / inverse.wall:.0f} samples per s ({samples / inverse.cpu:.0f} per CPU s)")
+    print(
+        f"  before the first simulated step: {prepare.wall:6.2f} ({prepare.cpu:.2f}); of it the plan "
+        f"{planning.wall:.2f} ({planning.cpu:.2f}), the inverse replay {inverse.wall:.2f} ({inverse.cpu:.2f}): "
+        f"{samples / inverse.wall:.0f} samples per s ({samples / inverse.cpu:.0f} per CPU s)"
+    )
     print(f"  the three simulations          : {simulate.wall:6.2f} ({simulate.cpu:.2f})")
-    print(f"  preparation / simulation       : {prepare.wall / simulate.wall:6.1%} wall, "
-          f"{prepare.cpu / simulate.cpu:.1%} CPU (goal: at most 25 %)")
+    print(
+        f"  preparation / simulation       : {prepare.wall / simulate.wall:6.1%} wall, "
+        f"{prepare.cpu / simulate.cpu:.1%} CPU (goal: at most 25 %)"
+    )
     if pinocchio is not None:
-        print(f"  Pinocchio figure               : {pinocchio.wall:6.2f} ({pinocchio.cpu:.2f}): "
-              f"{samples / pinocchio.wall:.0f} samples per s")
+        print(
+            f"  Pinocchio figure               : {pinocchio.wall:6.2f} ({pinocchio.cpu:.2f}): "
+            f"{samples / pinocchio.wall:.0f} samples per s"
+        )
 
 
 def main():
@@ -114,14 +129,20 @@ def main():
     inverse_cpu = (time.process_time() - inverse_cpu) / args.repeat
     simulated = T + settle
     integrator = mujoco.mjtIntegrator(model.opt.integrator).name
-    print(f"case {args.case}: T = {T} s (+ {settle} s settling), timestep {1e3 * h:g} ms, {integrator}, "
-          f"{steps} recorded steps")
+    print(
+        f"case {args.case}: T = {T} s (+ {settle} s settling), timestep {1e3 * h:g} ms, {integrator}, "
+        f"{steps} recorded steps"
+    )
     print(f"  raw mj_step, nothing recorded : {simulated / raw_time:8.1f} simulated s per wall s")
-    print(f"  dynamic replay, recorded      : {simulated / replay_time:8.1f} simulated s per wall s "
-          f"({replay_time:.3f} s wall for the {T} s trajectory)")
+    print(
+        f"  dynamic replay, recorded      : {simulated / replay_time:8.1f} simulated s per wall s "
+        f"({replay_time:.3f} s wall for the {T} s trajectory)"
+    )
     print(f"  recording keeps {raw_time / replay_time:.0%} of the raw rate")
-    print(f"  inverse replay                : {steps / inverse_time:8.0f} samples per s "
-          f"({steps / inverse_cpu:.0f} per CPU s, mean of {args.repeat})")
+    print(
+        f"  inverse replay                : {steps / inverse_time:8.0f} samples per s "
+        f"({steps / inverse_cpu:.0f} per CPU s, mean of {args.repeat})"
+    )
     long_replay(model, params)
     print("load average (1, 5, 15 min): " + " / ".join(f"{x:.2f}" for x in os.getloadavg()))
 

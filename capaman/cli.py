@@ -66,9 +66,11 @@ def _limited(parse, limit: str):
     def convert(text: str):
         value = parse(text)
         if not (math.isfinite(value) and LIMITS[limit].low <= value <= LIMITS[limit].high):
-            raise argparse.ArgumentTypeError(f"{text} is outside the limit {limit_text(limit)} "
-                                             f"({LIMITS[limit].reason})")
+            raise argparse.ArgumentTypeError(
+                f"{text} is outside the limit {limit_text(limit)} ({LIMITS[limit].reason})"
+            )
         return value
+
     convert.__name__ = parse.__name__  # argparse names the type in its messages
     return convert
 
@@ -139,8 +141,10 @@ def _refuse_same_keys(entries) -> None:
         if key in seen:
             if seen[key] == label:
                 raise CapamanError(f"{label} is given twice")
-            raise CapamanError(f"{seen[key]} and {label} both have the key '{key}', which names their results and "
-                               "report entries: give each its own name")
+            raise CapamanError(
+                f"{seen[key]} and {label} both have the key '{key}', which names their results and "
+                "report entries: give each its own name"
+            )
         seen[key] = label
 
 
@@ -165,14 +169,18 @@ def cmd_evaluate(args) -> int:
         raise CapamanError("give --case N|all|FILE.toml or --trajectory FILE.json")
     if args.trajectory is not None:
         if args.points is not None:
-            raise CapamanError(f"--points sets N_p of a case's initial trajectory; {args.trajectory} is a trajectory "
-                               "file, whose own control points apply")
+            raise CapamanError(
+                f"--points sets N_p of a case's initial trajectory; {args.trajectory} is a trajectory "
+                "file, whose own control points apply"
+            )
         targets = [(args.trajectory, trajectory_file(args.trajectory, duration=args.T, rest=args.rest))]
     else:
-        targets = [(case.name, case_trajectory(case, args.points, args.T, args.rest))
-                   for case in _load_cases(args.case)]
-    _check_outputs({"--json": args.json},
-                   _inputs(args, [target[0] for _, target in targets], {"--trajectory": args.trajectory}))
+        targets = [
+            (case.name, case_trajectory(case, args.points, args.T, args.rest)) for case in _load_cases(args.case)
+        ]
+    _check_outputs(
+        {"--json": args.json}, _inputs(args, [target[0] for _, target in targets], {"--trajectory": args.trajectory})
+    )
     documents, beyond = [], []
     for spec, (case, trajectory, title, source) in targets:
         _warn_other_calibration(source, calibration, spec)
@@ -182,18 +190,29 @@ def cmd_evaluate(args) -> int:
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, samples)
         evaluation = evaluate_trajectory(params, trajectory, samples, ranges=False)  # ranges: judged below
-        print(format_summary(title + (f"; {_calibration_phrase(calibration)[:-2]}" if _calibration_phrase(calibration)
-                                      else ""), evaluation, args.energy))
+        print(
+            format_summary(
+                title + (f"; {_calibration_phrase(calibration)[:-2]}" if _calibration_phrase(calibration) else ""),
+                evaluation,
+                args.energy,
+            )
+        )
         limits = limit_figures(params, evaluation)
         print(format_limits(limits))
         beyond += [f"capaman: {title.split(':')[0]}: {figure.describe()}" for figure in limits if not figure.passed]
         if calibration.unit_factor is not None and args.energy != "copper":
-            print(f"  {args.energy} energy in the paper's units: {evaluation.energy[args.energy]:.6g} J x "
-                  f"{calibration.unit_factor:.5g} = {calibration.unit_factor * evaluation.energy[args.energy]:.6g}")
-        document = {"case": case.number if case is not None else None, "energy_measure": args.energy,
-                    "model": str(_model_path(args)),
-                    "rest": source.get("rest", args.rest or DEFAULT_REST), "calibration": calibration.to_json(),
-                    **_case_keys(case)}
+            print(
+                f"  {args.energy} energy in the paper's units: {evaluation.energy[args.energy]:.6g} J x "
+                f"{calibration.unit_factor:.5g} = {calibration.unit_factor * evaluation.energy[args.energy]:.6g}"
+            )
+        document = {
+            "case": case.number if case is not None else None,
+            "energy_measure": args.energy,
+            "model": str(_model_path(args)),
+            "rest": source.get("rest", args.rest or DEFAULT_REST),
+            "calibration": calibration.to_json(),
+            **_case_keys(case),
+        }
         document.update(evaluation.to_json())
         document.update(evaluation.limits_json(params))
         documents.append(document)
@@ -249,9 +268,13 @@ def _check_video_path(path) -> None:
     when ffmpeg, which encodes it, cannot be found."""
     name = Path(path).name
     fields = [m for m in _CONVERSION.finditer(name) if m.group(0) != "%%"]
-    if fields and (len(fields) > 1 or fields[0].group(0)[-1:] != "d" or int(fields[0].group(1) or 0) > MAX_FRAME_DIGITS):
-        raise CapamanError(f"--video {name!r}: a numbered PNG pattern takes one integer field of at most "
-                           f"{MAX_FRAME_DIGITS} digits, such as frame_%04d.png")
+    if fields and (
+        len(fields) > 1 or fields[0].group(0)[-1:] != "d" or int(fields[0].group(1) or 0) > MAX_FRAME_DIGITS
+    ):
+        raise CapamanError(
+            f"--video {name!r}: a numbered PNG pattern takes one integer field of at most "
+            f"{MAX_FRAME_DIGITS} digits, such as frame_%04d.png"
+        )
     if Path(path).suffix.lower() == ".mp4":
         import shutil
 
@@ -262,9 +285,11 @@ def _check_video_path(path) -> None:
         except RuntimeError:
             exe = None
         if exe is None or not (os.path.isfile(exe) or shutil.which(exe)):
-            raise CapamanError(f"--video {name}: an MP4 needs ffmpeg, which is not found"
-                               + (f" (IMAGEIO_FFMPEG_EXE={exe})" if exe else "")
-                               + ": install imageio-ffmpeg, or write .gif or .png")
+            raise CapamanError(
+                f"--video {name}: an MP4 needs ffmpeg, which is not found"
+                + (f" (IMAGEIO_FFMPEG_EXE={exe})" if exe else "")
+                + ": install imageio-ffmpeg, or write .gif or .png"
+            )
 
 
 def _numbered(path) -> bool:
@@ -292,8 +317,9 @@ def trajectory_file(spec, duration=None, rest: str | None = None):
     from capaman_sim.trajectory import load_trajectory
 
     if rest is not None:
-        raise CapamanError(f"--rest shapes a case's initial trajectory; {spec} is a trajectory file, "
-                           "whose own end conditions apply")
+        raise CapamanError(
+            f"--rest shapes a case's initial trajectory; {spec} is a trajectory file, whose own end conditions apply"
+        )
     trajectory, document = load_trajectory(spec)
     case = _document_case(document, spec)
     if duration is not None:
@@ -305,11 +331,15 @@ def case_trajectory(case, n_points: int | None = None, duration=None, rest: str 
     """:func:`resolve_trajectory` of a loaded case: its initial trajectory."""
     n_points = DEFAULT_POINTS if n_points is None else n_points
     rest = rest or DEFAULT_REST
-    return case, case.initial_trajectory(n_points=n_points, duration=duration, rest=rest), \
-        f"{case.name}: {case.title}, initial trajectory{', rest accel' if rest == 'accel' else ''}", {}
+    return (
+        case,
+        case.initial_trajectory(n_points=n_points, duration=duration, rest=rest),
+        f"{case.name}: {case.title}, initial trajectory{', rest accel' if rest == 'accel' else ''}",
+        {},
+    )
 
 
-def _document_case(document: dict, spec) -> "object | None":
+def _document_case(document: dict, spec) -> object | None:
     """The case a trajectory file belongs to: its ``case_definition`` (what every result carries,
     so a result of any case file can be evaluated and replayed back), else its ``case`` (a number
     or key of the paper's cases), else None."""
@@ -344,8 +374,9 @@ def _size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f"not an image size WIDTHxHEIGHT: {text!r}") from None
     limit = LIMITS["video_pixels"]
     if not (limit.low <= width <= limit.high and limit.low <= height <= limit.high):
-        raise argparse.ArgumentTypeError(f"{text} is outside the limit {limit_text('video_pixels')} "
-                                         f"({LIMITS['video_pixels'].reason})")
+        raise argparse.ArgumentTypeError(
+            f"{text} is outside the limit {limit_text('video_pixels')} ({LIMITS['video_pixels'].reason})"
+        )
     return width, height
 
 
@@ -390,8 +421,11 @@ def _warn_other_calibration(document: dict, calibration, spec) -> None:
     recorded = ((document or {}).get("settings") or {}).get("calibration")
     name = recorded.get("name") if isinstance(recorded, dict) else None
     if isinstance(name, str) and name != calibration.name:
-        print(f"capaman: warning: {spec} was made with --calibration {name[:20]}; this run uses "
-              f"--calibration {calibration.name}", file=sys.stderr)
+        print(
+            f"capaman: warning: {spec} was made with --calibration {name[:20]}; this run uses "
+            f"--calibration {calibration.name}",
+            file=sys.stderr,
+        )
 
 
 def cmd_replay(args) -> int:
@@ -411,17 +445,28 @@ def cmd_replay(args) -> int:
     resolved = settings.resolved(model)
     check_steps(float(trajectory.duration), resolved.timestep, resolved.settle, "the replay")
     check_outlasts_window(model, params, trajectory, settings)  # before anything is simulated
-    _check_outputs({"--json": args.json, "--log": args.log, "--video": args.video},
-                   _inputs(args, [case], {"the trajectory file": args.target if document else None}))
+    _check_outputs(
+        {"--json": args.json, "--log": args.log, "--video": args.video},
+        _inputs(args, [case], {"the trajectory file": args.target if document else None}),
+    )
     recorder = None
     if args.log:
         from capaman_sim.recording.logs import replay_log
         from capaman_sim.recording.portable_model import portable_mjcf
 
         model_xml, assets = portable_mjcf(_model_path(args), calibration)  # compiles to the very model that runs
-        log = replay_log(args.log, model, model_xml, trajectory, settings,
-                         case.key if case is not None else None, document.get("method", "initial"), args.target,
-                         assets, calibration)
+        log = replay_log(
+            args.log,
+            model,
+            model_xml,
+            trajectory,
+            settings,
+            case.key if case is not None else None,
+            document.get("method", "initial"),
+            args.target,
+            assets,
+            calibration,
+        )
         recorder = log.recording
     steps = len(simulation_times(float(trajectory.duration), resolved.timestep))
     bar, progress = _replay_progress(f"replay {title.split(':')[0]}", steps, 3)
@@ -435,10 +480,15 @@ def cmd_replay(args) -> int:
         bar.close()
     verdict = judge(replays, _model_path(args))
     dt = replays.settings.timestep
-    print(format_verdict(f"{title}; {_calibration_phrase(calibration)}"
-                         f"replay at dt = {1e3 * dt:g} ms ({mujoco_integrator(model)}), "
-                         f"{len(replays.plan.t)} steps, start window {1e3 * verdict.figures['start_window']:.1f} ms "
-                         "left out of the feedback-alone torque and tracking figures", verdict))
+    print(
+        format_verdict(
+            f"{title}; {_calibration_phrase(calibration)}"
+            f"replay at dt = {1e3 * dt:g} ms ({mujoco_integrator(model)}), "
+            f"{len(replays.plan.t)} steps, start window {1e3 * verdict.figures['start_window']:.1f} ms "
+            "left out of the feedback-alone torque and tracking figures",
+            verdict,
+        )
+    )
     if args.json is not None:
         output = replay_document(replays, verdict)
         output["case"] = case.number if case is not None else None
@@ -448,8 +498,13 @@ def cmd_replay(args) -> int:
     if args.log:
         print(f"wrote {args.log} ({len(replays.plan.t)} steps)")
     if args.video:
-        _render(model, replays.feedback.t, replays.feedback.qpos, args,
-                _video_label(case.name if case else "", document.get("method")))
+        _render(
+            model,
+            replays.feedback.t,
+            replays.feedback.qpos,
+            args,
+            _video_label(case.name if case else "", document.get("method")),
+        )
     return _verdict_status(title.split(";")[0], [verdict])
 
 
@@ -472,7 +527,10 @@ def _verdict_status(title: str, verdicts) -> int:
     failing = [verdict for verdict in verdicts if not verdict.all_passed]
     for verdict in failing:
         lines = failure_lines(verdict) or [
-            "figures " + ", ".join(f"'{key}'" for key, ok in verdict.passed.items() if not ok) + " exceed their tolerances"]
+            "figures "
+            + ", ".join(f"'{key}'" for key, ok in verdict.passed.items() if not ok)
+            + " exceed their tolerances"
+        ]
         for line in lines:
             print(f"capaman: {title}: {line}", file=sys.stderr)
     return EXIT_FIGURE if failing else 0
@@ -486,8 +544,17 @@ def _render(model, t, qpos, args, label: str) -> None:
     from .progress import Steps
 
     with Steps(f"render {Path(args.video).name}", 1, "frames") as bar:
-        info = render_states(model, t, qpos, args.video, fps=args.fps, size=args.size, speed=args.speed, label=label,
-                             progress=lambda done, total: bar(done, total))
+        info = render_states(
+            model,
+            t,
+            qpos,
+            args.video,
+            fps=args.fps,
+            size=args.size,
+            speed=args.speed,
+            label=label,
+            progress=lambda done, total: bar(done, total),
+        )
     print(f"wrote {describe_written(info)}")
 
 
@@ -499,16 +566,23 @@ def cmd_render(args) -> int:
     case, trajectory, _, document = resolve_trajectory(args.target, duration=args.T, rest=args.rest)
     _warn_other_calibration(document, calibration, args.target)
     check_trajectory(params, trajectory)
-    _check_outputs({"--video": args.video},
-                   _inputs(args, [case], {"the trajectory file": args.target if document else None}))
+    _check_outputs(
+        {"--video": args.video}, _inputs(args, [case], {"the trajectory file": args.target if document else None})
+    )
     run = dynamic_replay(model, params, trajectory, "feedback")
     _render(model, run.t, run.qpos, args, _video_label(case.name if case else "", document.get("method")))
     return 0
 
 
 def cmd_play(args) -> int:
-    from capaman_sim.recording.playback import (log_summary, model_from_log, open_replay_log, recorded_states,
-                                                resimulate, resimulation_inputs)
+    from capaman_sim.recording.playback import (
+        log_summary,
+        model_from_log,
+        open_replay_log,
+        recorded_states,
+        resimulate,
+        resimulation_inputs,
+    )
     from validate.verdict import log_start_window, recorded_torque_agreement
 
     _check_outputs({"--video": args.video}, {"the log": args.log})
@@ -521,24 +595,30 @@ def cmd_play(args) -> int:
         print(f"capaman: warning: {log.path} is truncated: {log.problem}; playing what is complete", file=sys.stderr)
     summary = log_summary(log)
     state_count = summary["topics"]["/capaman/state"]["messages"]
-    print(f"{log.path}: {summary['duration']:.4f} s recorded, {state_count} steps"
-          + (" (truncated)" if log.truncated else ""))
+    print(
+        f"{log.path}: {summary['duration']:.4f} s recorded, {state_count} steps"
+        + (" (truncated)" if log.truncated else "")
+    )
     for topic, info in summary["topics"].items():
         print(f"  {topic:<18} {info['messages']:7d} messages  {info['schema']}")
     print(f"  attachments: {', '.join(summary['attachments'])}")
     meta = summary["metadata"]
     if meta:
-        print(f"  case {meta.get('case') or '-'}, method {meta.get('method', '?')}, timestep {meta.get('timestep')} s, "
-              f"integrator {meta.get('integrator')}, kp {meta.get('kp')}, kv {meta.get('kv')}, "
-              f"calibration {meta.get('calibration') or 'not recorded'}"
-              + (f" (g = {meta['calibration_gravity']} m/s^2)" if meta.get("calibration_gravity") else ""))
+        print(
+            f"  case {meta.get('case') or '-'}, method {meta.get('method', '?')}, timestep {meta.get('timestep')} s, "
+            f"integrator {meta.get('integrator')}, kp {meta.get('kp')}, kv {meta.get('kv')}, "
+            f"calibration {meta.get('calibration') or 'not recorded'}"
+            + (f" (g = {meta['calibration_gravity']} m/s^2)" if meta.get("calibration_gravity") else "")
+        )
     torque = recorded_torque_agreement(log, log_start_window(log)) if meta else None
     if torque is not None:
         after = torque["rms_rel_sim_vs_analytic"]
         after = "-" if after is None else f"{after:.2e}"
-        print(f"  torque agreement: RMS(tau_sim - tau_analytic)/RMS(tau_analytic) = {after} after the start "
-              f"window ({torque['rms_rel_sim_vs_analytic_whole']:.2e} whole run); inverse vs analytic "
-              f"{torque['max_rel_inverse_vs_analytic']:.1e}; max loop violation {torque['max_loop_violation']:.1e} m")
+        print(
+            f"  torque agreement: RMS(tau_sim - tau_analytic)/RMS(tau_analytic) = {after} after the start "
+            f"window ({torque['rms_rel_sim_vs_analytic_whole']:.2e} whole run); inverse vs analytic "
+            f"{torque['max_rel_inverse_vs_analytic']:.1e}; max loop violation {torque['max_loop_violation']:.1e} m"
+        )
     if args.video:
         model = model_from_log(log)
         t, qpos, _ = recorded_states(log, model)
@@ -546,9 +626,11 @@ def cmd_play(args) -> int:
         _render(model, t, qpos, args, _video_label(case, meta.get("method")))
     if args.resimulate:
         difference = resimulate(log)
-        print(f"  re-simulated {difference['steps_compared']} steps from the log alone: max |qpos difference| = "
-              f"{difference['max_abs_qpos_difference']:.3e}, max |qvel difference| = "
-              f"{difference['max_abs_qvel_difference']:.3e}")
+        print(
+            f"  re-simulated {difference['steps_compared']} steps from the log alone: max |qpos difference| = "
+            f"{difference['max_abs_qpos_difference']:.3e}, max |qvel difference| = "
+            f"{difference['max_abs_qvel_difference']:.3e}"
+        )
     return 0
 
 
@@ -565,8 +647,9 @@ def cmd_validate(args) -> int:
         _, trajectory, _, _ = case_trajectory(case, rest=args.rest)
         check_trajectory(params, trajectory)
         accel = (args.rest or DEFAULT_REST) == "accel"
-        entries.append((case.key + ("_restaccel" if accel else ""), case.name + (" (rest accel)" if accel else ""),
-                        trajectory))
+        entries.append(
+            (case.key + ("_restaccel" if accel else ""), case.name + (" (rest accel)" if accel else ""), trajectory)
+        )
         labels.append(_case_label(case))
     for path in args.trajectory or []:
         case, trajectory, _, document = trajectory_file(path)
@@ -578,17 +661,30 @@ def cmd_validate(args) -> int:
         labels.append(f"the trajectory file {path}")
         read.append(case)
     _refuse_same_keys([(entry[0], label) for entry, label in zip(entries, labels)])
-    _check_outputs({}, _inputs(args, cases + read, {f"--trajectory {p}": p for p in args.trajectory or []}),
-                   folders={"--out": args.out})
+    _check_outputs(
+        {},
+        _inputs(args, cases + read, {f"--trajectory {p}": p for p in args.trajectory or []}),
+        folders={"--out": args.out},
+    )
     from .progress import Steps
 
     with Steps("validate", 1, "steps") as bar:
-        document = run_validation(model, params, entries, args.out, convergence=not args.no_convergence,
-                                  model_path=_model_path(args), progress=bar, calibration=calibration)
+        document = run_validation(
+            model,
+            params,
+            entries,
+            args.out,
+            convergence=not args.no_convergence,
+            model_path=_model_path(args),
+            progress=bar,
+            calibration=calibration,
+        )
     print("\n".join(validation_summary(document)))
     print(f"report: {Path(args.out) / 'report.md'} (figures and validation.json beside it)")
-    return max([_verdict_status(c["title"], [Verdict(c["figures"], c["tolerances"])])
-                for c in document["cases"].values()], default=0)
+    return max(
+        [_verdict_status(c["title"], [Verdict(c["figures"], c["tolerances"])]) for c in document["cases"].values()],
+        default=0,
+    )
 
 
 def cmd_optimize(args) -> int:
@@ -610,15 +706,35 @@ def cmd_optimize(args) -> int:
     _, params, calibration = _calibrated(args)
     for case in cases:  # refuse an infeasible case before any run
         check_trajectory(params, case.initial_trajectory(rest=args.rest or DEFAULT_REST))
-        TrajectoryProblem(params, case, n_points=DEFAULT_POINTS, rest=args.rest or DEFAULT_REST,
-                          limits=resolve_limits(params, case, limits))  # ends outside a joint range: one line
+        TrajectoryProblem(
+            params,
+            case,
+            n_points=DEFAULT_POINTS,
+            rest=args.rest or DEFAULT_REST,
+            limits=resolve_limits(params, case, limits),
+        )  # ends outside a joint range: one line
     _check_outputs({}, _inputs(args, cases), folders={"--out": args.out})
-    jobs = [{"case": case.source, "case_key": case.key, "case_definition": case.to_dict(), "method": method,
-             "weights": args.weights, "seed": args.seed, "rest": args.rest, "budget": args.budget,
-             "measure": args.energy, "model": args.model, "out": args.out, "calibration": calibration.to_json(),
-             "seeding": args.ga_seeding if method == "ga" else None,
-             "limits": limits, "limits_label": overrides_label(limits)}
-            for case in cases for method in methods]
+    jobs = [
+        {
+            "case": case.source,
+            "case_key": case.key,
+            "case_definition": case.to_dict(),
+            "method": method,
+            "weights": args.weights,
+            "seed": args.seed,
+            "rest": args.rest,
+            "budget": args.budget,
+            "measure": args.energy,
+            "model": args.model,
+            "out": args.out,
+            "calibration": calibration.to_json(),
+            "seeding": args.ga_seeding if method == "ga" else None,
+            "limits": limits,
+            "limits_label": overrides_label(limits),
+        }
+        for case in cases
+        for method in methods
+    ]
     if args.dask:  # workers on other machines get the model's text (calibrated), not a path on this one
         from capaman_sim.recording.portable_model import portable_mjcf
 
@@ -633,12 +749,15 @@ def cmd_optimize(args) -> int:
         bar(0, text=names[0])
 
         def finished(done, total, job, result):
-            bar.note(f"[{done}/{total}] {result['case_key']} {result['method']}: f = {result['objective']:.6f} "
-                     f"in {result['wall_time']:.2f} s ({result['evaluations']} evaluations)")
+            bar.note(
+                f"[{done}/{total}] {result['case_key']} {result['method']}: f = {result['objective']:.6f} "
+                f"in {result['wall_time']:.2f} s ({result['evaluations']} evaluations)"
+            )
             bar(done, total, names[done] if done < total else "done")
 
-        results = run_sweep(jobs, workers=args.workers or 1, dask_address=args.dask, progress=finished,
-                            job_progress=bar.note)
+        results = run_sweep(
+            jobs, workers=args.workers or 1, dask_address=args.dask, progress=finished, job_progress=bar.note
+        )
     print("\n".join(comparison_lines(results, cases)))
     if args.out:
         print(f"results in {args.out}/")
@@ -648,11 +767,10 @@ def cmd_optimize(args) -> int:
 def cmd_pareto(args) -> int:
     from capaman_sim.cases import load_case
     from capaman_sim.evaluation import check_trajectory
+    from optimize.limits import overrides_label, resolve_limits
     from optimize.methods import run_method
     from optimize.pareto import front_marks, pareto_study, plot_front
     from optimize.results import settings_suffix
-
-    from optimize.limits import overrides_label, resolve_limits
 
     limits = _limit_overrides(args)
     _, params, calibration = _calibrated(args)
@@ -664,29 +782,53 @@ def cmd_pareto(args) -> int:
     from .progress import Steps
 
     with Steps(f"pareto {case.name}", 1, "steps") as bar:
-        study = pareto_study(params, case, measure=args.energy, seed=args.seed, progress=bar, budget=args.budget,
-                             limits=limits)
+        study = pareto_study(
+            params, case, measure=args.energy, seed=args.seed, progress=bar, budget=args.budget, limits=limits
+        )
         bar.note(f"pareto {case.name}: our weighted optimum (slsqp)")
-        ours = run_method("slsqp", params, case, measure=args.energy, seed=args.seed, budget=args.budget,
-                          calibration=calibration, limits=limits)
+        ours = run_method(
+            "slsqp",
+            params,
+            case,
+            measure=args.energy,
+            seed=args.seed,
+            budget=args.budget,
+            calibration=calibration,
+            limits=limits,
+        )
     marks = front_marks(params, case, study, ours)
-    stem = f"pareto_{case.key}" + settings_suffix(case, {"measure": args.energy, "budget": args.budget,
-                                                         "model": _custom_model(args),
-                                                         "calibration": calibration.name,
-                                                         "limits_label": overrides_label(_limit_overrides(args))}) \
+    stem = (
+        f"pareto_{case.key}"
+        + settings_suffix(
+            case,
+            {
+                "measure": args.energy,
+                "budget": args.budget,
+                "model": _custom_model(args),
+                "calibration": calibration.name,
+                "limits_label": overrides_label(_limit_overrides(args)),
+            },
+        )
         + ("" if args.seed == 0 else f"_seed{args.seed}")
+    )
     plot_front(out / f"{stem}.png", study, case, marks)
     study["marks"] = {k: list(v) for k, v in marks.items()}
     study["our_optimum"] = ours.to_json()
     study["calibration"] = calibration.to_json()
     _write_json(out / f"{stem}.json", study)
     hv = study["hypervolume"]
-    print(f"{case.name}: {_calibration_phrase(calibration)}hypervolume on (E/E0, T/T0) up to the reference point "
-          f"{tuple(study['reference_point'])}:")
-    print(f"  epsilon-constraint {hv['epsilon_constraint']:.4f}   NSGA-II {hv['nsga2']:.4f}   "
-          f"initial shape time-scaled {hv['time_scaling']:.4f}")
-    print(f"  evaluations: epsilon-constraint {study['epsilon_constraint']['evaluations']}, "
-          f"NSGA-II {study['nsga2']['evaluations']}")
+    print(
+        f"{case.name}: {_calibration_phrase(calibration)}hypervolume on (E/E0, T/T0) up to the reference point "
+        f"{tuple(study['reference_point'])}:"
+    )
+    print(
+        f"  epsilon-constraint {hv['epsilon_constraint']:.4f}   NSGA-II {hv['nsga2']:.4f}   "
+        f"initial shape time-scaled {hv['time_scaling']:.4f}"
+    )
+    print(
+        f"  evaluations: epsilon-constraint {study['epsilon_constraint']['evaluations']}, "
+        f"NSGA-II {study['nsga2']['evaluations']}"
+    )
     eps = study["epsilon_constraint"]
     print("  T (s)   min E (J)")
     for T, E in zip(eps["T"], eps["E"]):
@@ -709,18 +851,29 @@ def cmd_reproduce(args) -> int:
         check_trajectory(params, case.initial_trajectory())
     _check_outputs({}, _inputs(args, cases or all_cases()), folders={"--out": args.out})
     with Steps("reproduce", 1, "steps") as bar:
-        data = reproduce(args.out, quick=args.quick, model_path=args.model, progress=bar, cases=cases,
-                         calibration=args.calibration)
+        data = reproduce(
+            args.out, quick=args.quick, model_path=args.model, progress=bar, cases=cases, calibration=args.calibration
+        )
     print("\n".join(data["comparison"]))
     print("\n" + "\n".join(data["paper_calibration"]["lines"]))
-    print(f"\nreport: {Path(args.out) / 'report.md'}"
-          + ("" if data["all_passed"] else "  (SOME VALIDATION FIGURES EXCEED THEIR TOLERANCE)"))
-    status = max([_verdict_status(f"{c['name']}{label}", [Verdict(v["figures"], v["tolerances"])])
-                  for c in data["cases"].values()
-                  for label, v in (("", c["validation"]), (" rest accel", c["rest_accel"]["validation"]))]
-                 + [_verdict_status(f"{c['name']} (paper calibration)",
-                                    [Verdict(c["validation"]["figures"], c["validation"]["tolerances"])])
-                    for c in data["paper_calibration"]["cases"].values()], default=0)
+    print(
+        f"\nreport: {Path(args.out) / 'report.md'}"
+        + ("" if data["all_passed"] else "  (SOME VALIDATION FIGURES EXCEED THEIR TOLERANCE)")
+    )
+    status = max(
+        [
+            _verdict_status(f"{c['name']}{label}", [Verdict(v["figures"], v["tolerances"])])
+            for c in data["cases"].values()
+            for label, v in (("", c["validation"]), (" rest accel", c["rest_accel"]["validation"]))
+        ]
+        + [
+            _verdict_status(
+                f"{c['name']} (paper calibration)", [Verdict(c["validation"]["figures"], c["validation"]["tolerances"])]
+            )
+            for c in data["paper_calibration"]["cases"].values()
+        ],
+        default=0,
+    )
     return 0 if data["all_passed"] else max(status, 1)
 
 
@@ -740,20 +893,44 @@ def cmd_calibrate(args) -> int:
 
 def _limit_options(parser) -> None:
     """--limits, --max-accel, --max-jerk, --torque-limit (optimize.limits; degrees here, SI inside)."""
-    parser.add_argument("--limits", choices=("model", "none"), default=None,
-                        help="the robot's limits the optimiser honours: model (its motor torques, joint ranges and "
-                             "the servo's acceleration bound; the default) or none (the paper's problem: the angle "
-                             "bounds only)")
-    parser.add_argument("--max-accel", type=_number, default=None, metavar="DEG/S^2",
-                        help="peak crank acceleration bound in deg/s^2 ('inf' relaxes it; default: the servo "
-                             "bound, 500 rad/s^2, with --limits model)")
-    parser.add_argument("--max-jerk", type=_number, default=None, metavar="DEG/S^3",
-                        help="peak crank jerk bound in deg/s^3 (default none)")
-    parser.add_argument("--torque-limit", type=_number, default=None, metavar="NM",
-                        help="|tau| bound of every crank motor in N m (default: the model's motor limits)")
-    parser.add_argument("--servo-error", type=_number, default=None, metavar="NM",
-                        help="bound on the reference servo's predicted RMS torque error from the plan's jerk steps, "
-                             "N m ('inf' relaxes it; default 0.35 %% of tau_ref with --limits model)")
+    parser.add_argument(
+        "--limits",
+        choices=("model", "none"),
+        default=None,
+        help="the robot's limits the optimiser honours: model (its motor torques, joint ranges and "
+        "the servo's acceleration bound; the default) or none (the paper's problem: the angle "
+        "bounds only)",
+    )
+    parser.add_argument(
+        "--max-accel",
+        type=_number,
+        default=None,
+        metavar="DEG/S^2",
+        help="peak crank acceleration bound in deg/s^2 ('inf' relaxes it; default: the servo "
+        "bound, 500 rad/s^2, with --limits model)",
+    )
+    parser.add_argument(
+        "--max-jerk",
+        type=_number,
+        default=None,
+        metavar="DEG/S^3",
+        help="peak crank jerk bound in deg/s^3 (default none)",
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=_number,
+        default=None,
+        metavar="NM",
+        help="|tau| bound of every crank motor in N m (default: the model's motor limits)",
+    )
+    parser.add_argument(
+        "--servo-error",
+        type=_number,
+        default=None,
+        metavar="NM",
+        help="bound on the reference servo's predicted RMS torque error from the plan's jerk steps, "
+        "N m ('inf' relaxes it; default 0.35 %% of tau_ref with --limits model)",
+    )
 
 
 def _limit_overrides(args) -> dict | None:
@@ -763,19 +940,26 @@ def _limit_overrides(args) -> dict | None:
 
     from optimize.limits import overrides_label
 
-    overrides = {"mode": args.limits,
-                 "max_accel": None if args.max_accel is None else float(np.radians(args.max_accel)),
-                 "max_jerk": None if args.max_jerk is None else float(np.radians(args.max_jerk)),
-                 "torque_limit": args.torque_limit, "servo_error": args.servo_error}
+    overrides = {
+        "mode": args.limits,
+        "max_accel": None if args.max_accel is None else float(np.radians(args.max_accel)),
+        "max_jerk": None if args.max_jerk is None else float(np.radians(args.max_jerk)),
+        "torque_limit": args.torque_limit,
+        "servo_error": args.servo_error,
+    }
     overrides = {k: v for k, v in overrides.items() if v is not None}
     overrides_label(overrides)  # one line on a bound that is not positive
     return overrides or None
 
 
 def _rest_option(parser, what: str = "of a case's initial trajectory") -> None:
-    parser.add_argument("--rest", choices=REST_CONDITIONS, default=None,
-                        help=f"end condition {what}: velocity (zero end rates, the paper's; the default) or accel "
-                             "(zero end rates and accelerations, which a servo can follow from rest)")
+    parser.add_argument(
+        "--rest",
+        choices=REST_CONDITIONS,
+        default=None,
+        help=f"end condition {what}: velocity (zero end rates, the paper's; the default) or accel "
+        "(zero end rates and accelerations, which a servo can follow from rest)",
+    )
 
 
 def _version() -> str:
@@ -788,29 +972,52 @@ def _version() -> str:
 def _add_video_options(parser, required: bool = False) -> None:
     # the defaults are capaman_sim.recording.rendering's, written out: importing it here would
     # import mujoco before the OpenGL backend is chosen
-    parser.add_argument("--video", type=_file_path, required=required, metavar="OUT",
-                        help="write a video: OUT.mp4, OUT.gif, OUT.png (one still, the end pose) or a numbered "
-                             "pattern such as frames/f_%%04d.png (every frame)" + ("" if required else " (default none)"))
-    parser.add_argument("--speed", type=_limited(_number, "speed"), default=None, metavar="FRACTION",
-                        help="playback speed as a fraction of real time: 0.1 shows one simulated second in ten "
-                             "(default: the fastest of 1, 0.5, 0.2, 0.1, 0.05, ... that shows the motion for at least 3 s)")
-    parser.add_argument("--fps", type=_limited(_number, "fps"), default=None,
-                        help="video frames per second on screen (default 30, 25 for a GIF)")
-    parser.add_argument("--size", type=_size, default=(640, 480), metavar="WxH",
-                        help="video frame size in pixels (default 640x480)")
+    parser.add_argument(
+        "--video",
+        type=_file_path,
+        required=required,
+        metavar="OUT",
+        help="write a video: OUT.mp4, OUT.gif, OUT.png (one still, the end pose) or a numbered "
+        "pattern such as frames/f_%%04d.png (every frame)" + ("" if required else " (default none)"),
+    )
+    parser.add_argument(
+        "--speed",
+        type=_limited(_number, "speed"),
+        default=None,
+        metavar="FRACTION",
+        help="playback speed as a fraction of real time: 0.1 shows one simulated second in ten "
+        "(default: the fastest of 1, 0.5, 0.2, 0.1, 0.05, ... that shows the motion for at least 3 s)",
+    )
+    parser.add_argument(
+        "--fps",
+        type=_limited(_number, "fps"),
+        default=None,
+        help="video frames per second on screen (default 30, 25 for a GIF)",
+    )
+    parser.add_argument(
+        "--size", type=_size, default=(640, 480), metavar="WxH", help="video frame size in pixels (default 640x480)"
+    )
 
 
 def _model_options(parser, defaults: bool) -> None:
     """--model and --calibration, before the command (with their defaults) or after it (with
     ``defaults`` False: argparse.SUPPRESS, so that an option not repeated there keeps the value
     given before the command)."""
-    parser.add_argument("--model", type=_path, default=None if defaults else argparse.SUPPRESS,
-                        help="MJCF model file (default: $CAPAMAN_MODEL, else models/capaman.xml of this checkout)")
+    parser.add_argument(
+        "--model",
+        type=_path,
+        default=None if defaults else argparse.SUPPRESS,
+        help="MJCF model file (default: $CAPAMAN_MODEL, else models/capaman.xml of this checkout)",
+    )
     # capaman_sim.calibration.CALIBRATIONS, written out: importing it here would import mujoco
-    parser.add_argument("--calibration", choices=("nominal", "paper"), default="nominal" if defaults else argparse.SUPPRESS,
-                        help="the model every command runs on: nominal (the model file as it is, the default) or "
-                             "paper (its gravity fitted to the paper's own E0 pairs, see 'capaman calibrate'); "
-                             "results, logs and reports record it, and 'play' uses the log's own model")
+    parser.add_argument(
+        "--calibration",
+        choices=("nominal", "paper"),
+        default="nominal" if defaults else argparse.SUPPRESS,
+        help="the model every command runs on: nominal (the model file as it is, the default) or "
+        "paper (its gravity fitted to the paper's own E0 pairs, see 'capaman calibrate'); "
+        "results, logs and reports record it, and 'play' uses the log's own model",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -827,21 +1034,44 @@ def build_parser() -> argparse.ArgumentParser:
     ev = add_command("evaluate", help="torques and energies of a case's initial trajectory or a trajectory file")
     ev.add_argument("--case", help="case number 1-5, a comma-separated list, 'all', or a case file (TOML, degrees)")
     ev.add_argument("--trajectory", type=_path, help="trajectory JSON file (control_points in rad, T in s)")
-    ev.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
-    ev.add_argument("--samples", type=_limited(_integer, "samples"), default=None,
-                    help=f"time samples (default {DEFAULT_SAMPLES}, or the grid a result file was computed on)")
-    ev.add_argument("--points", type=_limited(_integer, "points"), default=None,
-                    help=f"N_p interpolation points per leg of a case's initial trajectory (default {DEFAULT_POINTS})")
+    ev.add_argument(
+        "--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)"
+    )
+    ev.add_argument(
+        "--samples",
+        type=_limited(_integer, "samples"),
+        default=None,
+        help=f"time samples (default {DEFAULT_SAMPLES}, or the grid a result file was computed on)",
+    )
+    ev.add_argument(
+        "--points",
+        type=_limited(_integer, "points"),
+        default=None,
+        help=f"N_p interpolation points per leg of a case's initial trajectory (default {DEFAULT_POINTS})",
+    )
     _rest_option(ev)
-    ev.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
-                    help="the energy measure to mark (all are printed; default %(default)s)")
+    ev.add_argument(
+        "--energy",
+        choices=list(MEASURES),
+        default=DEFAULT_MEASURE,
+        help="the energy measure to mark (all are printed; default %(default)s)",
+    )
     ev.add_argument("--json", type=_file_path, help="write per-sample results to this JSON file")
     ev.set_defaults(run=cmd_evaluate)
 
     rp = add_command("replay", help="replay a trajectory in MuJoCo and compare with the analytic torques")
-    rp.add_argument("target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)")
-    rp.add_argument("--dt", type=_limited(_seconds, "dt"), default=None, help="simulation timestep in seconds (default: the model's)")
-    rp.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
+    rp.add_argument(
+        "target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)"
+    )
+    rp.add_argument(
+        "--dt",
+        type=_limited(_seconds, "dt"),
+        default=None,
+        help="simulation timestep in seconds (default: the model's)",
+    )
+    rp.add_argument(
+        "--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)"
+    )
     _rest_option(rp)
     rp.add_argument("--json", type=_file_path, help="write per-step results and the summary to this JSON file")
     rp.add_argument("--log", type=_file_path, help="write an MCAP log of the feedback-alone run (Foxglove)")
@@ -849,23 +1079,37 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(run=cmd_replay)
 
     rn = add_command("render", help="render a trajectory's MuJoCo replay offscreen")
-    rn.add_argument("target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)")
-    rn.add_argument("--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)")
+    rn.add_argument(
+        "target", metavar="CASE_OR_TRAJECTORY", help="case number 1-5, case file (TOML) or trajectory file (JSON)"
+    )
+    rn.add_argument(
+        "--T", type=_limited(_seconds, "T"), default=None, help="duration in seconds (time-scales the trajectory)"
+    )
     _rest_option(rn)
     _add_video_options(rn, required=True)
     rn.set_defaults(run=cmd_render)
 
     pl = add_command("play", help="summarise, render or re-simulate a recorded MCAP log")
-    pl.add_argument("log", metavar="RUN.mcap", help="an MCAP log written by 'capaman replay --log' or 'capaman reproduce'")
+    pl.add_argument(
+        "log", metavar="RUN.mcap", help="an MCAP log written by 'capaman replay --log' or 'capaman reproduce'"
+    )
     _add_video_options(pl)
     pl.add_argument("--resimulate", action="store_true", help="re-run the simulation from the log and compare")
     pl.set_defaults(run=cmd_play)
 
     va = add_command("validate", help="replay cases in MuJoCo, check every figure, write a report")
-    va.add_argument("--cases", default=None,
-                    help="comma-separated case numbers or case files, or 'all' (the default unless --trajectory)")
-    va.add_argument("--trajectory", type=_path, action="append", metavar="FILE",
-                    help="a trajectory or optimisation result JSON to validate (repeatable)")
+    va.add_argument(
+        "--cases",
+        default=None,
+        help="comma-separated case numbers or case files, or 'all' (the default unless --trajectory)",
+    )
+    va.add_argument(
+        "--trajectory",
+        type=_path,
+        action="append",
+        metavar="FILE",
+        help="a trajectory or optimisation result JSON to validate (repeatable)",
+    )
     va.add_argument("--out", type=_path, default="out/validation", help="output folder (default %(default)s)")
     va.add_argument("--no-convergence", action="store_true", help="skip the timestep convergence study")
     _rest_option(va)
@@ -873,32 +1117,69 @@ def build_parser() -> argparse.ArgumentParser:
 
     op = add_command("optimize", help="optimise a case's trajectory (eq. 13) by one or all methods")
     op.add_argument("--case", required=True, help="case number 1-5, a comma-separated list, 'all', or a case file")
-    op.add_argument("--method", default="all", type=_method, metavar="{" + ",".join(METHODS + ("all",)) + "}",
-                    help="optimiser, or all of them (default all)")
-    op.add_argument("--weights", type=_limited(_number, "weights"), nargs=2, metavar=("K1", "K2"), default=None,
-                    help="weights of E/E0 and T/T0 (default: the case's)")
+    op.add_argument(
+        "--method",
+        default="all",
+        type=_method,
+        metavar="{" + ",".join(METHODS + ("all",)) + "}",
+        help="optimiser, or all of them (default all)",
+    )
+    op.add_argument(
+        "--weights",
+        type=_limited(_number, "weights"),
+        nargs=2,
+        metavar=("K1", "K2"),
+        default=None,
+        help="weights of E/E0 and T/T0 (default: the case's)",
+    )
     op.add_argument("--seed", type=_limited(_integer, "seed"), default=0, help="random seed (default %(default)s)")
-    op.add_argument("--budget", type=_limited(_integer, "budget"), default=None, help="objective evaluations per run (default per method)")
-    op.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)")
+    op.add_argument(
+        "--budget",
+        type=_limited(_integer, "budget"),
+        default=None,
+        help="objective evaluations per run (default per method)",
+    )
+    op.add_argument(
+        "--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)"
+    )
     _rest_option(op, "of the optimised trajectories")
-    op.add_argument("--ga-seeding", choices=("uniform", "initial"), default=None,
-                    help="the GA's first population: uniform in the bounds (GAOT's) or with the case's initial "
-                         "trajectory as one individual (default: uniform under --limits none, initial under the "
-                         "servo bound, where a uniform draw holds no motion the servo follows)")
+    op.add_argument(
+        "--ga-seeding",
+        choices=("uniform", "initial"),
+        default=None,
+        help="the GA's first population: uniform in the bounds (GAOT's) or with the case's initial "
+        "trajectory as one individual (default: uniform under --limits none, initial under the "
+        "servo bound, where a uniform draw holds no motion the servo follows)",
+    )
     _limit_options(op)
-    op.add_argument("--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)")
-    op.add_argument("--workers", type=_limited(_integer, "workers"), default=None, help="local worker processes (default 1: in this process)")
-    op.add_argument("--dask", type=_dask_address, default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler")
+    op.add_argument(
+        "--out", type=_path, default="out/optimize", help="folder for the result JSON files (default %(default)s)"
+    )
+    op.add_argument(
+        "--workers",
+        type=_limited(_integer, "workers"),
+        default=None,
+        help="local worker processes (default 1: in this process)",
+    )
+    op.add_argument(
+        "--dask", type=_dask_address, default=None, metavar="ADDRESS", help="run the sweep on this Dask scheduler"
+    )
     op.set_defaults(run=cmd_optimize)
 
     pa = add_command("pareto", help="the energy-time Pareto front of a case")
     pa.add_argument("--case", required=True, help="case number 1-5 or a case file")
     pa.add_argument("--seed", type=_limited(_integer, "seed"), default=0, help="random seed (default %(default)s)")
-    pa.add_argument("--energy", choices=list(MEASURES), default=DEFAULT_MEASURE,
-                    help="energy measure E (default %(default)s)")
-    pa.add_argument("--budget", type=_limited(_integer, "budget"), default=None, metavar="EVALUATIONS",
-                    help="objective evaluations for each front and for the weighted optimum (default: NSGA-II "
-                         "100 x 100, SLSQP up to 200 iterations per duration)")
+    pa.add_argument(
+        "--energy", choices=list(MEASURES), default=DEFAULT_MEASURE, help="energy measure E (default %(default)s)"
+    )
+    pa.add_argument(
+        "--budget",
+        type=_limited(_integer, "budget"),
+        default=None,
+        metavar="EVALUATIONS",
+        help="objective evaluations for each front and for the weighted optimum (default: NSGA-II "
+        "100 x 100, SLSQP up to 200 iterations per duration)",
+    )
     _limit_options(pa)
     pa.add_argument("--out", type=_path, default="out/pareto", help="output folder (default %(default)s)")
     pa.set_defaults(run=cmd_pareto)
@@ -906,12 +1187,17 @@ def build_parser() -> argparse.ArgumentParser:
     rq = add_command("reproduce", help="the main job: optimise, replay, validate, log, render, plot, report")
     rq.add_argument("--out", type=_path, default="out/reproduce", help="output folder (default %(default)s)")
     rq.add_argument("--quick", action="store_true", help="small budgets, same pipeline (about two minutes)")
-    rq.add_argument("--cases", default=None,
-                    help="comma-separated case numbers or case files (TOML), or 'all' (default: the paper's five)")
+    rq.add_argument(
+        "--cases",
+        default=None,
+        help="comma-separated case numbers or case files (TOML), or 'all' (default: the paper's five)",
+    )
     rq.set_defaults(run=cmd_reproduce)
 
-    ca = add_command("calibrate", help="fit the model's effective gravity to the paper's own numbers; unit "
-                                          "hypotheses; case 3's directions")
+    ca = add_command(
+        "calibrate",
+        help="fit the model's effective gravity to the paper's own numbers; unit hypotheses; case 3's directions",
+    )
     ca.add_argument("--json", type=_file_path, help="write the whole fit, every table and figure, to this JSON file")
     ca.set_defaults(run=cmd_calibrate)
     return parser

@@ -44,9 +44,17 @@ class Steps:
         stream = stream or sys.stderr
         self.terminal = bool(getattr(stream, "isatty", lambda: False)())
         self.stream = stream if self.terminal else _Lines(stream)
-        self.bar = tqdm(total=max(int(total), 1), desc=description, unit=unit, file=self.stream, leave=True,
-                        dynamic_ncols=self.terminal, delay=DELAY, mininterval=0.1 if self.terminal else LOG_INTERVAL,
-                        bar_format=TERMINAL_FORMAT if self.terminal else LOG_FORMAT)
+        self.bar = tqdm(
+            total=max(int(total), 1),
+            desc=description,
+            unit=unit,
+            file=self.stream,
+            leave=True,
+            dynamic_ncols=self.terminal,
+            delay=DELAY,
+            mininterval=0.1 if self.terminal else LOG_INTERVAL,
+            bar_format=TERMINAL_FORMAT if self.terminal else LOG_FORMAT,
+        )
 
     def __call__(self, done: int, total: int | None = None, text: str | None = None) -> None:
         if total is not None and int(total) != self.bar.total:
@@ -64,7 +72,7 @@ class Steps:
     def close(self) -> None:
         self.bar.close()
 
-    def __enter__(self) -> "Steps":
+    def __enter__(self) -> Steps:
         return self
 
     def __exit__(self, *exc) -> bool:

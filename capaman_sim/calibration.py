@@ -64,11 +64,15 @@ class Calibration:
     unit_factor: float | None = None
 
     def to_json(self) -> dict:
-        return {"name": self.name, "gravity": self.gravity, "gravity_vector": list(self.gravity_vector),
-                "unit_factor": self.unit_factor}
+        return {
+            "name": self.name,
+            "gravity": self.gravity,
+            "gravity_vector": list(self.gravity_vector),
+            "unit_factor": self.unit_factor,
+        }
 
     @classmethod
-    def from_json(cls, document) -> "Calibration":
+    def from_json(cls, document) -> Calibration:
         """A record written by :meth:`to_json` (a result's ``settings["calibration"]``, a job's),
         checked: a known name and finite numbers."""
         try:
@@ -77,11 +81,15 @@ class Calibration:
             factor = document.get("unit_factor")
             factor = None if factor is None else float(factor)
         except (KeyError, TypeError, ValueError):
-            raise CapamanError(f"a calibration record must hold name, gravity and gravity_vector, got {document!r:.80}") \
-                from None
+            raise CapamanError(
+                f"a calibration record must hold name, gravity and gravity_vector, got {document!r:.80}"
+            ) from None
         check_calibration(name)
-        if not (len(vector) == 3 and all(map(math.isfinite, (gravity, *vector)))
-                and (factor is None or math.isfinite(factor))):
+        if not (
+            len(vector) == 3
+            and all(map(math.isfinite, (gravity, *vector)))
+            and (factor is None or math.isfinite(factor))
+        ):
             raise CapamanError("a calibration record holds a number that is not finite")
         return cls(name, gravity, vector, factor)
 
@@ -153,22 +161,35 @@ def fit_gravity(params: RobotParameters, cases=None) -> dict:
     for pair in PAIRS:
         residual = lambda g: log_ratio(g, pair) - target[pair]  # noqa: E731 (decreases with g)
         if not residual(low) > 0 > residual(high):
-            raise ModelError(f"no gravity between {low:.3g} and {high:.3g} m/s^2 gives the paper's "
-                             f"E0({pair[0]})/E0({pair[1]}) on this model")
+            raise ModelError(
+                f"no gravity between {low:.3g} and {high:.3g} m/s^2 gives the paper's "
+                f"E0({pair[0]})/E0({pair[1]}) on this model"
+            )
         per_pair[pair] = float(brentq(residual, low, high, xtol=1e-13, rtol=1e-13))
     lo, hi = min(per_pair.values()), max(per_pair.values())
-    joint = float(minimize_scalar(lambda g: sum((log_ratio(g, q) - target[q]) ** 2 for q in PAIRS),
-                                  bounds=(0.9 * lo, 1.1 * hi), method="bounded", options={"xatol": 1e-12}).x)
-    return {"model_gravity": g_model, "per_pair": per_pair, "joint": joint,
-            "ratio_residual": {pair: math.exp(log_ratio(joint, pair) - target[pair]) - 1 for pair in PAIRS}}
+    joint = float(
+        minimize_scalar(
+            lambda g: sum((log_ratio(g, q) - target[q]) ** 2 for q in PAIRS),
+            bounds=(0.9 * lo, 1.1 * hi),
+            method="bounded",
+            options={"xatol": 1e-12},
+        ).x
+    )
+    return {
+        "model_gravity": g_model,
+        "per_pair": per_pair,
+        "joint": joint,
+        "ratio_residual": {pair: math.exp(log_ratio(joint, pair) - target[pair]) - 1 for pair in PAIRS},
+    }
 
 
 def unit_factor(params: RobotParameters, cases=None) -> float:
     """The paper's joules per model joule: least squares in the logarithm of the paper's E0 over
     the model's, on cases :data:`FIT_CASES` (``params`` is the calibrated robot)."""
     cases = _paper_cases(cases)
-    return float(np.exp(np.mean([np.log(cases[n].paper["E0"] / initial_energy_at(params, cases[n]))
-                                 for n in FIT_CASES])))
+    return float(
+        np.exp(np.mean([np.log(cases[n].paper["E0"] / initial_energy_at(params, cases[n])) for n in FIT_CASES]))
+    )
 
 
 def paper_calibration_of(params: RobotParameters, cases=None) -> Calibration:
@@ -215,8 +236,9 @@ def calibrated_spec(path=None, calibration=DEFAULT_CALIBRATION) -> tuple[mujoco.
     return record.apply(spec), record
 
 
-def calibrated_model(path: str | os.PathLike | None = None, calibration=DEFAULT_CALIBRATION
-                     ) -> tuple[mujoco.MjModel, Calibration]:
+def calibrated_model(
+    path: str | os.PathLike | None = None, calibration=DEFAULT_CALIBRATION
+) -> tuple[mujoco.MjModel, Calibration]:
     """The compiled model of the file ``path`` (default :func:`default_model_path`) under
     ``calibration`` (a name or a recorded :class:`Calibration`), and its record. ``nominal`` is
     the file compiled as it is; any other is derived from it by ``MjSpec`` here and nowhere else."""

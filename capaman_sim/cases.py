@@ -14,18 +14,37 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CaseError, CapamanError
+from .errors import CapamanError, CaseError
 from .limits import check_limit, is_finite_number
-from .trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, check_rest, rest_accel_control_points,
-                         rest_to_rest_points)
+from .trajectory import (
+    DEFAULT_POINTS,
+    DEFAULT_REST,
+    CubicBSplineTrajectory,
+    check_rest,
+    rest_accel_control_points,
+    rest_to_rest_points,
+)
 
 CASE_DIR = Path(__file__).resolve().parent / "cases"
 CASE_NUMBERS = (1, 2, 3, 4, 5)
 PACKAGED_CASES = ("case3_fitted",)  # case files of this package loaded by name: case 3 with fitted directions
 PAPER_FIGURES = ("E0", "T_opt", "E_opt")  # the [paper] table of a case file, in the paper's units
 # of a case file; the last five set the limits the optimisers honour (optimize.limits)
-CASE_KEYS = ("number", "title", "start_deg", "end_deg", "equal_legs", "weights", "T0", "paper",
-             "limits", "max_accel_deg", "max_jerk_deg", "torque_limit", "servo_error")
+CASE_KEYS = (
+    "number",
+    "title",
+    "start_deg",
+    "end_deg",
+    "equal_legs",
+    "weights",
+    "T0",
+    "paper",
+    "limits",
+    "max_accel_deg",
+    "max_jerk_deg",
+    "torque_limit",
+    "servo_error",
+)
 MAX_TITLE_CHARS = 200  # a case's title is printed on the terminal and in reports
 MAX_ANGLE_DEG = 360.0  # |angle| in a case file: a crank angle is one turn at most (the workspace is far smaller)
 
@@ -79,9 +98,15 @@ class Case:
         can be evaluated and replayed back without the file (:func:`case_from_dict` reads it)."""
         if self.definition:
             return json.loads(json.dumps(self.definition))  # a deep copy
-        document = {"title": self.title, "start_deg": np.degrees(self.start).tolist(),
-                    "end_deg": np.degrees(self.end).tolist(), "weights": list(self.weights), "T0": self.T0,
-                    "equal_legs": [list(g) for g in self.equal_legs], "paper": dict(self.paper)}
+        document = {
+            "title": self.title,
+            "start_deg": np.degrees(self.start).tolist(),
+            "end_deg": np.degrees(self.end).tolist(),
+            "weights": list(self.weights),
+            "T0": self.T0,
+            "equal_legs": [list(g) for g in self.equal_legs],
+            "paper": dict(self.paper),
+        }
         if self.number is not None:
             document["number"] = self.number
         return document
@@ -91,8 +116,9 @@ class Case:
         """The paper's E0, T_opt and E_opt of this case, or None unless all three are given."""
         return dict(self.paper) if all(k in self.paper for k in PAPER_FIGURES) else None
 
-    def initial_trajectory(self, n_points: int = DEFAULT_POINTS, duration: float | None = None,
-                           rest: str = DEFAULT_REST):
+    def initial_trajectory(
+        self, n_points: int = DEFAULT_POINTS, duration: float | None = None, rest: str = DEFAULT_REST
+    ):
         """The initial trajectory, duration T0 unless given. With ``rest="velocity"`` (the paper's):
         each leg follows the cubic polynomial rest-to-rest profile start + (end - start)(3 s^2 -
         2 s^3), s = t / T, interpolated by the B-spline at N_p points (exact: the spline space
@@ -109,10 +135,14 @@ def _vector(data: dict, key: str, where: str) -> np.ndarray:
     if key not in data:
         raise CaseError(f"{where}: missing key '{key}'")
     value = data[key]
-    if (not isinstance(value, list) or len(value) != 3
-            or not all(is_finite_number(x) and abs(x) <= MAX_ANGLE_DEG for x in value)):
-        raise CaseError(f"{where}: '{key}' must be a list of 3 angles in degrees within +-{MAX_ANGLE_DEG:g}, "
-                        f"got {repr(value)[:80]}")
+    if (
+        not isinstance(value, list)
+        or len(value) != 3
+        or not all(is_finite_number(x) and abs(x) <= MAX_ANGLE_DEG for x in value)
+    ):
+        raise CaseError(
+            f"{where}: '{key}' must be a list of 3 angles in degrees within +-{MAX_ANGLE_DEG:g}, got {repr(value)[:80]}"
+        )
     return np.radians(np.array(value, dtype=float))
 
 
@@ -120,14 +150,18 @@ def _leg_groups(data: dict, where: str) -> list:
     """The ``equal_legs`` groups: lists of distinct leg numbers 1-3, no leg in two groups."""
     groups = data.get("equal_legs", [])
     if not isinstance(groups, list) or not all(
-            isinstance(g, list) and g and all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 3
-                                              for k in g) for g in groups):
-        raise CaseError(f"{where}: 'equal_legs' must be a list of non-empty lists of leg numbers 1-3, "
-                        f"got {repr(groups)[:80]}")
+        isinstance(g, list) and g and all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 3 for k in g)
+        for g in groups
+    ):
+        raise CaseError(
+            f"{where}: 'equal_legs' must be a list of non-empty lists of leg numbers 1-3, got {repr(groups)[:80]}"
+        )
     legs = [k for g in groups for k in g]
     if len(set(legs)) != len(legs):
-        raise CaseError(f"{where}: 'equal_legs' names a leg twice, got {groups!r}: legs that move together "
-                        "form one group, such as [[1, 2, 3]]")
+        raise CaseError(
+            f"{where}: 'equal_legs' names a leg twice, got {groups!r}: legs that move together "
+            "form one group, such as [[1, 2, 3]]"
+        )
     return groups
 
 
@@ -137,7 +171,7 @@ def _limit_keys(data: dict, where: str) -> dict:
     out = {}
     if "limits" in data:
         if data["limits"] not in ("model", "none"):
-            raise CaseError(f"{where}: 'limits' must be \"model\" or \"none\", got {repr(data['limits'])[:40]}")
+            raise CaseError(f'{where}: \'limits\' must be "model" or "none", got {repr(data["limits"])[:40]}')
         out["limits"] = data["limits"]
     for key in ("max_accel_deg", "max_jerk_deg", "torque_limit", "servo_error"):
         if key in data:
@@ -160,8 +194,12 @@ def case_from_dict(data: dict, source: str = "") -> Case:
         raise CaseError(f"{where}: unknown key '{str(unknown[0])[:40]}' (a case file holds {', '.join(CASE_KEYS)})")
     start, end = _vector(data, "start_deg", where), _vector(data, "end_deg", where)
     weights = data.get("weights", [0.8, 0.2])
-    if (not isinstance(weights, list) or len(weights) != 2
-            or not all(is_finite_number(w) and w >= 0 for w in weights) or sum(weights) == 0):
+    if (
+        not isinstance(weights, list)
+        or len(weights) != 2
+        or not all(is_finite_number(w) and w >= 0 for w in weights)
+        or sum(weights) == 0
+    ):
         raise CaseError(f"{where}: 'weights' must be two non-negative numbers, not both zero, got {repr(weights)[:80]}")
     try:
         for w in weights:
@@ -193,18 +231,34 @@ def case_from_dict(data: dict, source: str = "") -> Case:
             raise CaseError(f"{where}: [paper] {name} must be a positive number, got {repr(value)[:60]}")
     title = data.get("title", "")
     if not isinstance(title, str) or len(title) > MAX_TITLE_CHARS or not title.isprintable():
-        raise CaseError(f"{where}: 'title' must be printable text of at most {MAX_TITLE_CHARS} characters "
-                        f"(no control characters), got {repr(title)[:80]}")
-    definition = {"title": title, "start_deg": [float(x) for x in data["start_deg"]],
-                  "end_deg": [float(x) for x in data["end_deg"]], "weights": [float(w) for w in weights],
-                  "T0": float(T0), "equal_legs": [list(g) for g in groups], "paper": dict(paper)}
+        raise CaseError(
+            f"{where}: 'title' must be printable text of at most {MAX_TITLE_CHARS} characters "
+            f"(no control characters), got {repr(title)[:80]}"
+        )
+    definition = {
+        "title": title,
+        "start_deg": [float(x) for x in data["start_deg"]],
+        "end_deg": [float(x) for x in data["end_deg"]],
+        "weights": [float(w) for w in weights],
+        "T0": float(T0),
+        "equal_legs": [list(g) for g in groups],
+        "paper": dict(paper),
+    }
     if number is not None:
         definition["number"] = number
     definition.update(_limit_keys(data, where))
-    case = Case(number=number, title=title, start=start, end=end,
-                weights=(float(weights[0]), float(weights[1])), T0=float(T0),
-                equal_legs=tuple(tuple(g) for g in groups), paper=dict(paper), source=source,
-                definition=definition)
+    case = Case(
+        number=number,
+        title=title,
+        start=start,
+        end=end,
+        weights=(float(weights[0]), float(weights[1])),
+        T0=float(T0),
+        equal_legs=tuple(tuple(g) for g in groups),
+        paper=dict(paper),
+        source=source,
+        definition=definition,
+    )
     _refuse_a_packaged_key(case, where)
     return case
 
@@ -227,9 +281,11 @@ def _refuse_a_packaged_key(case: Case, where: str) -> None:
     if differs:
         key = differs[0]
         fix = "give it another 'number' (the paper's are 1-5)" if case.number is not None else "rename the file"
-        raise CaseError(f"{where}: its key '{case.key}' is this package's {case.key} but its '{key}' differs "
-                        f"({case.definition.get(key)!r}, not {ours.get(key)!r}): results are named by the key, so "
-                        f"{fix}")
+        raise CaseError(
+            f"{where}: its key '{case.key}' is this package's {case.key} but its '{key}' differs "
+            f"({case.definition.get(key)!r}, not {ours.get(key)!r}): results are named by the key, so "
+            f"{fix}"
+        )
 
 
 def load_case(spec) -> Case:
@@ -247,7 +303,9 @@ def load_case(spec) -> Case:
     else:
         path = Path(text)
         if not path.is_file():
-            raise CaseError(f"unknown case '{text}': not a case number 1-5, {', '.join(PACKAGED_CASES)} nor a case file")
+            raise CaseError(
+                f"unknown case '{text}': not a case number 1-5, {', '.join(PACKAGED_CASES)} nor a case file"
+            )
     from .fileio import read_input
 
     try:

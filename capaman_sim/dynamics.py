@@ -95,11 +95,15 @@ def rnea_leg_first(params: RobotParameters, a, a_dot, a_ddot, wrench=None, check
     g_u = per_leg(params.radial @ params.gravity, n, xp)  # g . u_k
     f_x = per_leg(params.slider_body_mass, n, xp) * g_u - per_leg(params.slider_mass, n, xp) * m.slider_acceleration
     rho = m.blocks.rho
-    force = momentum_rate - xp.stack([xp.sum(f_x * cg, axis=0), xp.sum(f_x * sg, axis=0),
-                                      xp.zeros_like(f_x[0, ...])])
+    force = momentum_rate - xp.stack([xp.sum(f_x * cg, axis=0), xp.sum(f_x * sg, axis=0), xp.zeros_like(f_x[0, ...])])
     # minus sum_k rho_k x (f_x,k u_k), with u_k = (cos, sin, 0)
-    moment = moment - xp.stack([xp.sum(-rho[:, 2, ...] * sg * f_x, axis=0), xp.sum(rho[:, 2, ...] * cg * f_x, axis=0),
-                                xp.sum((rho[:, 0, ...] * sg - rho[:, 1, ...] * cg) * f_x, axis=0)])
+    moment = moment - xp.stack(
+        [
+            xp.sum(-rho[:, 2, ...] * sg * f_x, axis=0),
+            xp.sum(rho[:, 2, ...] * cg * f_x, axis=0),
+            xp.sum((rho[:, 0, ...] * sg - rho[:, 1, ...] * cg) * f_x, axis=0),
+        ]
+    )
     if wrench is not None:
         force, moment = force - wrench[:3, ...], moment - wrench[3:, ...]
     f_y, f_z = m.blocks.solve_transposed(force, moment)
@@ -117,8 +121,9 @@ def rnea_leg_first(params: RobotParameters, a, a_dot, a_ddot, wrench=None, check
     return tau_platform, tau_legs, leg_forces, m
 
 
-def rnea(params: RobotParameters, alpha, alpha_dot, alpha_ddot, external_wrench=None,
-         check: bool = True) -> InverseDynamics:
+def rnea(
+    params: RobotParameters, alpha, alpha_dot, alpha_ddot, external_wrench=None, check: bool = True
+) -> InverseDynamics:
     """Crank torques for crank angles, rates and accelerations (rad, rad/s, rad/s^2; (..., 3)).
 
     ``external_wrench`` (..., 6), optional: force (N) and moment about P (N m), world frame,
@@ -126,18 +131,24 @@ def rnea(params: RobotParameters, alpha, alpha_dot, alpha_ddot, external_wrench=
     :func:`~capaman_sim.kinematics.platform_motion`; with ``check=False`` entries outside the
     workspace are NaN and ``motion.pose.valid`` says where.
     """
-    alpha, alpha_dot, alpha_ddot = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                                         for x in (alpha, alpha_dot, alpha_ddot)))
+    alpha, alpha_dot, alpha_ddot = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (alpha, alpha_dot, alpha_ddot))
+    )
     wrench = None
     if external_wrench is not None:
         wrench = leg_first(np.broadcast_to(np.asarray(external_wrench, dtype=float), alpha.shape[:-1] + (6,)))
-    tau_platform, tau_legs, leg_forces, m = rnea_leg_first(params, leg_first(alpha), leg_first(alpha_dot),
-                                                  leg_first(alpha_ddot), wrench, check)
+    tau_platform, tau_legs, leg_forces, m = rnea_leg_first(
+        params, leg_first(alpha), leg_first(alpha_dot), leg_first(alpha_ddot), wrench, check
+    )
     out = lambda x, axes=1: component_last(masked(x, m.valid), axes)  # noqa: E731
-    return InverseDynamics(tau=out(tau_platform + tau_legs), tau_platform=out(tau_platform),
-                           tau_legs=out(tau_legs), leg_forces=out(leg_forces, 2),
-                           motion=m.public(), alpha_dot=alpha_dot)
-
+    return InverseDynamics(
+        tau=out(tau_platform + tau_legs),
+        tau_platform=out(tau_platform),
+        tau_legs=out(tau_legs),
+        leg_forces=out(leg_forces, 2),
+        motion=m.public(),
+        alpha_dot=alpha_dot,
+    )
 
 
 def gravity_torques(params: RobotParameters, alpha) -> np.ndarray:

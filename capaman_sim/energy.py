@@ -60,8 +60,9 @@ def energy(t, tau, alpha_dot, measure: str = DEFAULT_MEASURE, leg_axis: int = -1
     N m and rad/s (or legs first, (3, ..., S), with ``leg_axis=0``). Returns (...), in the
     measure's unit (:data:`MEASURES`)."""
     xp = namespace(t, tau, alpha_dot)
-    return trapezoid(_integrand(check_measure(measure), xp.asarray(tau), xp.asarray(alpha_dot), leg_axis),
-                     xp.asarray(t))
+    return trapezoid(
+        _integrand(check_measure(measure), xp.asarray(tau), xp.asarray(alpha_dot), leg_axis), xp.asarray(t)
+    )
 
 
 def energies(t, tau, alpha_dot, leg_axis: int = -1) -> dict:

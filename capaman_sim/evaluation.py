@@ -56,16 +56,27 @@ class TrajectoryEvaluation:
     def to_json(self) -> dict:
         """The document written by ``capaman evaluate --json`` (see README)."""
         s = self.samples
-        rows = [{"t": float(s.t[i]), "alpha": s.alpha[i].tolist(), "alpha_dot": s.alpha_dot[i].tolist(),
-                 "alpha_ddot": s.alpha_ddot[i].tolist(), "tau": self.tau[i].tolist(),
-                 "tau_platform": self.tau_platform[i].tolist(), "tau_legs": self.tau_legs[i].tolist(),
-                 "platform_position": self.platform_position[i].tolist(),
-                 "platform_quaternion": self.platform_quaternion[i].tolist()}
-                for i in range(len(s.t))]
-        return {**self.trajectory.to_dict(),
-                "energy": {k: float(v) for k, v in self.energy.items()},
-                "energy_units": {k: unit for k, (unit, _) in MEASURES.items()},
-                "peak_torque": self.peak_torque.tolist(), "samples": rows}
+        rows = [
+            {
+                "t": float(s.t[i]),
+                "alpha": s.alpha[i].tolist(),
+                "alpha_dot": s.alpha_dot[i].tolist(),
+                "alpha_ddot": s.alpha_ddot[i].tolist(),
+                "tau": self.tau[i].tolist(),
+                "tau_platform": self.tau_platform[i].tolist(),
+                "tau_legs": self.tau_legs[i].tolist(),
+                "platform_position": self.platform_position[i].tolist(),
+                "platform_quaternion": self.platform_quaternion[i].tolist(),
+            }
+            for i in range(len(s.t))
+        ]
+        return {
+            **self.trajectory.to_dict(),
+            "energy": {k: float(v) for k, v in self.energy.items()},
+            "energy_units": {k: unit for k, (unit, _) in MEASURES.items()},
+            "peak_torque": self.peak_torque.tolist(),
+            "samples": rows,
+        }
 
     def limits_json(self, params: RobotParameters) -> dict:
         """``limits`` (every :class:`LimitFigure`) and ``within_limits`` of the JSON document."""
@@ -80,8 +91,9 @@ def without_ranges(params: RobotParameters) -> RobotParameters:
     return replace(params, crank_range=unlimited, slider_range=unlimited.copy())
 
 
-def evaluate_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory,
-                        samples: int = DEFAULT_SAMPLES, ranges: bool = True) -> TrajectoryEvaluation:
+def evaluate_trajectory(
+    params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = DEFAULT_SAMPLES, ranges: bool = True
+) -> TrajectoryEvaluation:
     """Newton-Euler torques and every energy measure of one trajectory, on ``samples`` uniform
     time samples. Raises :class:`~capaman_sim.errors.WorkspaceError` if it leaves the workspace,
     or, with ``ranges`` (default), a crank or slider range of the model (without, those are
@@ -89,11 +101,17 @@ def evaluate_trajectory(params: RobotParameters, trajectory: CubicBSplineTraject
     grid = trajectory.sample(samples)
     dyn = rnea(params if ranges else without_ranges(params), grid.alpha, grid.alpha_dot, grid.alpha_ddot)
     return TrajectoryEvaluation(
-        trajectory=trajectory, samples=grid, tau=dyn.tau, tau_platform=dyn.tau_platform,
-        tau_legs=dyn.tau_legs, leg_forces=dyn.leg_forces, platform_position=dyn.motion.pose.position,
+        trajectory=trajectory,
+        samples=grid,
+        tau=dyn.tau,
+        tau_platform=dyn.tau_platform,
+        tau_legs=dyn.tau_legs,
+        leg_forces=dyn.leg_forces,
+        platform_position=dyn.motion.pose.position,
         platform_quaternion=rotation_to_quaternion(dyn.motion.pose.rotation),
         energy={k: float(v) for k, v in energies(grid.t, dyn.tau, grid.alpha_dot).items()},
-        slider=np.asarray(dyn.motion.slider))
+        slider=np.asarray(dyn.motion.slider),
+    )
 
 
 @dataclass(frozen=True)
@@ -134,23 +152,44 @@ class LimitFigure:
         """One line: what, the extremes and the limit, and where it is beyond."""
         what = f"motor '{self.name}' torque" if self.kind == "motor" else f"joint '{self.name}' ({self.kind})"
         margin = f" (range less its margin {self.shown(self.margin)})" if self.margin else ""
-        limit = (f"limit [{self.shown(self.low)}, {self.shown(self.high)}]{margin}"
-                 if np.isfinite(self.low) or np.isfinite(self.high) else "no limit in the model")
+        limit = (
+            f"limit [{self.shown(self.low)}, {self.shown(self.high)}]{margin}"
+            if np.isfinite(self.low) or np.isfinite(self.high)
+            else "no limit in the model"
+        )
         text = f"{what} reaches [{self.shown(self.minimum)}, {self.shown(self.maximum)}], {limit}"
         return text if self.passed else f"{text}: {self.shown(self.value)} at t = {self.t:.4f} s is beyond it"
 
     def to_json(self) -> dict:
         bound = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731 (JSON has no infinity)
-        return {"kind": self.kind, "name": self.name, "unit": self.unit, "limit": [bound(self.low), bound(self.high)],
-                "margin": self.margin, "min": self.minimum, "max": self.maximum, "t": self.t, "value": self.value,
-                "passed": self.passed}
+        return {
+            "kind": self.kind,
+            "name": self.name,
+            "unit": self.unit,
+            "limit": [bound(self.low), bound(self.high)],
+            "margin": self.margin,
+            "min": self.minimum,
+            "max": self.maximum,
+            "t": self.t,
+            "value": self.value,
+            "passed": self.passed,
+        }
 
 
 def _figure(kind: str, name: str, t, series, low: float, high: float, margin: float = 0.0) -> LimitFigure:
     excess = np.maximum(low - series, series - high)
     i = int(np.argmax(excess))
-    return LimitFigure(kind=kind, name=name, low=float(low), high=float(high), minimum=float(np.min(series)),
-                       maximum=float(np.max(series)), t=float(t[i]), value=float(series[i]), margin=margin)
+    return LimitFigure(
+        kind=kind,
+        name=name,
+        low=float(low),
+        high=float(high),
+        minimum=float(np.min(series)),
+        maximum=float(np.max(series)),
+        t=float(t[i]),
+        value=float(series[i]),
+        margin=margin,
+    )
 
 
 def limit_figures(params: RobotParameters, evaluation: TrajectoryEvaluation) -> list[LimitFigure]:
@@ -161,8 +200,9 @@ def limit_figures(params: RobotParameters, evaluation: TrajectoryEvaluation) -> 
     coupler_ref - (alpha - crank_ref), the slider its travel s_k)."""
     t, alpha = evaluation.samples.t, evaluation.samples.alpha
     layout = params.layout
-    figures = [_figure("motor", params.motor_names[k], t, evaluation.tau[:, k], *params.torque_limit[k])
-               for k in range(3)]
+    figures = [
+        _figure("motor", params.motor_names[k], t, evaluation.tau[:, k], *params.torque_limit[k]) for k in range(3)
+    ]
     order = {"crank": 0, "follower": 1, "coupler": 2, "slider": 3}
     for limit in sorted(params.joint_limits, key=lambda limit: (order[limit.kind], limit.leg)):
         k = limit.leg
@@ -176,8 +216,15 @@ def limit_figures(params: RobotParameters, evaluation: TrajectoryEvaluation) -> 
     return figures
 
 
-def energy_and_validity(params: RobotParameters, control_points, duration, samples: int, measure: str,
-                        taps: bool = False, check: bool = False):
+def energy_and_validity(
+    params: RobotParameters,
+    control_points,
+    duration,
+    samples: int,
+    measure: str,
+    taps: bool = False,
+    check: bool = False,
+):
     """One energy measure of control points (..., 3, N_p + 2) (rad) and durations (...) (s) on
     ``samples`` uniform samples, and whether every sample lies in the workspace, each (...).
 
@@ -198,8 +245,9 @@ def finite_energy(value, valid):
     return xp.where(valid & xp.isfinite(value), value, xp.inf)
 
 
-def trajectory_energy(params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int,
-                      measure: str, check: bool = True) -> np.ndarray:
+def trajectory_energy(
+    params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int, measure: str, check: bool = True
+) -> np.ndarray:
     """One energy measure for a whole batch of trajectories at once, shape batch_shape.
 
     With ``check=False`` a trajectory that leaves the workspace gets +inf instead of an error:
@@ -207,16 +255,16 @@ def trajectory_energy(params: RobotParameters, trajectory: CubicBSplineTrajector
     """
     if samples < 2:
         raise TrajectoryError(f"need at least 2 time samples, got {samples}")
-    value, valid = energy_and_validity(params, trajectory.control_points, trajectory.duration, samples, measure,
-                                       check=check)
+    value, valid = energy_and_validity(
+        params, trajectory.control_points, trajectory.duration, samples, measure, check=check
+    )
     return value if check else finite_energy(value, valid)
 
 
-_INITIAL_ENERGY: "weakref.WeakKeyDictionary[RobotParameters, dict]" = weakref.WeakKeyDictionary()
+_INITIAL_ENERGY: weakref.WeakKeyDictionary[RobotParameters, dict] = weakref.WeakKeyDictionary()
 
 
-def initial_energy(params: RobotParameters, case, samples: int, measure: str,
-                   n_points: int = DEFAULT_POINTS) -> float:
+def initial_energy(params: RobotParameters, case, samples: int, measure: str, n_points: int = DEFAULT_POINTS) -> float:
     """E0 of eq. 13: ``measure`` of ``case``'s initial trajectory (N_p = ``n_points``) on
     ``samples`` uniform samples, in the measure's unit. Computed once per model (``params``) and
     case and cached: every optimiser, front and report of a run normalises by the same number."""
@@ -228,8 +276,7 @@ def initial_energy(params: RobotParameters, case, samples: int, measure: str,
     return per_model[key]
 
 
-def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory,
-                     samples: int = CHECK_SAMPLES) -> None:
+def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = CHECK_SAMPLES) -> None:
     """Refuse, before any simulation, a single trajectory that leaves the crank ranges, the
     workspace or the slider ranges on a grid of ``samples`` points: one
     :class:`~capaman_sim.errors.TrajectoryError` line naming leg, time and angle."""
@@ -238,9 +285,11 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
     bad = (grid.alpha < lower - RANGE_SLACK) | (grid.alpha > upper + RANGE_SLACK)
     if np.any(bad):
         i, leg = np.argwhere(bad)[0]
-        raise TrajectoryError(f"alpha_{leg + 1} = {np.degrees(grid.alpha[i, leg]):.3f} deg at t = {grid.t[i]:.4f} s "
-                              f"leaves the crank range [{np.degrees(lower[leg]):.1f}, {np.degrees(upper[leg]):.1f}] deg"
-                              f"{params.crank_range_source(leg)}")
+        raise TrajectoryError(
+            f"alpha_{leg + 1} = {np.degrees(grid.alpha[i, leg]):.3f} deg at t = {grid.t[i]:.4f} s "
+            f"leaves the crank range [{np.degrees(lower[leg]):.1f}, {np.degrees(upper[leg]):.1f}] deg"
+            f"{params.crank_range_source(leg)}"
+        )
     motion = platform_motion(params, grid.alpha, grid.alpha_dot, grid.alpha_ddot, check=False)
     if not np.all(motion.pose.valid):
         i = int(np.argmin(motion.pose.valid))
@@ -253,6 +302,7 @@ def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory
 def format_limits(figures: list[LimitFigure]) -> str:
     """The limits table ``capaman evaluate`` prints under its summary: one row per figure, in its
     display unit (N m, deg, m), the joints' limits less their margins."""
+
     def number(figure, x):
         if not np.isfinite(x):
             return f"{x:g}"
@@ -263,19 +313,22 @@ def format_limits(figures: list[LimitFigure]) -> str:
     for f in figures:
         unit = "deg" if f.unit == "rad" else f.unit
         label = f"{f.name}{' torque' if f.kind == 'motor' else ''} ({unit})"
-        allowed = (f"[{number(f, f.low)}, {number(f, f.high)}]" if np.isfinite(f.low) or np.isfinite(f.high)
-                   else "none")
-        lines.append(f"  {label:<26}{number(f, f.minimum):>10} {number(f, f.maximum):>10}   {allowed:<20}"
-                     f"{'yes' if f.passed else 'NO'}")
+        allowed = f"[{number(f, f.low)}, {number(f, f.high)}]" if np.isfinite(f.low) or np.isfinite(f.high) else "none"
+        lines.append(
+            f"  {label:<26}{number(f, f.minimum):>10} {number(f, f.maximum):>10}   {allowed:<20}"
+            f"{'yes' if f.passed else 'NO'}"
+        )
     return "\n".join(lines)
 
 
 def format_summary(title: str, evaluation: TrajectoryEvaluation, measure: str) -> str:
     """The short table ``capaman evaluate`` prints: duration, every energy measure (the chosen
     one marked) and the peak torque per leg."""
-    lines = [title,
-             f"  duration T          {evaluation.duration:10.4f} s   "
-             f"({len(evaluation.samples.t)} samples, N_p = {evaluation.trajectory.n_points})"]
+    lines = [
+        title,
+        f"  duration T          {evaluation.duration:10.4f} s   "
+        f"({len(evaluation.samples.t)} samples, N_p = {evaluation.trajectory.n_points})",
+    ]
     for name, (unit, description) in MEASURES.items():
         mark = "*" if name == measure else " "
         lines.append(f"{mark} {name + ' energy':<18}{evaluation.energy[name]:12.6g} {unit:<10} {description}")

@@ -148,8 +148,12 @@ def _blocker(path: Path) -> Path:
     return next((p for p in [path.parent, *path.parent.parents] if p.exists() and not p.is_dir()), path.parent)
 
 
-_SPECIAL_KINDS = ((stat.S_ISCHR, "a character device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISBLK, "a block device"),
-                  (stat.S_ISSOCK, "a socket"))
+_SPECIAL_KINDS = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
 STREAMS = ("a character device", "a FIFO")  # what atomic_write writes into directly
 
 

@@ -55,21 +55,22 @@ def leg_coordinates(params: RobotParameters, alpha):
     """Coupler-top coordinates (y_k, z_k) of eq. (3), each of shape (..., 3) (m)."""
     xp = namespace(alpha)
     alpha = _floats(xp, alpha)
-    return (params.crank_length * xp.cos(alpha),
-            params.crank_length * xp.sin(alpha) + params.bar_height)
+    return (params.crank_length * xp.cos(alpha), params.crank_length * xp.sin(alpha) + params.bar_height)
 
 
 def euler_rotation(theta, phi, psi):
     """Rotation matrix of eq. (5), shape (..., 3, 3), from Euler angles of shape (...) (rad)."""
     xp = namespace(theta, phi, psi)
     theta, phi, psi = (_floats(xp, a) for a in (theta, phi, psi))
-    ct, st, cf, sf, cp, sp = (xp.cos(theta), xp.sin(theta), xp.cos(phi), xp.sin(phi),
-                              xp.cos(psi), xp.sin(psi))
-    return xp.stack([
-        xp.stack([ct * sf * cp - st * sp, -ct * sf * sp - st * cp, ct * cf], axis=-1),
-        xp.stack([st * sf * cp + ct * sp, -st * sf * sp + ct * cp, st * cf], axis=-1),
-        xp.stack([-cf * cp, cf * sp, sf], axis=-1),
-    ], axis=-2)
+    ct, st, cf, sf, cp, sp = (xp.cos(theta), xp.sin(theta), xp.cos(phi), xp.sin(phi), xp.cos(psi), xp.sin(psi))
+    return xp.stack(
+        [
+            xp.stack([ct * sf * cp - st * sp, -ct * sf * sp - st * cp, ct * cf], axis=-1),
+            xp.stack([st * sf * cp + ct * sp, -st * sf * sp + ct * cp, st * cf], axis=-1),
+            xp.stack([-cf * cp, cf * sp, sf], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
 def per_leg(values, ndim: int, xp=np):
@@ -150,13 +151,18 @@ class ClosedForm:
                 return "not a finite number"
             if not self.in_range[index]:
                 leg = int(np.argmax(self.outside[(slice(None),) + index]))
-                return (f"alpha_{leg + 1} leaves the crank range [{np.degrees(params.crank_range[leg, 0]):.1f}, "
-                        f"{np.degrees(params.crank_range[leg, 1]):.1f}] deg of the model"
-                        f"{params.crank_range_source(leg)}")
+                return (
+                    f"alpha_{leg + 1} leaves the crank range [{np.degrees(params.crank_range[leg, 0]):.1f}, "
+                    f"{np.degrees(params.crank_range[leg, 1]):.1f}] deg of the model"
+                    f"{params.crank_range_source(leg)}"
+                )
             if self.cos2_phi[index] > 1.0:
-                return (f"the legs' heights differ too much to tilt the platform "
-                        f"(cos phi = {np.sqrt(self.cos2_phi[index]):.4f} > 1)")
+                return (
+                    f"the legs' heights differ too much to tilt the platform "
+                    f"(cos phi = {np.sqrt(self.cos2_phi[index]):.4f} > 1)"
+                )
             return f"the legs cannot turn the platform that far (sin(theta + psi) = {self.sin_sum[index]:.4f})"
+
         _raise_first_invalid(alpha, self.valid, reason)
 
 
@@ -190,12 +196,19 @@ def closed_form(params: RobotParameters, alpha, cos_a=None, sin_a=None) -> Close
     cos_sum = safe_sqrt(xp, 1.0 - sin_sum * sin_sum)
     DDq, NNq, NDq = D * D * q, N * N * q, N * D * q
     r10 = sin_sum * (1.0 - DDq) + cos_sum * NDq
-    rotation = xp.stack([
-        xp.stack([cos_sum * (1.0 - DDq) - sin_sum * NDq, cos_sum * NDq - sin_sum * (1.0 - NNq),
-                  cos_sum * D + sin_sum * N]),
-        xp.stack([r10, cos_sum * (1.0 - NNq) + sin_sum * NDq, sin_sum * D - cos_sum * N]),
-        xp.stack([-D, N, sin_phi]),
-    ])
+    rotation = xp.stack(
+        [
+            xp.stack(
+                [
+                    cos_sum * (1.0 - DDq) - sin_sum * NDq,
+                    cos_sum * NDq - sin_sum * (1.0 - NNq),
+                    cos_sum * D + sin_sum * N,
+                ]
+            ),
+            xp.stack([r10, cos_sum * (1.0 - NNq) + sin_sum * NDq, sin_sum * D - cos_sum * N]),
+            xp.stack([-D, N, sin_phi]),
+        ]
+    )
     x = (y3 - y2) / SQRT3 - 0.5 * r_p * (cos_sum * (DDq - NNq) + 2.0 * sin_sum * NDq)
     position = xp.stack([x, y1 - r_p * r10, (z1 + z2 + z3) / 3.0])
 
@@ -229,8 +242,11 @@ def forward_kinematics(params: RobotParameters, alpha, check: bool = True) -> Pl
     if alpha.shape[-1:] != (3,):
         raise WorkspaceError(f"crank angles must have 3 components per sample, got shape {alpha.shape}")
     position, rotation, valid = _forward(params, leg_first(alpha), check)
-    return PlatformPose(position=component_last(masked(position, valid)), rotation=component_last(masked(rotation, valid), 2),
-                        valid=valid)
+    return PlatformPose(
+        position=component_last(masked(position, valid)),
+        rotation=component_last(masked(rotation, valid), 2),
+        valid=valid,
+    )
 
 
 def ball_joint_offsets(params: RobotParameters, rotation):
@@ -276,8 +292,10 @@ def inverse_kinematics(params: RobotParameters, position, rotation, tol: float =
     error = np.abs(np.hypot(y, dz) - params.crank_length)
     if not np.all(error <= tol):
         index = tuple(np.argwhere(~(error <= tol))[0])
-        raise WorkspaceError(f"pose is not reachable: ball joint H_{index[-1] + 1} is "
-                             f"{error[index]:.3e} m off its leg's circle of radius b")
+        raise WorkspaceError(
+            f"pose is not reachable: ball joint H_{index[-1] + 1} is "
+            f"{error[index]:.3e} m off its leg's circle of radius b"
+        )
     return np.arctan2(dz, y)
 
 
@@ -360,8 +378,10 @@ class LoopBlocks:
         R, c, s, xp = self.R, self.cos_g, self.sin_g, self.xp
         # tangential block transposed: (F_x, F_y, N_z) -> f_y
         F_x, F_y = force[0, ...], force[1, ...]
-        q0 = ((2.0 / 3.0) * moment[2, ...]
-              - self.r_p * ((R[0, 1, ...] + R[1, 0, ...]) * F_x + (R[0, 0, ...] - R[1, 1, ...]) * F_y) / 3.0) * self.inv_t
+        q0 = (
+            (2.0 / 3.0) * moment[2, ...]
+            - self.r_p * ((R[0, 1, ...] + R[1, 0, ...]) * F_x + (R[0, 0, ...] - R[1, 1, ...]) * F_y) / 3.0
+        ) * self.inv_t
         f_y = q0 + (2.0 / 3.0) * (c * F_y - s * F_x)
         # vertical block transposed, after removing the tangential forces' moments about X and Y
         m_x = moment[0, ...] + xp.sum(self.rho[:, 2, ...] * c * f_y, axis=0)
@@ -396,10 +416,14 @@ class LegFirstMotion:
         out = lambda x, axes=1: component_last(masked(x, self.valid), axes)  # noqa: E731
         return PlatformMotion(
             pose=PlatformPose(out(self.position), out(self.rotation, 2), self.valid),
-            velocity=out(self.velocity), angular_velocity=out(self.omega),
-            acceleration=out(self.acceleration), angular_acceleration=out(self.omega_dot),
-            slider=out(self.slider), slider_velocity=out(self.slider_velocity),
-            slider_acceleration=out(self.slider_acceleration))
+            velocity=out(self.velocity),
+            angular_velocity=out(self.omega),
+            acceleration=out(self.acceleration),
+            angular_acceleration=out(self.omega_dot),
+            slider=out(self.slider),
+            slider_velocity=out(self.slider_velocity),
+            slider_acceleration=out(self.slider_acceleration),
+        )
 
 
 def _cos_sin(params: RobotParameters, alpha):
@@ -435,37 +459,57 @@ def motion_leg_first(params: RobotParameters, alpha, alpha_dot, alpha_ddot, chec
 
     def along_u(w, base):
         """(base + w x rho_k) . u_k for every leg (u_k has no z component)."""
-        return ((base[0, ...] + w[1, ...] * rho[:, 2, ...] - w[2, ...] * rho[:, 1, ...]) * cg1
-                + (base[1, ...] + w[2, ...] * rho[:, 0, ...] - w[0, ...] * rho[:, 2, ...]) * sg1)
+        return (base[0, ...] + w[1, ...] * rho[:, 2, ...] - w[2, ...] * rho[:, 1, ...]) * cg1 + (
+            base[1, ...] + w[2, ...] * rho[:, 0, ...] - w[0, ...] * rho[:, 2, ...]
+        ) * sg1
 
     velocity, omega = blocks.solve(y_dot, z_dot)
     # w x (w x rho_k) = w (w . rho_k) - rho_k |w|^2
-    centripetal = (omega[None, ...] * xp.sum(omega[None, ...] * rho, axis=1)[:, None, ...]
-                   - rho * xp.sum(omega**2, axis=0))
-    acceleration, omega_dot = blocks.solve(y_ddot - (centripetal[:, 1, ...] * cg1 - centripetal[:, 0, ...] * sg1),
-                                           z_ddot - centripetal[:, 2, ...])
+    centripetal = omega[None, ...] * xp.sum(omega[None, ...] * rho, axis=1)[:, None, ...] - rho * xp.sum(
+        omega**2, axis=0
+    )
+    acceleration, omega_dot = blocks.solve(
+        y_ddot - (centripetal[:, 1, ...] * cg1 - centripetal[:, 0, ...] * sg1), z_ddot - centripetal[:, 2, ...]
+    )
     rho_u = rho[:, 0, ...] * cg1 + rho[:, 1, ...] * sg1
     slider = position[0, ...] * cg1 + position[1, ...] * sg1 + rho_u - per_leg(params.fixed_radius, n, xp)
-    beyond = ((slider < per_leg(params.slider_range[:, 0], n, xp) - RANGE_SLACK)
-              | (slider > per_leg(params.slider_range[:, 1], n, xp) + RANGE_SLACK))
+    beyond = (slider < per_leg(params.slider_range[:, 0], n, xp) - RANGE_SLACK) | (
+        slider > per_leg(params.slider_range[:, 1], n, xp) + RANGE_SLACK
+    )
     if check:
         form.check(params, alpha)
         if not np.all(blocks.regular):
-            _raise_first_invalid(alpha, blocks.regular,
-                                 lambda i: "singular pose: the cranks do not determine the platform's motion")
+            _raise_first_invalid(
+                alpha, blocks.regular, lambda i: "singular pose: the cranks do not determine the platform's motion"
+            )
         if np.any(beyond):
+
             def reason(index):
                 leg = int(np.argmax(beyond[(slice(None),) + index]))
                 lo, hi = params.slider_range[leg]
-                return (f"slider {leg + 1} would travel to s = {slider[(leg,) + index]:.4f} m, beyond its range "
-                        f"[{lo:.3f}, {hi:.3f}] m")
+                return (
+                    f"slider {leg + 1} would travel to s = {slider[(leg,) + index]:.4f} m, beyond its range "
+                    f"[{lo:.3f}, {hi:.3f}] m"
+                )
+
             _raise_first_invalid(alpha, ~np.any(beyond, axis=0), reason)
     valid = form.valid & blocks.regular & ~xp.any(beyond, axis=0)
     slider_acceleration = along_u(omega_dot, acceleration) + centripetal[:, 0, ...] * cg1 + centripetal[:, 1, ...] * sg1
-    return LegFirstMotion(position=position, rotation=rotation, valid=valid, velocity=velocity, omega=omega,
-                   acceleration=acceleration, omega_dot=omega_dot, slider=slider,
-                   slider_velocity=along_u(omega, velocity), slider_acceleration=slider_acceleration,
-                   blocks=blocks, cos_alpha=cos_a, sin_alpha=sin_a)
+    return LegFirstMotion(
+        position=position,
+        rotation=rotation,
+        valid=valid,
+        velocity=velocity,
+        omega=omega,
+        acceleration=acceleration,
+        omega_dot=omega_dot,
+        slider=slider,
+        slider_velocity=along_u(omega, velocity),
+        slider_acceleration=slider_acceleration,
+        blocks=blocks,
+        cos_alpha=cos_a,
+        sin_alpha=sin_a,
+    )
 
 
 def platform_motion(params: RobotParameters, alpha, alpha_dot, alpha_ddot, check: bool = True) -> PlatformMotion:
@@ -476,8 +520,9 @@ def platform_motion(params: RobotParameters, alpha, alpha_dot, alpha_ddot, check
     determine the platform's twist) raise :class:`WorkspaceError`; otherwise the affected entries
     are NaN and ``pose.valid`` is False there.
     """
-    alpha, alpha_dot, alpha_ddot = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                                         for x in (alpha, alpha_dot, alpha_ddot)))
+    alpha, alpha_dot, alpha_ddot = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (alpha, alpha_dot, alpha_ddot))
+    )
     return motion_leg_first(params, leg_first(alpha), leg_first(alpha_dot), leg_first(alpha_ddot), check).public()
 
 

@@ -38,7 +38,7 @@ def _blend(u: np.ndarray, derivative: int) -> np.ndarray:
         w = [(1 - u) ** 3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3]
         return np.stack(w, axis=-1) / 6.0
     if derivative == 1:
-        w = [-(1 - u) ** 2, 3 * u**2 - 4 * u, -3 * u**2 + 2 * u + 1, u**2]
+        w = [-((1 - u) ** 2), 3 * u**2 - 4 * u, -3 * u**2 + 2 * u + 1, u**2]
         return np.stack(w, axis=-1) / 2.0
     if derivative == 2:
         return np.stack([1 - u, 3 * u - 2, 1 - 3 * u, u], axis=-1)
@@ -119,10 +119,10 @@ def _interpolation_inverse(n_points: int) -> np.ndarray:
     derivatives (with respect to s), in terms of the control points."""
     system = np.zeros((n_points + 2, n_points + 2))
     for j in range(n_points):
-        system[j, j:j + 3] = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
+        system[j, j : j + 3] = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
     half = 0.5 * (n_points - 1)
     system[n_points, 0:3] = (-half, 0.0, half)
-    system[n_points + 1, n_points - 1:n_points + 2] = (-half, 0.0, half)
+    system[n_points + 1, n_points - 1 : n_points + 2] = (-half, 0.0, half)
     inverse = np.linalg.inv(system)
     inverse.setflags(write=False)
     return inverse
@@ -153,8 +153,10 @@ def check_grid(n_points: int, samples: int) -> None:
         raise TrajectoryError(f"need at least 2 time samples, got {samples}")
     check_limit("samples", samples, "time samples")
     if samples * (n_points + 2) > LIMITS["grid"].high:
-        raise TrajectoryError(f"a grid of {samples} samples for N_p = {n_points} needs {samples * (n_points + 2):,} "
-                              f"basis values, more than the limit {limit_text('grid')}")
+        raise TrajectoryError(
+            f"a grid of {samples} samples for N_p = {n_points} needs {samples * (n_points + 2):,} "
+            f"basis values, more than the limit {limit_text('grid')}"
+        )
 
 
 @dataclass(frozen=True)
@@ -195,7 +197,7 @@ class CubicBSplineTrajectory:
         return self.control_points.shape[:-2]
 
     @classmethod
-    def from_points(cls, points, duration, start_rate=0.0, end_rate=0.0) -> "CubicBSplineTrajectory":
+    def from_points(cls, points, duration, start_rate=0.0, end_rate=0.0) -> CubicBSplineTrajectory:
         """The spline through ``points`` (..., 3, N_p) (rad) at the N_p uniform knots, with crank
         rates ``start_rate`` and ``end_rate`` (rad/s, default 0: rest to rest) at the ends."""
         points = np.asarray(points, dtype=float)
@@ -209,7 +211,7 @@ class CubicBSplineTrajectory:
         rhs = np.concatenate([points, np.broadcast_to(rates, points.shape[:-1] + (2,))], axis=-1)
         return cls(rhs @ _interpolation_inverse(n_points).T, duration)
 
-    def with_duration(self, duration) -> "CubicBSplineTrajectory":
+    def with_duration(self, duration) -> CubicBSplineTrajectory:
         """The same path in crank space, traversed in ``duration`` (s) instead of T."""
         return CubicBSplineTrajectory(self.control_points, duration)
 
@@ -232,16 +234,21 @@ class CubicBSplineTrajectory:
         p = np.broadcast_to(p, batch + p.shape[-2:])
         index = np.broadcast_to(index, batch + index.shape[-1:])
         weights = np.broadcast_to(weights, batch + weights.shape[-2:])
-        gathered = np.stack([np.take_along_axis(p, (index + j)[..., None, :], axis=-1)
-                             for j in range(4)], axis=-1)  # (..., 3, S, 4)
+        gathered = np.stack(
+            [np.take_along_axis(p, (index + j)[..., None, :], axis=-1) for j in range(4)], axis=-1
+        )  # (..., 3, S, 4)
         return np.einsum("...ksj,...sj->...sk", gathered, weights)
 
     def sample(self, samples: int) -> TrajectorySamples:
         """alpha and its two derivatives on the uniform grid of ``samples`` points over [0, T],
         by the cached basis matrices (one matrix product per derivative)."""
         t, alpha, alpha_dot, alpha_ddot = self.sample_leg_first(samples)
-        return TrajectorySamples(t=t, alpha=np.moveaxis(alpha, 0, -1), alpha_dot=np.moveaxis(alpha_dot, 0, -1),
-                                 alpha_ddot=np.moveaxis(alpha_ddot, 0, -1))
+        return TrajectorySamples(
+            t=t,
+            alpha=np.moveaxis(alpha, 0, -1),
+            alpha_dot=np.moveaxis(alpha_dot, 0, -1),
+            alpha_ddot=np.moveaxis(alpha_ddot, 0, -1),
+        )
 
     def sample_leg_first(self, samples: int):
         """As :meth:`sample`, but t (..., S) and alpha and its derivatives leg-first, (3, ..., S),
@@ -260,11 +267,10 @@ class CubicBSplineTrajectory:
         form in which every file of this package stores a trajectory (:meth:`from_dict`)."""
         if self.batch_shape:
             raise TrajectoryError("to_dict() takes a single trajectory, not a batch")
-        return {"T": float(self.duration), "n_points": self.n_points,
-                "control_points": self.control_points.tolist()}
+        return {"T": float(self.duration), "n_points": self.n_points, "control_points": self.control_points.tolist()}
 
     @classmethod
-    def from_dict(cls, document) -> "CubicBSplineTrajectory":
+    def from_dict(cls, document) -> CubicBSplineTrajectory:
         """The single trajectory stored by :meth:`to_dict` (other keys of ``document`` are
         ignored). Raises :class:`TrajectoryError` on a malformed document."""
         if not isinstance(document, dict) or "control_points" not in document or "T" not in document:
@@ -282,8 +288,10 @@ class CubicBSplineTrajectory:
         except (TypeError, ValueError):
             raise TrajectoryError("'control_points' must be 3 lists of numbers and 'T' a number") from None
         if points.size and not np.all(np.abs(points) <= MAX_CONTROL_RAD):  # also NaN; before any arithmetic
-            raise TrajectoryError(f"'control_points' holds a number beyond +-{MAX_CONTROL_RAD:g} rad (a crank "
-                                  "angle is within one turn; larger values overflow the energy sums)")
+            raise TrajectoryError(
+                f"'control_points' holds a number beyond +-{MAX_CONTROL_RAD:g} rad (a crank "
+                "angle is within one turn; larger values overflow the energy sums)"
+            )
         if points.ndim != 2 or points.shape[0] != 3:
             raise TrajectoryError(f"'control_points' must be 3 lists of N_p + 2 angles, got shape {points.shape}")
         n_points = document.get("n_points")
@@ -368,7 +376,8 @@ def check_bounds(trajectory: CubicBSplineTrajectory, lower, upper, samples: int,
         leg = index[-1]
         raise TrajectoryError(
             f"alpha_{leg + 1} = {np.degrees(grid.alpha[index]):.3f} deg at t = {grid.t[index[:-1]]:.4f} s "
-            f"leaves its range [{np.degrees(lower[leg]):.3f}, {np.degrees(upper[leg]):.3f}] deg")
+            f"leaves its range [{np.degrees(lower[leg]):.3f}, {np.degrees(upper[leg]):.3f}] deg"
+        )
 
 
 def load_trajectory(path) -> tuple[CubicBSplineTrajectory, dict]:
@@ -394,10 +403,15 @@ def load_trajectory(path) -> tuple[CubicBSplineTrajectory, dict]:
     if not isinstance(settings, dict):
         raise TrajectoryError(f"trajectory file {path}: 'settings' must be a JSON object")
     samples = settings.get("samples")
-    if samples is not None and not (isinstance(samples, int) and not isinstance(samples, bool)
-                                    and LIMITS["samples"].low <= samples <= LIMITS["samples"].high):
-        raise TrajectoryError(f"trajectory file {path}: settings.samples (the grid its energies were computed on) must "
-                              f"be an integer within {limit_text('samples')}, got {repr(samples)[:40]}")
+    if samples is not None and not (
+        isinstance(samples, int)
+        and not isinstance(samples, bool)
+        and LIMITS["samples"].low <= samples <= LIMITS["samples"].high
+    ):
+        raise TrajectoryError(
+            f"trajectory file {path}: settings.samples (the grid its energies were computed on) must "
+            f"be an integer within {limit_text('samples')}, got {repr(samples)[:40]}"
+        )
     try:
         return CubicBSplineTrajectory.from_dict(document), document
     except TrajectoryError as exc:
@@ -416,8 +430,10 @@ def parse_json(data, what: str):
     text = data if isinstance(data, (bytes, bytearray)) else str(data).encode("utf-8", "replace")
     containers = text.count(b"[") + text.count(b"{")  # each decodes to a Python object: counted first
     if containers > LIMITS["json_containers"].high:
-        raise TrajectoryError(f"{what} holds {containers:,} JSON lists and objects, more than the limit of "
-                              f"{int(LIMITS['json_containers'].high):,}")
+        raise TrajectoryError(
+            f"{what} holds {containers:,} JSON lists and objects, more than the limit of "
+            f"{int(LIMITS['json_containers'].high):,}"
+        )
     try:
         return json.loads(data, parse_constant=_refuse_constant)
     except RecursionError:

@@ -3,8 +3,18 @@
 import platform
 from importlib import metadata
 
-PACKAGES = ("capaman-sim", "mujoco", "numpy", "scipy", "pymoo", "cma", "foxglove-sdk", "mcap",
-            "jax", "jaxlib")  # the exact gradients of slsqp
+PACKAGES = (
+    "capaman-sim",
+    "mujoco",
+    "numpy",
+    "scipy",
+    "pymoo",
+    "cma",
+    "foxglove-sdk",
+    "mcap",
+    "jax",
+    "jaxlib",
+)  # the exact gradients of slsqp
 
 
 def versions() -> dict:

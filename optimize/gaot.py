@@ -65,11 +65,24 @@ from pymoo.core.population import Population
 CROSSOVERS = (("arithmetic", 2), ("heuristic", 2), ("simple", 2))
 MUTATIONS = (("boundary", 4), ("multi_nonuniform", 6), ("nonuniform", 4), ("uniform", 4))
 OPERATORS = tuple(name for name, _ in CROSSOVERS + MUTATIONS)
-GAOT_NAMES = {"arithmetic": "arithXover", "heuristic": "heuristicXover", "simple": "simpleXover",
-              "boundary": "boundaryMutation", "multi_nonuniform": "multiNonUnifMutation",
-              "nonuniform": "nonUnifMutation", "uniform": "unifMutation"}
-SHORT_NAMES = {"arithmetic": "arith", "heuristic": "heur", "simple": "simple", "boundary": "bound",
-               "multi_nonuniform": "multinonunif", "nonuniform": "nonunif", "uniform": "unif"}
+GAOT_NAMES = {
+    "arithmetic": "arithXover",
+    "heuristic": "heuristicXover",
+    "simple": "simpleXover",
+    "boundary": "boundaryMutation",
+    "multi_nonuniform": "multiNonUnifMutation",
+    "nonuniform": "nonUnifMutation",
+    "uniform": "unifMutation",
+}
+SHORT_NAMES = {
+    "arithmetic": "arith",
+    "heuristic": "heur",
+    "simple": "simple",
+    "boundary": "bound",
+    "multi_nonuniform": "multinonunif",
+    "nonuniform": "nonunif",
+    "uniform": "unif",
+}
 HEURISTIC_RETRIES = 3  # xOverOps(2, 2)
 SHAPE = 3.0  # b of the non-uniform mutations, mutOps(2:3, 3)
 Q = 0.08  # normGeomSelect's probability of selecting the best
@@ -115,6 +128,7 @@ def normalised_geometric_selection(F, q: float, rng) -> np.ndarray:
 
 # Operators: each over k applications at once, parents (k, n) -> children (k, n), the bounds
 # xl, xu (n,); rng draws every application's numbers in one call per kind of number.
+
 
 def arithmetic_crossover(p1, p2, rng, **_):
     """``arithXover``: c1 = a p1 + (1 - a) p2, c2 = (1 - a) p1 + a p2, one a ~ U[0, 1] per pair."""
@@ -187,10 +201,13 @@ def multi_nonuniform_mutation(x, xl, xu, rng, gen, max_gen, b=SHAPE, **_):
     return _towards_bound(x, xl, xu, up, u, gen, max_gen, b)
 
 
-CROSSOVER_FUNCTIONS = {"arithmetic": arithmetic_crossover, "heuristic": heuristic_crossover,
-                       "simple": simple_crossover}
-MUTATION_FUNCTIONS = {"boundary": boundary_mutation, "multi_nonuniform": multi_nonuniform_mutation,
-                      "nonuniform": nonuniform_mutation, "uniform": uniform_mutation}
+CROSSOVER_FUNCTIONS = {"arithmetic": arithmetic_crossover, "heuristic": heuristic_crossover, "simple": simple_crossover}
+MUTATION_FUNCTIONS = {
+    "boundary": boundary_mutation,
+    "multi_nonuniform": multi_nonuniform_mutation,
+    "nonuniform": nonuniform_mutation,
+    "uniform": uniform_mutation,
+}
 
 
 def rounds(slots) -> list[np.ndarray]:
@@ -239,8 +256,18 @@ class GaotGA(Algorithm):
     ``generation`` GAOT's gen of the last generation made, :meth:`operator_counts`.
     """
 
-    def __init__(self, pop_size: int = 200, n_gen: int = 200, q: float = Q, crossovers=CROSSOVERS,
-                 mutations=MUTATIONS, shape: float = SHAPE, initial=None, seeding: str = "uniform", **kwargs):
+    def __init__(
+        self,
+        pop_size: int = 200,
+        n_gen: int = 200,
+        q: float = Q,
+        crossovers=CROSSOVERS,
+        mutations=MUTATIONS,
+        shape: float = SHAPE,
+        initial=None,
+        seeding: str = "uniform",
+        **kwargs,
+    ):
         super().__init__(**kwargs)
         if seeding not in SEEDINGS:
             raise ValueError(f"seeding must be one of {SEEDINGS}, got {seeding!r}")
@@ -253,8 +280,10 @@ class GaotGA(Algorithm):
         self.initial = None if initial is None else np.asarray(initial, dtype=float)
         self.X = self.F = self.best_x = None
         self.best_f, self.generation = np.inf, 0
-        self.counts = {name: {"applied": 0, "changed_applications": 0, "changed_individuals": 0}
-                       for name, _ in self.crossovers + self.mutations}
+        self.counts = {
+            name: {"applied": 0, "changed_applications": 0, "changed_individuals": 0}
+            for name, _ in self.crossovers + self.mutations
+        }
         self.gaot_evaluations = 0
 
     # ---- pymoo's frame --------------------------------------------------------------------
@@ -336,8 +365,9 @@ class GaotGA(Algorithm):
             slots = gaot_index(rng.random(times), P)
             for batch in rounds(slots):
                 rows = slots[batch]
-                children = MUTATION_FUNCTIONS[name](X[rows], xl, xu, rng, gen=self.generation,
-                                                    max_gen=self.max_gen, b=self.shape)
+                children = MUTATION_FUNCTIONS[name](
+                    X[rows], xl, xu, rng, gen=self.generation, max_gen=self.max_gen, b=self.shape
+                )
                 changed = ~np.all(children == X[rows], axis=1)
                 X[rows], F[rows] = children, np.where(changed, np.nan, F[rows])
                 self._count(name, changed[:, None])
@@ -346,11 +376,16 @@ class GaotGA(Algorithm):
         """Per operator (GAOT's name): applications, applications that made at least one new
         individual, new individuals made; and the evaluations GAOT's ``ga.m`` would have made
         (the initial population and every new child) beside those made (the evaluator's)."""
-        return {"operators": {GAOT_NAMES[name]: dict(entry) for name, entry in self.counts.items()},
-                "gaot_evaluations": self.gaot_evaluations, "evaluations_made": int(self.evaluator.n_eval),
-                "generations": int(self.generation)}
+        return {
+            "operators": {GAOT_NAMES[name]: dict(entry) for name, entry in self.counts.items()},
+            "gaot_evaluations": self.gaot_evaluations,
+            "evaluations_made": int(self.evaluator.n_eval),
+            "generations": int(self.generation),
+        }
 
     def progress_counts(self) -> str:
         """The operator counts in one short phrase: changed applications / applications."""
-        return ", ".join(f"{SHORT_NAMES[name]} {entry['changed_applications']}/{entry['applied']}"
-                         for name, entry in self.counts.items())
+        return ", ".join(
+            f"{SHORT_NAMES[name]} {entry['changed_applications']}/{entry['applied']}"
+            for name, entry in self.counts.items()
+        )

@@ -50,7 +50,7 @@ from capaman_sim.model import RobotParameters
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RobotParameters) if f.name != "layout")  # traced numbers
 _COMPILED: dict = {}
-_VALUES: "weakref.WeakKeyDictionary[RobotParameters, dict]" = weakref.WeakKeyDictionary()
+_VALUES: weakref.WeakKeyDictionary[RobotParameters, dict] = weakref.WeakKeyDictionary()
 _SETUP = {"configured": False}
 
 
@@ -90,8 +90,11 @@ def _configure() -> None:
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
             jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
         else:
-            print(f"capaman: warning: the JAX compilation cache {directory} cannot be used ({problem}; set "
-                  "$CAPAMAN_JAX_CACHE to a folder): compiling without it", file=sys.stderr)
+            print(
+                f"capaman: warning: the JAX compilation cache {directory} cannot be used ({problem}; set "
+                "$CAPAMAN_JAX_CACHE to a folder): compiling without it",
+                file=sys.stderr,
+            )
     _SETUP["configured"] = True
 
 
@@ -120,20 +123,24 @@ def _compiled(kind: str, structure, samples: int, measure: str):
         _configure()
 
         def energy(values, control, duration):
-            return energy_and_validity(TracedParameters(structure, values), control, duration, samples, measure,
-                                       taps=True)
+            return energy_and_validity(
+                TracedParameters(structure, values), control, duration, samples, measure, taps=True
+            )
 
         if kind == "value_and_grad":  # one flat array out: (E, valid, dE/dT, dE/dcontrol...), one transfer
+
             def function(values, control, duration):
                 (value, valid), (d_control, d_duration) = jax.value_and_grad(energy, argnums=(1, 2), has_aux=True)(
-                    values, control, duration)
+                    values, control, duration
+                )
                 head = jnp.stack([value, valid.astype(value.dtype), d_duration])
                 return jnp.concatenate([head, jnp.ravel(d_control)])
         elif kind == "batch":
             function = lambda values, control, duration: finite_energy(*energy(values, control, duration))  # noqa: E731
         elif kind == "map":  # one trajectory at a time through the batch, in a compiled loop
             function = lambda values, control, duration: jax.lax.map(  # noqa: E731
-                lambda one: finite_energy(*energy(values, one[0], one[1])), (control, duration))
+                lambda one: finite_energy(*energy(values, one[0], one[1])), (control, duration)
+            )
         else:
             raise ValueError(kind)
         _COMPILED[key] = jax.jit(function)
@@ -192,8 +199,9 @@ class ExactObjective:
         return k1 * energy / p.E0 + k2 * x[-1], gradient, energy, valid
 
 
-def batch_energy(params: RobotParameters, control_points, duration, samples: int, measure: str,
-                 loop: bool = False) -> np.ndarray:
+def batch_energy(
+    params: RobotParameters, control_points, duration, samples: int, measure: str, loop: bool = False
+) -> np.ndarray:
     """One energy measure of a batch, (B, 3, N_p + 2) rad and (B,) s -> (B,), +inf outside the
     workspace (:func:`~capaman_sim.evaluation.trajectory_energy` with ``check=False``), compiled
     once per batch size: the batch axes carried through every operation, or with ``loop`` one
@@ -201,9 +209,13 @@ def batch_energy(params: RobotParameters, control_points, duration, samples: int
     cache)."""
     function = _compiled("map" if loop else "batch", params.structure, samples, measure)
     with jax.enable_x64(True):
-        return np.asarray(function(model_values(params), jnp.asarray(control_points, dtype=jnp.float64),
-                                   jnp.asarray(duration, dtype=jnp.float64)))
-
+        return np.asarray(
+            function(
+                model_values(params),
+                jnp.asarray(control_points, dtype=jnp.float64),
+                jnp.asarray(duration, dtype=jnp.float64),
+            )
+        )
 
 
 # Smoothness of the torque and slider constraints SLSQP sees: each is the Kreisselmeier-Steinhauser
@@ -241,8 +253,9 @@ def _limit_function(structure, samples: int):
             return ks, jnp.all(motion.valid)
 
         def function(values, control, duration, scales):
-            ks, pullback, valid = jax.vjp(lambda c, d: aggregates(values, c, d, scales), control, duration,
-                                          has_aux=True)
+            ks, pullback, valid = jax.vjp(
+                lambda c, d: aggregates(values, c, d, scales), control, duration, has_aux=True
+            )
             d_control, d_duration = jax.vmap(pullback)(jnp.eye(ks.shape[0], dtype=ks.dtype))
             return ks, d_control, d_duration, valid
 
@@ -273,6 +286,7 @@ class LimitConstraints:
         eye = np.eye(3 * (n + 2)).reshape(-1, 3, n + 2)
         self.linear = []  # (rows on the flattened control points, power of x_T, scale)
         from .limits import knot_accelerations, span_jerks
+
         for bound, operator, power in ((limits.accel, knot_accelerations, 2), (limits.jerk, span_jerks, 3)):
             if np.isfinite(bound):
                 rows = operator(eye, problem.T0)[:, legs, :].reshape(3 * (n + 2), -1).T  # (rows, 3 (N + 2))
@@ -280,6 +294,7 @@ class LimitConstraints:
         self.quadratic = None  # the servo bound: (D4 rows per leg group (legs, N_p - 2, 3 (N_p + 2)), scale)
         if servo and limits.servo_active and n >= 4:
             from .limits import jerk_steps
+
             steps = jerk_steps(eye, 1.0)[:, legs, :]  # (3 (N + 2), legs, N - 2): fourth differences x (N - 1)^3
             self.quadratic = (np.moveaxis(steps, 0, -1), limits.servo_gain / (limits.servo_error**2 * problem.T0**7))
         self.dynamic = []  # (index in the 12 KS values, bound / scale) of the finite torque and slider bounds
@@ -328,8 +343,12 @@ class LimitConstraints:
             jacobians.append(jac)
         if self.dynamic:
             with jax.enable_x64(True):
-                ks, d_control, d_duration, valid = (np.asarray(v) for v in self._function(
-                    self._values, control.reshape(3, p.n_points + 2), np.float64(x[-1] * p.T0), self.scales))
+                ks, d_control, d_duration, valid = (
+                    np.asarray(v)
+                    for v in self._function(
+                        self._values, control.reshape(3, p.n_points + 2), np.float64(x[-1] * p.T0), self.scales
+                    )
+                )
             index = [i for i, _ in self.dynamic]
             bound = np.array([v for _, v in self.dynamic])
             if bool(valid) and np.all(np.isfinite(ks)):

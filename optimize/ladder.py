@@ -208,8 +208,7 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
             y = best["y"]
         x = np.clip(_lift(M, m0, y), problem.xl, problem.xu)
         f_stage = float(tracker.penalised_f(x[None])[0])
-        if limits.active and tracker.remaining() >= len(REPAIR_STRETCH) \
-                and not problem.evaluate(x[None]).feasible[0]:
+        if limits.active and tracker.remaining() >= len(REPAIR_STRETCH) and not problem.evaluate(x[None]).feasible[0]:
             # SLSQP ends within its own tolerance of the limits, a hair beyond some: the same shape
             # a little slower (every limit but the slider travel eases with T) is scored as well
             stretched = np.repeat(x[None], len(REPAIR_STRETCH), axis=0)

@@ -89,11 +89,16 @@ class Limits:
         """The record a result carries (``settings["limits"]``): SI units, null where off."""
         finite = lambda a: [[float(v) if np.isfinite(v) else None for v in row] for row in np.asarray(a)]  # noqa: E731
         scalar = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
-        return {"mode": self.mode, "torque_nm": finite(self.torque), "crank_rad": finite(self.crank),
-                "slider_m": finite(self.slider), "max_accel_rad_s2": scalar(self.accel),
-                "max_jerk_rad_s3": scalar(self.jerk),
-                "servo_error_nm": scalar(self.servo_error) if self.servo_active else None,
-                "servo_coefficient": self.servo_gain if self.servo_active else None}
+        return {
+            "mode": self.mode,
+            "torque_nm": finite(self.torque),
+            "crank_rad": finite(self.crank),
+            "slider_m": finite(self.slider),
+            "max_accel_rad_s2": scalar(self.accel),
+            "max_jerk_rad_s3": scalar(self.jerk),
+            "servo_error_nm": scalar(self.servo_error) if self.servo_active else None,
+            "servo_coefficient": self.servo_gain if self.servo_active else None,
+        }
 
 
 def _positive(value, what: str, unit: str) -> float:
@@ -125,8 +130,9 @@ def servo_coefficient(params, case) -> float:
     return float(mu**2 / (4 * zeta * omega**3))
 
 
-def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, torque_limit=None, servo_error=None,
-                   case=None) -> Limits:
+def problem_limits(
+    params, mode: str = "model", max_accel=None, max_jerk=None, torque_limit=None, servo_error=None, case=None
+) -> Limits:
     """The limits of a problem on ``params``: ``mode`` "model" (the model's motor and joint limits
     and the servo bound) or "none" (the paper's problem: no limit beyond the angle bounds).
     ``max_accel`` (rad/s^2), ``max_jerk`` (rad/s^3) and ``torque_limit`` (N m, |tau| for every
@@ -157,13 +163,27 @@ def problem_limits(params, mode: str = "model", max_accel=None, max_jerk=None, t
         servo = _positive(servo_error, "the servo error bound", "N m")
         parts.append(f"servo{servo:g}")
     gain = servo_coefficient(params, case) if np.isfinite(servo) and case is not None else 0.0
-    return Limits(torque=torque, crank=crank, slider=slider, accel=float(accel), jerk=float(jerk),
-                  servo_error=float(servo), servo_gain=gain, mode=mode, label="-".join(parts) or None)
+    return Limits(
+        torque=torque,
+        crank=crank,
+        slider=slider,
+        accel=float(accel),
+        jerk=float(jerk),
+        servo_error=float(servo),
+        servo_gain=gain,
+        mode=mode,
+        label="-".join(parts) or None,
+    )
 
 
 # A case file's keys for the limits (degrees there, SI here): capaman_sim.cases reads them.
-CASE_LIMIT_KEYS = {"limits": "mode", "max_accel_deg": "max_accel", "max_jerk_deg": "max_jerk",
-                   "torque_limit": "torque_limit", "servo_error": "servo_error"}
+CASE_LIMIT_KEYS = {
+    "limits": "mode",
+    "max_accel_deg": "max_accel",
+    "max_jerk_deg": "max_jerk",
+    "torque_limit": "torque_limit",
+    "servo_error": "servo_error",
+}
 
 
 def case_overrides(case) -> dict:

@@ -56,8 +56,10 @@ def run_budget(method: str, budget, minimum: int, needs: str) -> int:
     if budget != int(budget):
         raise CapamanError(f"the budget must be a whole number of evaluations, got {budget:g}")
     if budget < minimum:
-        raise CapamanError(f"a {method} budget of {int(budget)} evaluation{'s' * (budget != 1)} is below its minimum "
-                           f"of {minimum}: {needs}")
+        raise CapamanError(
+            f"a {method} budget of {int(budget)} evaluation{'s' * (budget != 1)} is below its minimum "
+            f"of {minimum}: {needs}"
+        )
     return int(budget)
 
 
@@ -70,14 +72,25 @@ def check_seed(seed) -> int:
 
 def _problem(params, case, n_points, weights, measure, samples, T_bounds, rest=DEFAULT_REST, limits=None):
     kwargs = {} if T_bounds is None else {"T_bounds": T_bounds}
-    return TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                             weights=weights, rest=rest, limits=limits, **kwargs)
+    return TrajectoryProblem(
+        params,
+        case,
+        n_points=n_points,
+        samples=samples,
+        measure=measure,
+        weights=weights,
+        rest=rest,
+        limits=limits,
+        **kwargs,
+    )
 
 
 SCAN_DURATIONS = 64  # the time scaling's batch scan over the duration bounds
 BRENT_EVALUATIONS = 2  # scipy's bounded Brent evaluates f twice even with maxiter = 1
 TIME_SCALING_EVALUATIONS = SCAN_DURATIONS + BRENT_EVALUATIONS
-TIME_SCALING_NEEDS = f"the time scaling's scan of {SCAN_DURATIONS} durations and {BRENT_EVALUATIONS} steps of Brent's method"
+TIME_SCALING_NEEDS = (
+    f"the time scaling's scan of {SCAN_DURATIONS} durations and {BRENT_EVALUATIONS} steps of Brent's method"
+)
 
 
 def cmaes_population(n_var: int) -> int:
@@ -103,8 +116,9 @@ def minimum_budget(method: str, n_var: int | None = None, pop_size: int = GA_POP
 def check_budget(method: str, params, case, budget, rest: str = DEFAULT_REST) -> int:
     """:func:`run_budget` of a run of ``method`` on ``case`` with its default settings, before
     it starts: a sweep checks every job's budget this way before running any."""
-    n_var = (TrajectoryProblem(params, case, n_points=reduced_points(rest), rest=rest).n_var
-             if method == "cmaes" else None)
+    n_var = (
+        TrajectoryProblem(params, case, n_points=reduced_points(rest), rest=rest).n_var if method == "cmaes" else None
+    )
     return run_budget(method, budget, *minimum_budget(method, n_var))
 
 
@@ -119,13 +133,28 @@ def time_scaling(problem: TrajectoryProblem, tracker: Tracker, reserve: int = 0)
     i = int(np.argmin(f))
     bracket = (grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)])
     remaining = max(tracker.budget - tracker.evaluations - reserve, BRENT_EVALUATIONS)
-    found = minimize_scalar(lambda T: float(tracker.penalised_f(problem.initial_x(T)[None])[0]),
-                            bounds=bracket, method="bounded", options={"maxiter": remaining, "xatol": 1e-6})
+    found = minimize_scalar(
+        lambda T: float(tracker.penalised_f(problem.initial_x(T)[None])[0]),
+        bounds=bracket,
+        method="bounded",
+        options={"maxiter": remaining, "xatol": 1e-6},
+    )
     return float(found.x) if found.fun <= f[i] else float(grid[i])
 
 
-def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None,
-                  seed=0, progress=None, T_bounds=None, rest=DEFAULT_REST, limits=None):
+def run_timescale(
+    params,
+    case,
+    weights=None,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    budget=None,
+    seed=0,
+    progress=None,
+    T_bounds=None,
+    rest=DEFAULT_REST,
+    limits=None,
+):
     """The initial shape with its duration optimised. Deterministic: ``seed`` is checked like every
     method's but changes nothing, and the result records none."""
     check_seed(seed)
@@ -133,8 +162,16 @@ def run_timescale(params, case, weights=None, measure="absolute", samples=DEFAUL
     budget = run_budget("timescale", budget, *minimum_budget("timescale"))
     tracker = Tracker(problem, budget, f"timescale {case.name}", progress)
     T = time_scaling(problem, tracker)
-    return make_result(problem, "timescale", problem.initial_x(T), None, tracker.evaluations, tracker.wall(),
-                       tracker.history, {"budget": tracker.budget})
+    return make_result(
+        problem,
+        "timescale",
+        problem.initial_x(T),
+        None,
+        tracker.evaluations,
+        tracker.wall(),
+        tracker.history,
+        {"budget": tracker.budget},
+    )
 
 
 def default_seeding(limits) -> str:
@@ -148,8 +185,21 @@ def default_seeding(limits) -> str:
     return "initial" if bounded else "uniform"
 
 
-def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-           progress=None, T_bounds=None, pop_size=GA_POPULATION, rest=DEFAULT_REST, seeding=GA_SEEDING, limits=None):
+def run_ga(
+    params,
+    case,
+    weights=None,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    budget=None,
+    seed=0,
+    progress=None,
+    T_bounds=None,
+    pop_size=GA_POPULATION,
+    rest=DEFAULT_REST,
+    seeding=GA_SEEDING,
+    limits=None,
+):
     """GAOT's GA (``optimize.gaot``), ``budget // pop_size`` generations (GAOT's maxGen) of
     ``pop_size``. ``seeding``: "uniform", GAOT's initial population, or "initial", the case's
     initial trajectory as one of its individuals; None: :func:`default_seeding` of the problem's
@@ -176,26 +226,44 @@ def run_ga(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPL
             best = float(algorithm.best_f)
             tracker.history.append([algorithm.evaluator.n_eval, best, round(time.perf_counter() - start, 4)])
             if progress is not None and (algorithm.n_iter % 10 == 0 or algorithm.n_iter == generations):
-                progress(f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
-                         f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f} on the {problem.samples} "
-                         f"samples searched; changed/applied: {algorithm.progress_counts()}")
+                progress(
+                    f"ga {case.name}: generation {algorithm.n_iter}/{generations}, "
+                    f"{algorithm.evaluator.n_eval} evaluations, best f = {best:.6f} on the {problem.samples} "
+                    f"samples searched; changed/applied: {algorithm.progress_counts()}"
+                )
 
     algorithm = GaotGA(pop_size=pop_size, n_gen=generations, initial=problem.initial_x(), seeding=seeding)
-    result = pymoo_minimize(PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed,
-                            callback=Progress(), verbose=False)
+    result = pymoo_minimize(
+        PymooProblem(problem, PENALTY), algorithm, ("n_gen", generations), seed=seed, callback=Progress(), verbose=False
+    )
     algorithm = result.algorithm  # minimize() ran on a copy
     counts = algorithm.operator_counts()
-    return make_result(problem, "ga", algorithm.best_x, seed, algorithm.evaluator.n_eval, time.perf_counter() - start,
-                       tracker.history, {"population": pop_size, "generations": generations, "budget": budget,
-                                         "seeding": seeding,
-                                         "evaluated": "only the individuals a generation changed (GAOT's ga.m)",
-                                         "selection": "normalised geometric, q = 0.08",
-                                         "crossovers": "arithmetic 2, heuristic 2 (3 retries), simple 2",
-                                         "mutations": "boundary 4, multi-non-uniform 6, non-uniform 4, uniform 4 (b = 3)",
-                                         "elitism": "the best of each population replaces the worst of the next",
-                                         "penalty_per_rad": PENALTY},
-                       {"operators": counts["operators"], "gaot_evaluations": counts["gaot_evaluations"],
-                        "generations_run": counts["generations"]})
+    return make_result(
+        problem,
+        "ga",
+        algorithm.best_x,
+        seed,
+        algorithm.evaluator.n_eval,
+        time.perf_counter() - start,
+        tracker.history,
+        {
+            "population": pop_size,
+            "generations": generations,
+            "budget": budget,
+            "seeding": seeding,
+            "evaluated": "only the individuals a generation changed (GAOT's ga.m)",
+            "selection": "normalised geometric, q = 0.08",
+            "crossovers": "arithmetic 2, heuristic 2 (3 retries), simple 2",
+            "mutations": "boundary 4, multi-non-uniform 6, non-uniform 4, uniform 4 (b = 3)",
+            "elitism": "the best of each population replaces the worst of the next",
+            "penalty_per_rad": PENALTY,
+        },
+        {
+            "operators": counts["operators"],
+            "gaot_evaluations": counts["gaot_evaluations"],
+            "generations_run": counts["generations"],
+        },
+    )
 
 
 def finite_difference_gradient(function, x, step: float = 1e-6):
@@ -203,7 +271,7 @@ def finite_difference_gradient(function, x, step: float = 1e-6):
     central differences, the 2n perturbed points evaluated as one batch."""
     n = len(x)
     f = function(np.vstack([x, x + step * np.eye(n), x - step * np.eye(n)]))
-    return f[0], (f[1:n + 1] - f[n + 1:]) / (2 * step)
+    return f[0], (f[1 : n + 1] - f[n + 1 :]) / (2 * step)
 
 
 def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, measure, samples, T_bounds):
@@ -211,8 +279,9 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
     rest accel the closest N_p = 80 rest-accel spline on the grid) and its scores on the check grid."""
     trajectory = problem_reduced.decode(x)
     T = float(trajectory.duration)
-    problem = _problem(params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest,
-                       problem_reduced.limits)
+    problem = _problem(
+        params, case, DEFAULT_POINTS, weights, measure, samples, T_bounds, problem_reduced.rest, problem_reduced.limits
+    )
     if problem.rest == "accel":
         genes = problem.closest_x(trajectory)
     else:
@@ -221,13 +290,31 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
     checked = problem.checked()  # scored as results are, on the check grid
     scores = checked.evaluate(genes[None])
     finite = lambda value: float(value) if np.isfinite(value) else None  # noqa: E731  (strict JSON)
-    return {"n_points": DEFAULT_POINTS, "objective": finite(scores.objective[0]), "energy": finite(scores.energy[0]),
-            "T": T, "bound_violation_rad": float(scores.violation[0]), "feasible": bool(scores.feasible[0]),
-            "samples": checked.samples}
+    return {
+        "n_points": DEFAULT_POINTS,
+        "objective": finite(scores.objective[0]),
+        "energy": finite(scores.energy[0]),
+        "T": T,
+        "bound_violation_rad": float(scores.violation[0]),
+        "feasible": bool(scores.feasible[0]),
+        "samples": checked.samples,
+    }
 
 
-def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, rest=DEFAULT_REST, limits=None):
+def run_slsqp(
+    params,
+    case,
+    weights=None,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    budget=None,
+    seed=0,
+    progress=None,
+    T_bounds=None,
+    n_points=None,
+    rest=DEFAULT_REST,
+    limits=None,
+):
     """SLSQP by the ladder from the time-scaled initial trajectory. Deterministic: ``seed`` is
     checked like every method's but changes nothing, and the result records none."""
     from threadpoolctl import threadpool_limits
@@ -250,23 +337,53 @@ def run_slsqp(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
         stages = climb(problem, objective, tracker, lambda rung: rung.initial_x(T_start), progress=progress)
     if tracker.best_x is None:
         raise CapamanError(f"slsqp found no feasible trajectory for {case.name}")
-    extra = {"start": "time-scaled initial trajectory", "start_T": T_start, "stages": stages,
-             "setup_seconds": round(setup, 3)}
-    return make_result(problem, "slsqp", tracker.best_x, None, tracker.evaluations, tracker.wall(), tracker.history,
-                       {"budget": budget, "ladder_iterations": list(ITERATIONS),
-                        "gradient": "exact, reverse mode (JAX) of the one implementation; d|x|/dx = 1 at x = 0",
-                        "constraints": "the gene box, which implies the angle bounds on every time grid; the "
-                                       "robot's limits (settings.limits) as smooth inequalities with exact "
-                                       "Jacobians (optimize.gradients.LimitConstraints)"}, extra)
+    extra = {
+        "start": "time-scaled initial trajectory",
+        "start_T": T_start,
+        "stages": stages,
+        "setup_seconds": round(setup, 3),
+    }
+    return make_result(
+        problem,
+        "slsqp",
+        tracker.best_x,
+        None,
+        tracker.evaluations,
+        tracker.wall(),
+        tracker.history,
+        {
+            "budget": budget,
+            "ladder_iterations": list(ITERATIONS),
+            "gradient": "exact, reverse mode (JAX) of the one implementation; d|x|/dx = 1 at x = 0",
+            "constraints": "the gene box, which implies the angle bounds on every time grid; the "
+            "robot's limits (settings.limits) as smooth inequalities with exact "
+            "Jacobians (optimize.gradients.LimitConstraints)",
+        },
+        extra,
+    )
 
 
-def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SAMPLES, budget=None, seed=0,
-              progress=None, T_bounds=None, n_points=None, sigma0=0.1, rest=DEFAULT_REST, limits=None):
+def run_cmaes(
+    params,
+    case,
+    weights=None,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    budget=None,
+    seed=0,
+    progress=None,
+    T_bounds=None,
+    n_points=None,
+    sigma0=0.1,
+    rest=DEFAULT_REST,
+    limits=None,
+):
     import cma
 
     seed = check_seed(seed)
-    problem = _problem(params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest,
-                       limits)
+    problem = _problem(
+        params, case, n_points or reduced_points(rest), weights, measure, samples, T_bounds, rest, limits
+    )
     popsize = cmaes_population(problem.n_var)
     budget = run_budget("cmaes", budget, *minimum_budget("cmaes", problem.n_var))
     tracker = Tracker(problem, budget, f"cmaes {case.name}", progress)
@@ -274,20 +391,39 @@ def run_cmaes(params, case, weights=None, measure="absolute", samples=DEFAULT_SA
     # cma's own seeding goes through numpy's global generator (not thread-safe) and treats 0 as
     # "from the clock": its samples are drawn from a generator of this run instead
     rng = np.random.default_rng(seed)
-    options = {"bounds": [list(problem.xl), list(problem.xu)], "seed": np.nan, "verbose": -9, "popsize": popsize,
-               "randn": lambda *shape: rng.standard_normal(shape),
-               "maxfevals": budget - tracker.evaluations, "tolfun": 1e-12, "tolx": 1e-10}
+    options = {
+        "bounds": [list(problem.xl), list(problem.xu)],
+        "seed": np.nan,
+        "verbose": -9,
+        "popsize": popsize,
+        "randn": lambda *shape: rng.standard_normal(shape),
+        "maxfevals": budget - tracker.evaluations,
+        "tolfun": 1e-12,
+        "tolx": 1e-10,
+    }
     strategy = cma.CMAEvolutionStrategy(x0, sigma0, options)
     while not strategy.stop() and tracker.evaluations + popsize <= budget:  # whole populations within the budget
         candidates = np.array(strategy.ask())
         strategy.tell(list(candidates), tracker.penalised_f(candidates).tolist())
     if tracker.best_x is None:
         raise CapamanError(f"cmaes found no feasible trajectory for {case.name}")
-    extra = {"stop": {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in strategy.stop().items()},
-             "recovered_n_points_80": _recover_full(problem, tracker.best_x, params, case, weights, measure,
-                                                    samples, T_bounds)}
-    return make_result(problem, "cmaes", tracker.best_x, seed, tracker.evaluations, tracker.wall(), tracker.history,
-                       {"budget": budget, "sigma0": sigma0, "popsize": int(strategy.popsize)}, extra)
+    extra = {
+        "stop": {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in strategy.stop().items()},
+        "recovered_n_points_80": _recover_full(
+            problem, tracker.best_x, params, case, weights, measure, samples, T_bounds
+        ),
+    }
+    return make_result(
+        problem,
+        "cmaes",
+        tracker.best_x,
+        seed,
+        tracker.evaluations,
+        tracker.wall(),
+        tracker.history,
+        {"budget": budget, "sigma0": sigma0, "popsize": int(strategy.popsize)},
+        extra,
+    )
 
 
 RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes": run_cmaes}

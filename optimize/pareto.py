@@ -58,12 +58,23 @@ def front_minimum_budget(problem: TrajectoryProblem, durations) -> tuple[int, st
     shape genes at every duration of the epsilon-constraint front."""
     gradient = 2 * (problem.n_var - 1) + 1
     minimum = max(NSGA_POPULATION, len(durations) * gradient)
-    return minimum, (f"one NSGA-II generation of {NSGA_POPULATION}, and one gradient ({gradient} evaluations) at each "
-                     f"of the {len(durations)} durations of the epsilon-constraint front")
+    return minimum, (
+        f"one NSGA-II generation of {NSGA_POPULATION}, and one gradient ({gradient} evaluations) at each "
+        f"of the {len(durations)} durations of the epsilon-constraint front"
+    )
 
 
-def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absolute", samples=DEFAULT_SAMPLES,
-                       n_points=REDUCED_POINTS, progress=None, budget=None, limits=None) -> dict:
+def epsilon_constraint(
+    params,
+    case,
+    durations=DEFAULT_DURATIONS,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    n_points=REDUCED_POINTS,
+    progress=None,
+    budget=None,
+    limits=None,
+) -> dict:
     """Minimum energy at each fixed duration (s). Returns T, E (J) and E0 on the check grid
     (:meth:`~optimize.problem.TrajectoryProblem.checked`; ``search``: on the optimiser's grid),
     the genes and evaluations. ``budget``, if given, is the number of objective evaluations to
@@ -72,8 +83,16 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
     iterations. ``progress(done, total, text)``, if given, is called as each duration starts."""
     durations = np.asarray(sorted(durations), dtype=float)
     bounds = (min(durations.min(), case.T0) * 0.999, max(durations.max(), case.T0) * 1.001)
-    problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                                weights=(1.0, 0.0), T_bounds=bounds, limits=limits)
+    problem = TrajectoryProblem(
+        params,
+        case,
+        n_points=n_points,
+        samples=samples,
+        measure=measure,
+        weights=(1.0, 0.0),
+        T_bounds=bounds,
+        limits=limits,
+    )
     share = None if budget is None else _front_budget(problem, durations, budget) // len(durations)
     tracker = Tracker(problem, 10**9, f"pareto {case.name}")
     G, g = problem.linear_bound_constraints()
@@ -100,9 +119,15 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
 
         constraint = {"type": "ineq", "fun": lambda s: G[:, :-1] @ s + G[:, -1] * ratio + g, "jac": lambda s: G[:, :-1]}
         try:
-            found = minimize(lambda s: finite_difference_gradient(energy_at_fixed_duration, s), shape, jac=True,
-                             method="SLSQP", bounds=shape_bounds, constraints=[constraint],
-                             options={"maxiter": iterations, "ftol": 1e-10}).x
+            found = minimize(
+                lambda s: finite_difference_gradient(energy_at_fixed_duration, s),
+                shape,
+                jac=True,
+                method="SLSQP",
+                bounds=shape_bounds,
+                constraints=[constraint],
+                options={"maxiter": iterations, "ftol": 1e-10},
+            ).x
         except _DurationSpent:
             found = best["shape"]
         candidate = np.append(found, ratio)
@@ -114,10 +139,18 @@ def epsilon_constraint(params, case, durations=DEFAULT_DURATIONS, measure="absol
         energies.append(float(scores.energy[0]))
         genes.append(candidate.tolist())
     checked = problem.checked()  # every point scored again, E0 too, on the check grid
-    return {"T": durations.tolist(), "E": checked.evaluate(np.array(genes)).energy.tolist(), "genes": genes,
-            "evaluations": tracker.evaluations, "wall_time": time.perf_counter() - start, "E0": checked.E0,
-            "T0": problem.T0, "n_points": n_points, "samples": checked.samples,
-            "search": {"samples": problem.samples, "E": energies, "E0": problem.E0}}
+    return {
+        "T": durations.tolist(),
+        "E": checked.evaluate(np.array(genes)).energy.tolist(),
+        "genes": genes,
+        "evaluations": tracker.evaluations,
+        "wall_time": time.perf_counter() - start,
+        "E0": checked.E0,
+        "T0": problem.T0,
+        "n_points": n_points,
+        "samples": checked.samples,
+        "search": {"samples": problem.samples, "E": energies, "E0": problem.E0},
+    }
 
 
 def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
@@ -127,8 +160,19 @@ def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
     return run_budget("pareto", budget, minimum, f"per front for {problem.case.name}, {needs}")
 
 
-def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=REDUCED_POINTS, pop_size=100,
-          generations=100, seed=0, T_bounds=(0.1, 3.0), progress=None, limits=None) -> dict:
+def nsga2(
+    params,
+    case,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    n_points=REDUCED_POINTS,
+    pop_size=100,
+    generations=100,
+    seed=0,
+    T_bounds=(0.1, 3.0),
+    progress=None,
+    limits=None,
+) -> dict:
     """NSGA-II front on (E / E0, T / T0), its E and E0 reported on the check grid as
     :func:`epsilon_constraint`'s; the initial population holds the time-scaled initial
     trajectory over the duration range besides random candidates. ``progress(done, total,
@@ -142,28 +186,60 @@ def nsga2(params, case, measure="absolute", samples=DEFAULT_SAMPLES, n_points=RE
             if progress is not None:
                 progress(algorithm.n_iter, generations, f"NSGA-II generation {algorithm.n_iter} of {generations}")
 
-    problem = TrajectoryProblem(params, case, n_points=n_points, samples=samples, measure=measure,
-                                weights=(1.0, 1.0), T_bounds=T_bounds, limits=limits)
+    problem = TrajectoryProblem(
+        params,
+        case,
+        n_points=n_points,
+        samples=samples,
+        measure=measure,
+        weights=(1.0, 1.0),
+        T_bounds=T_bounds,
+        limits=limits,
+    )
     rng = np.random.default_rng(seed)
     seeded = np.stack([problem.initial_x(T) for T in np.geomspace(*T_bounds, pop_size // 2)])
     random = problem.xl + rng.random((pop_size - len(seeded), problem.n_var)) * (problem.xu - problem.xl)
     start = time.perf_counter()
-    result = pymoo_minimize(ParetoProblem(problem), NSGA2(pop_size=pop_size, sampling=np.vstack([seeded, random])),
-                            ("n_gen", generations), seed=seed, verbose=False, callback=Generations())
+    result = pymoo_minimize(
+        ParetoProblem(problem),
+        NSGA2(pop_size=pop_size, sampling=np.vstack([seeded, random])),
+        ("n_gen", generations),
+        seed=seed,
+        verbose=False,
+        callback=Generations(),
+    )
     if result.F is None:  # pymoo's answer when no candidate met the constraint
         raise CapamanError(f"NSGA-II found no trajectory of {case.name} within its angle bounds")
     F, X = np.atleast_2d(result.F), np.atleast_2d(result.X)
     order = np.argsort(F[:, 1])
     checked = problem.checked()  # every point scored again, E0 too, on the check grid
-    return {"E": checked.evaluate(X[order]).energy.tolist(), "T": (F[order, 1] * problem.T0).tolist(),
-            "evaluations": int(result.algorithm.evaluator.n_eval), "wall_time": time.perf_counter() - start,
-            "E0": checked.E0, "T0": problem.T0, "samples": checked.samples, "seed": seed, "pop_size": pop_size,
-            "generations": generations,
-            "search": {"samples": problem.samples, "E": (F[order, 0] * problem.E0).tolist(), "E0": problem.E0}}
+    return {
+        "E": checked.evaluate(X[order]).energy.tolist(),
+        "T": (F[order, 1] * problem.T0).tolist(),
+        "evaluations": int(result.algorithm.evaluator.n_eval),
+        "wall_time": time.perf_counter() - start,
+        "E0": checked.E0,
+        "T0": problem.T0,
+        "samples": checked.samples,
+        "seed": seed,
+        "pop_size": pop_size,
+        "generations": generations,
+        "search": {"samples": problem.samples, "E": (F[order, 0] * problem.E0).tolist(), "E0": problem.E0},
+    }
 
 
-def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed=0, durations=DEFAULT_DURATIONS,
-                 progress=None, nsga_generations=100, budget=None, limits=None) -> dict:
+def pareto_study(
+    params,
+    case,
+    measure="absolute",
+    samples=DEFAULT_SAMPLES,
+    seed=0,
+    durations=DEFAULT_DURATIONS,
+    progress=None,
+    nsga_generations=100,
+    budget=None,
+    limits=None,
+) -> dict:
     """Both fronts, their hypervolumes and the time-scaling curve of the initial trajectory.
     ``budget``, if given, is each front's number of objective evaluations, kept (NSGA-II: that
     many over its population of 100, so ``budget // 100`` generations instead of
@@ -174,29 +250,64 @@ def pareto_study(params, case, measure="absolute", samples=DEFAULT_SAMPLES, seed
     front's penalty, NSGA-II's constraint)."""
     seed = check_seed(seed)
     if budget is not None:  # both fronts keep it: refused at once if either cannot
-        budget = _front_budget(TrajectoryProblem(params, case, n_points=REDUCED_POINTS, samples=samples,
-                                                 measure=measure, weights=(1.0, 0.0), limits=limits), durations,
-                              budget)
+        budget = _front_budget(
+            TrajectoryProblem(
+                params,
+                case,
+                n_points=REDUCED_POINTS,
+                samples=samples,
+                measure=measure,
+                weights=(1.0, 0.0),
+                limits=limits,
+            ),
+            durations,
+            budget,
+        )
     generations = nsga_generations if budget is None else budget // NSGA_POPULATION
     steps = len(durations) + generations
     report = None if progress is None else (lambda done, total, text: progress(done, steps, text))
     eps = epsilon_constraint(params, case, durations, measure, samples, progress=report, budget=budget, limits=limits)
     shifted = None if progress is None else (lambda done, total, text: progress(len(durations) + done, steps, text))
-    front = nsga2(params, case, measure, samples, pop_size=NSGA_POPULATION, seed=seed, generations=generations,
-                  progress=shifted, limits=limits)
-    scaling_problem = TrajectoryProblem(params, case, samples=samples, measure=measure, weights=(1.0, 0.0),
-                                        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001),
-                                        limits=limits)
+    front = nsga2(
+        params,
+        case,
+        measure,
+        samples,
+        pop_size=NSGA_POPULATION,
+        seed=seed,
+        generations=generations,
+        progress=shifted,
+        limits=limits,
+    )
+    scaling_problem = TrajectoryProblem(
+        params,
+        case,
+        samples=samples,
+        measure=measure,
+        weights=(1.0, 0.0),
+        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001),
+        limits=limits,
+    )
     scaled = scaling_problem.checked().evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
     E0, T0 = eps["E0"], eps["T0"]
     normalise = lambda T, E: np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])  # noqa: E731
     return {
-        "case": case.number, "case_key": case.key, "case_definition": case.to_dict(), "measure": measure, "E0": E0, "T0": T0, "reference_point": list(REFERENCE_POINT),
-        "epsilon_constraint": eps, "nsga2": front, "limits": scaling_problem.limits.to_json(),
+        "case": case.number,
+        "case_key": case.key,
+        "case_definition": case.to_dict(),
+        "measure": measure,
+        "E0": E0,
+        "T0": T0,
+        "reference_point": list(REFERENCE_POINT),
+        "epsilon_constraint": eps,
+        "nsga2": front,
+        "limits": scaling_problem.limits.to_json(),
         "time_scaling": {"T": list(map(float, durations)), "E": scaled.energy.tolist()},
-        "hypervolume": {"epsilon_constraint": hypervolume(normalise(eps["T"], eps["E"])),
-                        "nsga2": hypervolume(normalise(front["T"], front["E"])),
-                        "time_scaling": hypervolume(normalise(durations, scaled.energy))},
+        "hypervolume": {
+            "epsilon_constraint": hypervolume(normalise(eps["T"], eps["E"])),
+            "nsga2": hypervolume(normalise(front["T"], front["E"])),
+            "time_scaling": hypervolume(normalise(durations, scaled.energy)),
+        },
     }
 
 
@@ -256,21 +367,31 @@ def front_marks(params, case, study: dict, ours) -> dict:
     motion, other weights), placed at the paper's T_opt and at the paper's E_opt / E0 times our
     E0 of that case: the paper's joules are not ours (``docs/cases.md``)."""
     measure = study["measure"]
-    marks = {f"initial trajectory (T0 = {case.T0:g} s)": (case.T0, study["E0"]),
-             f"our optimum, K1/K2 = {case.weights[0]:g}/{case.weights[1]:g} (slsqp)": (ours.T, ours.energy[measure])}
+    marks = {
+        f"initial trajectory (T0 = {case.T0:g} s)": (case.T0, study["E0"]),
+        f"our optimum, K1/K2 = {case.weights[0]:g}/{case.weights[1]:g} (slsqp)": (ours.T, ours.energy[measure]),
+    }
     from capaman_sim.cases import load_case
     from capaman_sim.evaluation import initial_energy
 
     # the paper's case of this number and its partner, for the paper's own cases only: a case
     # file's number says nothing of its motion
-    partners = [load_case(PARTNER_CASES[case.number])] if case.source and Path(case.source).parent == CASE_DIR \
-        and case.number in PARTNER_CASES else []
+    partners = (
+        [load_case(PARTNER_CASES[case.number])]
+        if case.source and Path(case.source).parent == CASE_DIR and case.number in PARTNER_CASES
+        else []
+    )
     for other in [case] + partners:
         paper = other.paper_optimum
         if paper is None:
             continue
-        E0 = study["E0"] if other is case else initial_energy(params, other, study["epsilon_constraint"]["samples"],
-                                                               measure)
-        marks[f"paper, {other.name} (K1/K2 = {other.weights[0]:g}/{other.weights[1]:g}): T_opt, E_opt/E0 x our E0"] = \
-            (paper["T_opt"], paper["E_opt"] / paper["E0"] * E0)
+        E0 = (
+            study["E0"]
+            if other is case
+            else initial_energy(params, other, study["epsilon_constraint"]["samples"], measure)
+        )
+        marks[f"paper, {other.name} (K1/K2 = {other.weights[0]:g}/{other.weights[1]:g}): T_opt, E_opt/E0 x our E0"] = (
+            paper["T_opt"],
+            paper["E_opt"] / paper["E0"] * E0,
+        )
     return marks

@@ -72,11 +72,25 @@ from capaman_sim.energy import check_measure, energy
 from capaman_sim.errors import CapamanError
 from capaman_sim.evaluation import initial_energy, trajectory_energy
 from capaman_sim.limits import LIMITS
-from capaman_sim.trajectory import (DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory, basis_matrix, check_rest,
-                                    spline_samples)
+from capaman_sim.trajectory import (
+    DEFAULT_POINTS,
+    DEFAULT_REST,
+    CubicBSplineTrajectory,
+    basis_matrix,
+    check_rest,
+    spline_samples,
+)
 
-from .limits import (TOLERANCE as LIMIT_TOLERANCE, Limits, excess, knot_accelerations, knot_states, resolve_limits,
-                     servo_error, span_jerks)
+from .limits import TOLERANCE as LIMIT_TOLERANCE
+from .limits import (
+    Limits,
+    excess,
+    knot_accelerations,
+    knot_states,
+    resolve_limits,
+    servo_error,
+    span_jerks,
+)
 
 DEFAULT_SAMPLES = 201
 # The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
@@ -132,11 +146,16 @@ def check_e0(params, case: Case, E0: float, measure: str) -> float:
     case that does not move, or a signed work that cancels)."""
     floor, unit = e0_floor(params, measure)
     if not (np.isfinite(E0) and E0 >= floor):
-        why = ("signed work cancels where a motion ends at its start height" if measure == "signed"
-               else "a case that does not move")
-        raise CapamanError(f"{case.name}: the initial trajectory's {measure} energy E0 = {E0:.3g} {unit} is below "
-                           f"{floor:.3g} {unit} ({E0_FLOOR:g} tau_ref x 1 {'s' if measure == 'copper' else 'rad'}), "
-                           f"too small for eq. 13 to divide by ({why})")
+        why = (
+            "signed work cancels where a motion ends at its start height"
+            if measure == "signed"
+            else "a case that does not move"
+        )
+        raise CapamanError(
+            f"{case.name}: the initial trajectory's {measure} energy E0 = {E0:.3g} {unit} is below "
+            f"{floor:.3g} {unit} ({E0_FLOOR:g} tau_ref x 1 {'s' if measure == 'copper' else 'rad'}), "
+            f"too small for eq. 13 to divide by ({why})"
+        )
     return E0
 
 
@@ -166,8 +185,7 @@ class Evaluation:
 
     @property
     def feasible(self) -> np.ndarray:
-        return (np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL)
-                & (self.limit_violation <= LIMIT_TOLERANCE))
+        return np.isfinite(self.energy) & (self.violation <= VIOLATION_TOL) & (self.limit_violation <= LIMIT_TOLERANCE)
 
     @property
     def objective(self) -> np.ndarray:
@@ -186,9 +204,18 @@ class TrajectoryProblem:
     ``x`` has shape (B, n_var): the free control points of each leg group (rad) then T / T0.
     """
 
-    def __init__(self, params, case: Case, n_points: int = DEFAULT_POINTS, samples: int = DEFAULT_SAMPLES,
-                 measure: str = "absolute", weights=None, T_bounds=DEFAULT_T_BOUNDS, rest: str = DEFAULT_REST,
-                 limits: Limits | dict | None = None):
+    def __init__(
+        self,
+        params,
+        case: Case,
+        n_points: int = DEFAULT_POINTS,
+        samples: int = DEFAULT_SAMPLES,
+        measure: str = "absolute",
+        weights=None,
+        T_bounds=DEFAULT_T_BOUNDS,
+        rest: str = DEFAULT_REST,
+        limits: Limits | dict | None = None,
+    ):
         self.params, self.case = params, case
         self.limits = resolve_limits(params, case, limits)
         self._check_ends_in_range()
@@ -196,8 +223,10 @@ class TrajectoryProblem:
         self.rest = check_rest(rest)
         self.pinned = 3 if self.rest == "accel" else 2  # control points fixed at each end
         if self.n_points < self.pinned + 2:
-            raise CapamanError(f"N_p must be at least {self.pinned + 2} interpolation points"
-                               f"{' with --rest accel' if self.rest == 'accel' else ''}, got {n_points}")
+            raise CapamanError(
+                f"N_p must be at least {self.pinned + 2} interpolation points"
+                f"{' with --rest accel' if self.rest == 'accel' else ''}, got {n_points}"
+            )
         self.measure = check_measure(measure)
         self.weights = check_weights(case.weights if weights is None else weights)
         lo, hi = (float(x) for x in T_bounds)
@@ -233,7 +262,8 @@ class TrajectoryProblem:
                         f"{self.case.name}: alpha_{k + 1}'s {label} angle {np.degrees(angle):.2f} deg lies outside "
                         f"the range [{np.degrees(crank[k, 0]):.2f}, {np.degrees(crank[k, 1]):.2f}] deg that "
                         f"{joint} allows (margins applied): no motion from start to end stays inside it "
-                        "(--limits none optimises without the model's limits)")
+                        "(--limits none optimises without the model's limits)"
+                    )
 
     # -- parameterisation -----------------------------------------------------------------
     def decode(self, x) -> CubicBSplineTrajectory:
@@ -249,11 +279,11 @@ class TrajectoryProblem:
         control = np.empty(lead + (3, N + 2))
         start, end = self.case.start, self.case.end
         for i, group in enumerate(self.groups):
-            free = x[..., i * self.n_free:(i + 1) * self.n_free]
+            free = x[..., i * self.n_free : (i + 1) * self.n_free]
             for k in group:
                 if self.rest == "accel":
-                    control[..., k, 3:N - 1] = free
-                    control[..., k, :3], control[..., k, N - 1:] = start[k], end[k]
+                    control[..., k, 3 : N - 1] = free
+                    control[..., k, :3], control[..., k, N - 1 :] = start[k], end[k]
                     continue
                 control[..., k, 2:N] = free
                 control[..., k, 0] = free[..., 0]
@@ -277,7 +307,7 @@ class TrajectoryProblem:
         if trajectory.n_points != self.n_points:
             raise CapamanError(f"trajectory has N_p = {trajectory.n_points}, the problem {self.n_points}")
         p = trajectory.control_points
-        free = [p[..., g[0], self.pinned:self.n_points + 2 - self.pinned] for g in self.groups]
+        free = [p[..., g[0], self.pinned : self.n_points + 2 - self.pinned] for g in self.groups]
         return np.concatenate(free + [np.asarray(trajectory.duration / self.T0)[..., None]], axis=-1)
 
     def initial_x(self, duration: float | None = None) -> np.ndarray:
@@ -336,11 +366,11 @@ class TrajectoryProblem:
         control = trajectories.control_points
         with np.errstate(divide="ignore", invalid="ignore"):
             if np.isfinite(limits.accel):
-                beyond = np.maximum(beyond, np.max(np.abs(knot_accelerations(control, T)), axis=(-2, -1))
-                                    / limits.accel - 1.0)
+                beyond = np.maximum(
+                    beyond, np.max(np.abs(knot_accelerations(control, T)), axis=(-2, -1)) / limits.accel - 1.0
+                )
             if np.isfinite(limits.jerk):
-                beyond = np.maximum(beyond, np.max(np.abs(span_jerks(control, T)), axis=(-2, -1))
-                                    / limits.jerk - 1.0)
+                beyond = np.maximum(beyond, np.max(np.abs(span_jerks(control, T)), axis=(-2, -1)) / limits.jerk - 1.0)
             if limits.servo_active:
                 beyond = np.maximum(beyond, np.max(servo_error(limits, control, T), axis=-1) / limits.servo_error - 1.0)
         violation = self.bound_violation(x)
@@ -367,22 +397,35 @@ class TrajectoryProblem:
             tau = np.concatenate([tau, knots[0] + knots[1]], axis=-1)  # the grid and the knots
             beyond = np.maximum(beyond, excess(tau, self.limits.torque, self.params.torque_scale))
         if self.limits.slider_active:
-            beyond = np.maximum(beyond, excess(motion.slider, self.limits.slider,
-                                               float(np.mean(self.params.crank_length))))
+            beyond = np.maximum(
+                beyond, excess(motion.slider, self.limits.slider, float(np.mean(self.params.crank_length)))
+            )
         return energies, beyond
 
     def penalised(self, x, penalty: float = PENALTY) -> np.ndarray:
         """:meth:`Evaluation.penalised` of the candidates ``x``."""
         return self.evaluate(x).penalised(penalty)
 
-    def checked(self) -> "TrajectoryProblem":
+    def checked(self) -> TrajectoryProblem:
         """This problem on its check grid (:func:`check_samples`), E0 included: what every result
         and front reports (module docstring, "The check grid")."""
         if not hasattr(self, "_checked"):
             fine = check_samples(self.samples, self.n_points)
-            self._checked = self if fine == self.samples else TrajectoryProblem(
-                self.params, self.case, n_points=self.n_points, samples=fine, measure=self.measure,
-                weights=self.weights, T_bounds=self.T_bounds, rest=self.rest, limits=self.limits)
+            self._checked = (
+                self
+                if fine == self.samples
+                else TrajectoryProblem(
+                    self.params,
+                    self.case,
+                    n_points=self.n_points,
+                    samples=fine,
+                    measure=self.measure,
+                    weights=self.weights,
+                    T_bounds=self.T_bounds,
+                    rest=self.rest,
+                    limits=self.limits,
+                )
+            )
         return self._checked
 
 
@@ -412,5 +455,9 @@ class ParetoProblem(Problem):
         energy = np.where(np.isfinite(e.energy), e.energy, 1e6 * self.inner.E0)
         out["F"] = np.column_stack([energy / self.inner.E0, e.T / self.inner.T0])
         finite = np.isfinite(e.energy)
-        out["G"] = np.column_stack([np.where(finite, e.violation - VIOLATION_TOL, 1.0),
-                                    np.where(finite, e.limit_violation - LIMIT_TOLERANCE, 1.0)])
+        out["G"] = np.column_stack(
+            [
+                np.where(finite, e.violation - VIOLATION_TOL, 1.0),
+                np.where(finite, e.limit_violation - LIMIT_TOLERANCE, 1.0),
+            ]
+        )

@@ -15,8 +15,10 @@ def comparison_lines(results: list[dict], cases) -> list[str]:
         key = result_case_key(r)
         by_case.setdefault(key, {})[r["method"]] = r
         e = r["energy"].get(r["energy_measure"], float("nan"))
-        lines.append(f"{key:<{width}}{r['method']:<11}{r['objective']:10.5f}{e:10.4f}{r['T']:9.4f}"
-                     f"{r['evaluations']:9d}{r['wall_time']:10.2f}  {'yes' if r['feasible'] else 'NO'}")
+        lines.append(
+            f"{key:<{width}}{r['method']:<11}{r['objective']:10.5f}{e:10.4f}{r['T']:9.4f}"
+            f"{r['evaluations']:9d}{r['wall_time']:10.2f}  {'yes' if r['feasible'] else 'NO'}"
+        )
     verdicts = []
     for key, runs in by_case.items():
         better = [runs[m] for m in BETTER if m in runs]
@@ -58,7 +60,9 @@ def paper_lines(by_case: dict, cases) -> list[str]:
         k1, k2 = case.weights
         paper_f = k1 * p["E_opt"] / p["E0"] + k2 * p["T_opt"] / case.T0
         E = best["energy"].get(best["energy_measure"], float("nan"))
-        rows.append(f"{case.number if case.number is not None else case.key:<5}{f'{k1:g}/{k2:g}':>8} | {p['E0']:9.2f}{p['T_opt']:7.3f}{p['E_opt']:8.2f}"
-                    f"{100 * (p['E_opt'] / p['E0'] - 1):+7.1f}%{paper_f:7.3f} | {best['E0']:7.3f}{best['T']:7.3f}"
-                    f"{E:8.3f}{100 * (E / best['E0'] - 1):+7.1f}%{best['objective']:8.4f}  {best['method']}")
+        rows.append(
+            f"{case.number if case.number is not None else case.key:<5}{f'{k1:g}/{k2:g}':>8} | {p['E0']:9.2f}{p['T_opt']:7.3f}{p['E_opt']:8.2f}"
+            f"{100 * (p['E_opt'] / p['E0'] - 1):+7.1f}%{paper_f:7.3f} | {best['E0']:7.3f}{best['T']:7.3f}"
+            f"{E:8.3f}{100 * (E / best['E0'] - 1):+7.1f}%{best['objective']:8.4f}  {best['method']}"
+        )
     return rows if len(rows) > 2 else []

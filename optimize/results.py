@@ -42,14 +42,18 @@ from . import SEEDED_METHODS
 # reaches result_name through the job's settings (optimize.sweep.job_result_name).
 NAME_PARTS = {
     "rest": lambda value, case: "restaccel" if value == "accel" else None,
-    "weights": lambda value, case: None if value is None or tuple(map(float, value)) == tuple(case.weights)
-    else f"w{float(value[0]):g}-{float(value[1]):g}",
+    "weights": lambda value, case: (
+        None
+        if value is None or tuple(map(float, value)) == tuple(case.weights)
+        else f"w{float(value[0]):g}-{float(value[1]):g}"
+    ),
     "measure": lambda value, case: None if value in (None, "absolute") else f"E{value}",
     "budget": lambda value, case: None if value is None else f"budget{int(value)}",
     "samples": lambda value, case: None if value is None else f"samples{int(value)}",
     "model": lambda value, case: None if value is None else f"model-{Path(value).stem}",
-    "calibration": lambda value, case: None if _calibration_name(value) in (None, "nominal")
-    else f"cal{_calibration_name(value)}",
+    "calibration": lambda value, case: (
+        None if _calibration_name(value) in (None, "nominal") else f"cal{_calibration_name(value)}"
+    ),
     "seeding": lambda value, case: None if value in (None, "uniform") else f"gaseed{value}",  # the GA's only
     # optimize.limits.Limits.label: "none" (the paper's problem), "amax<deg/s^2>", "tau<N m>", ...
     "limits_label": lambda value, case: None if value is None else f"lim{value}",
@@ -114,13 +118,30 @@ class OptimizationResult:
         return self.control_points.shape[-1] - 2
 
     def to_json(self) -> dict:
-        return {"case": self.case, "case_key": self.case_key, "case_definition": self.case_definition,
-                "method": self.method, "seed": self.seed, "weights": list(self.weights),
-                **self.trajectory.to_dict(), "rest": self.rest, "objective": self.objective, "energy": self.energy,
-                "energy_measure": self.energy_measure, "E0": self.E0, "T0": self.T0,
-                "peak_torque": self.peak_torque, "evaluations": self.evaluations,
-                "wall_time": self.wall_time, "feasible": self.feasible, "settings": self.settings,
-                "search": self.search, "versions": self.versions, "history": self.history, "extra": self.extra}
+        return {
+            "case": self.case,
+            "case_key": self.case_key,
+            "case_definition": self.case_definition,
+            "method": self.method,
+            "seed": self.seed,
+            "weights": list(self.weights),
+            **self.trajectory.to_dict(),
+            "rest": self.rest,
+            "objective": self.objective,
+            "energy": self.energy,
+            "energy_measure": self.energy_measure,
+            "E0": self.E0,
+            "T0": self.T0,
+            "peak_torque": self.peak_torque,
+            "evaluations": self.evaluations,
+            "wall_time": self.wall_time,
+            "feasible": self.feasible,
+            "settings": self.settings,
+            "search": self.search,
+            "versions": self.versions,
+            "history": self.history,
+            "extra": self.extra,
+        }
 
     def save(self, path) -> Path:
         """Write the result JSON to ``path`` atomically (a previous file is never lost)."""
@@ -135,8 +156,9 @@ def save_document(path, document: dict) -> Path:
     try:
         text = json.dumps(document, indent=1, allow_nan=False)
     except ValueError:
-        raise CapamanError(f"{path}: not written, the result holds a number that is not finite at "
-                           f"{non_finite_key(document)}") from None
+        raise CapamanError(
+            f"{path}: not written, the result holds a number that is not finite at {non_finite_key(document)}"
+        ) from None
     return atomic_write(path, text)
 
 
@@ -152,8 +174,17 @@ def non_finite_key(value, where: str = "") -> str | None:
     return None
 
 
-def make_result(problem, method: str, x, seed, evaluations: int, wall_time: float, history: list,
-                settings: dict, extra: dict | None = None) -> OptimizationResult:
+def make_result(
+    problem,
+    method: str,
+    x,
+    seed,
+    evaluations: int,
+    wall_time: float,
+    history: list,
+    settings: dict,
+    extra: dict | None = None,
+) -> OptimizationResult:
     """Package the run whose best genes are ``x`` of ``problem``: E in every measure, E0 and f of
     eq. 13 on the problem's check grid (:meth:`~optimize.problem.TrajectoryProblem.checked`, 20
     times finer than the grid the optimiser searched on), with the optimiser's own figures under
@@ -170,28 +201,62 @@ def make_result(problem, method: str, x, seed, evaluations: int, wall_time: floa
         # at most: up to CHECK_TOLERANCE of its scale is reported (settings.limit_excess_check_grid),
         # not refused
         allowed = CHECK_TOLERANCE if grid is checked and grid is not problem else 0.0
-        if not (on.feasible[0] or (np.isfinite(on.energy[0]) and on.violation[0] <= 1e-12
-                                   and on.limit_violation[0] <= allowed)):
-            raise CapamanError(f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
-                               f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad, limit "
-                               f"violation {on.limit_violation[0]:.3g} of the bound's scale): no result")
+        if not (
+            on.feasible[0]
+            or (np.isfinite(on.energy[0]) and on.violation[0] <= 1e-12 and on.limit_violation[0] <= allowed)
+        ):
+            raise CapamanError(
+                f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
+                f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad, limit "
+                f"violation {on.limit_violation[0]:.3g} of the bound's scale): no result"
+            )
     if not (np.isfinite(check.f[0]) and np.isfinite(scores.objective[0])):
-        raise CapamanError(f"{case_method}: f of eq. 13 = {check.f[0]} is not finite (weights K1 K2 = "
-                           f"{problem.weights[0]:g} {problem.weights[1]:g}): no result")
+        raise CapamanError(
+            f"{case_method}: f of eq. 13 = {check.f[0]} is not finite (weights K1 K2 = "
+            f"{problem.weights[0]:g} {problem.weights[1]:g}): no result"
+        )
     trajectory = problem.decode(x)
     evaluation = evaluate_trajectory(problem.params, trajectory, checked.samples)
-    settings = dict(settings, samples=checked.samples, search_samples=problem.samples, n_points=problem.n_points,
-                    T_bounds=list(problem.T_bounds), energy_measure=problem.measure, rest=problem.rest,
-                    limits=problem.limits.to_json(), limits_label=problem.limits.label,
-                    limit_excess_check_grid=float(check.limit_violation[0]))
-    search = {"samples": problem.samples, "objective": float(scores.objective[0]), "energy": float(scores.energy[0]),
-              "E0": problem.E0, "energy_error": float(scores.energy[0]) - evaluation.energy[problem.measure]}
+    settings = dict(
+        settings,
+        samples=checked.samples,
+        search_samples=problem.samples,
+        n_points=problem.n_points,
+        T_bounds=list(problem.T_bounds),
+        energy_measure=problem.measure,
+        rest=problem.rest,
+        limits=problem.limits.to_json(),
+        limits_label=problem.limits.label,
+        limit_excess_check_grid=float(check.limit_violation[0]),
+    )
+    search = {
+        "samples": problem.samples,
+        "objective": float(scores.objective[0]),
+        "energy": float(scores.energy[0]),
+        "E0": problem.E0,
+        "energy_error": float(scores.energy[0]) - evaluation.energy[problem.measure],
+    }
     return OptimizationResult(
-        case=problem.case.number, method=method, seed=seed, weights=tuple(problem.weights),
-        T=float(trajectory.duration), objective=float(check.f[0]), energy=evaluation.energy,
-        energy_measure=problem.measure, E0=checked.E0, T0=problem.T0,
+        case=problem.case.number,
+        method=method,
+        seed=seed,
+        weights=tuple(problem.weights),
+        T=float(trajectory.duration),
+        objective=float(check.f[0]),
+        energy=evaluation.energy,
+        energy_measure=problem.measure,
+        E0=checked.E0,
+        T0=problem.T0,
         control_points=trajectory.control_points,
         peak_torque=evaluation.peak_torque.tolist(),
-        evaluations=int(evaluations), wall_time=float(wall_time), feasible=True,
-        settings=settings, history=history, extra=extra or {}, rest=problem.rest, case_key=problem.case.key,
-        case_definition=problem.case.to_dict(), search=search)
+        evaluations=int(evaluations),
+        wall_time=float(wall_time),
+        feasible=True,
+        settings=settings,
+        history=history,
+        extra=extra or {},
+        rest=problem.rest,
+        case_key=problem.case.key,
+        case_definition=problem.case.to_dict(),
+        search=search,
+    )

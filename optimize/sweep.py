@@ -27,7 +27,6 @@ from .methods import DEFAULT_BUDGETS, check_budget, run_method
 from .problem import DEFAULT_SAMPLES
 from .results import NAME_PARTS, result_name, save_document
 
-
 WORKER_WAIT = 30.0  # s: how long a Dask sweep waits for a first worker, or for one after all left
 POLL = 1.0  # s between checks of a running sweep's cluster
 IMPORT_CHECK = "__import__('optimize.sweep') and None"  # evaluated on every Dask worker before any job
@@ -75,10 +74,20 @@ def run_job(job: dict, progress=None) -> dict:
     saves the document (:func:`run_sweep`), so results never land on a worker's disk."""
     params = _job_parameters(job)
     case = job_case(job)
-    kwargs = {key: job[key] for key in ("weights", "budget", "measure", "samples", "rest", "seeding", "limits")
-              if job.get(key) is not None}
-    result = run_method(job["method"], params, case, seed=job.get("seed", 0), progress=progress,
-                        calibration=job_calibration(job), **kwargs)
+    kwargs = {
+        key: job[key]
+        for key in ("weights", "budget", "measure", "samples", "rest", "seeding", "limits")
+        if job.get(key) is not None
+    }
+    result = run_method(
+        job["method"],
+        params,
+        case,
+        seed=job.get("seed", 0),
+        progress=progress,
+        calibration=job_calibration(job),
+        **kwargs,
+    )
     return result.to_json()
 
 
@@ -87,10 +96,14 @@ def job_result_name(job: dict, case=None) -> str:
     the method, the seed and every setting that is not at its default."""
     case = case or job_case(job)
     method = job["method"]
-    settings = {"weights": job.get("weights"), "measure": job.get("measure"),
-                "budget": None if job.get("budget") in (None, DEFAULT_BUDGETS.get(method)) else job["budget"],
-                "samples": None if job.get("samples") in (None, DEFAULT_SAMPLES) else job["samples"],
-                "model": custom_model(job.get("model")), "calibration": (job.get("calibration") or {}).get("name")}
+    settings = {
+        "weights": job.get("weights"),
+        "measure": job.get("measure"),
+        "budget": None if job.get("budget") in (None, DEFAULT_BUDGETS.get(method)) else job["budget"],
+        "samples": None if job.get("samples") in (None, DEFAULT_SAMPLES) else job["samples"],
+        "model": custom_model(job.get("model")),
+        "calibration": (job.get("calibration") or {}).get("name"),
+    }
     settings.update({key: job[key] for key in NAME_PARTS if key not in settings and key in job})
     return result_name(case, method, job.get("seed", 0), settings)
 
@@ -116,20 +129,25 @@ class _Cluster:
         try:
             return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
         except Exception as exc:  # the scheduler is gone: the comm's own errors, of many types
-            raise SweepError(f"lost the Dask scheduler at {self.address} ({type(exc).__name__}: "
-                             f"{one_line(exc) or 'no answer'})") from None
+            raise SweepError(
+                f"lost the Dask scheduler at {self.address} ({type(exc).__name__}: {one_line(exc) or 'no answer'})"
+            ) from None
 
     def check(self) -> None:
         if self.client.status not in ("running", "newly-created"):
-            raise SweepError(f"lost the Dask scheduler at {self.address} (client {self.client.status}); "
-                             "the results finished before are saved")
+            raise SweepError(
+                f"lost the Dask scheduler at {self.address} (client {self.client.status}); "
+                "the results finished before are saved"
+            )
         if self.workers():
             self.workerless_since = None
         elif self.workerless_since is None:
             self.workerless_since = time.monotonic()
         elif time.monotonic() - self.workerless_since > WORKER_WAIT:
-            raise SweepError(f"the Dask scheduler at {self.address} has had no worker for {WORKER_WAIT:g} s; "
-                             "the results finished before are saved")
+            raise SweepError(
+                f"the Dask scheduler at {self.address} has had no worker for {WORKER_WAIT:g} s; "
+                "the results finished before are saved"
+            )
 
 
 def _connect(dask_address: str):
@@ -147,13 +165,16 @@ def _connect(dask_address: str):
         try:
             client.wait_for_workers(1, timeout=WORKER_WAIT)
         except TimeoutError:
-            raise SweepError(f"the Dask scheduler at {dask_address} has no workers (none joined within "
-                             f"{WORKER_WAIT:g} s)") from None
+            raise SweepError(
+                f"the Dask scheduler at {dask_address} has no workers (none joined within {WORKER_WAIT:g} s)"
+            ) from None
         try:  # a worker that cannot import the package would fail every job in its own log only
             client.run(eval, IMPORT_CHECK)
         except Exception as exc:
-            raise SweepError(f"a Dask worker of {dask_address} cannot run this package "
-                             f"({type(exc).__name__}: {one_line(exc)}): install capaman-sim on every worker") from None
+            raise SweepError(
+                f"a Dask worker of {dask_address} cannot run this package "
+                f"({type(exc).__name__}: {one_line(exc)}): install capaman-sim on every worker"
+            ) from None
     except BaseException:
         client.close()
         raise
@@ -195,14 +216,19 @@ def _result(future, job: dict) -> dict:
     except CapamanError:
         raise
     except BrokenProcessPool:
-        raise SweepError(f"a worker process died while running {_job_label(job)} (BrokenProcessPool: killed, or out "
-                         "of memory); the results finished before are saved") from None
+        raise SweepError(
+            f"a worker process died while running {_job_label(job)} (BrokenProcessPool: killed, or out "
+            "of memory); the results finished before are saved"
+        ) from None
     except CancelledError:
-        raise SweepError(f"the job {_job_label(job)} was cancelled: its scheduler is gone; the results finished "
-                         "before are saved") from None
+        raise SweepError(
+            f"the job {_job_label(job)} was cancelled: its scheduler is gone; the results finished before are saved"
+        ) from None
     except Exception as exc:  # KilledWorker, a comm error, a worker's own exception
-        raise SweepError(f"the job {_job_label(job)} failed on its worker ({type(exc).__name__}: {one_line(exc)}); "
-                         "the results finished before are saved") from None
+        raise SweepError(
+            f"the job {_job_label(job)} failed on its worker ({type(exc).__name__}: {one_line(exc)}); "
+            "the results finished before are saved"
+        ) from None
 
 
 def check_budgets(jobs: list[dict]) -> None:
@@ -219,8 +245,9 @@ def check_budgets(jobs: list[dict]) -> None:
         check_budget(job["method"], robots[key], job_case(job), job["budget"], job.get("rest") or DEFAULT_REST)
 
 
-def run_sweep(jobs: list[dict], workers: int | None = None, dask_address: str | None = None, progress=None,
-              job_progress=None) -> list[dict]:
+def run_sweep(
+    jobs: list[dict], workers: int | None = None, dask_address: str | None = None, progress=None, job_progress=None
+) -> list[dict]:
     """Results of ``jobs`` in their order; ``progress(done, total, job, result)`` after each.
     ``job_progress(text)`` receives the optimisers' own progress lines when jobs run in this
     process (``workers=1``). A job's ``out`` (None: not saved) must name a folder: an empty one is

@@ -34,7 +34,7 @@ import shutil
 import sys
 import threading
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,8 +45,7 @@ REACT_DOM = NODE_MODULES / "react-dom" / "umd" / "react-dom.production.min.js"
 LAYOUT = ROOT / "foxglove" / "capaman.layout.json"
 CHROMIUM_NAMES = ("chromium", "chromium-browser")
 # WebGL in headless chromium without a GPU: ANGLE on SwiftShader (software)
-CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
-                 "--no-sandbox"]
+CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--no-sandbox"]
 VIEWPORT = {"width": 1600, "height": 1000}
 # The app opens files with window.showOpenFilePicker (the File System Access API), whose dialog
 # Playwright cannot answer; this bridges it to an <input type=file> dialog, which it can.
@@ -118,7 +117,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         if path in self.routes:
             return self.routes[path], None
         if path.startswith("/assets/"):
-            candidate = (APP_ASSETS / path[len("/assets/"):]).resolve()
+            candidate = (APP_ASSETS / path[len("/assets/") :]).resolve()
             if candidate.is_file() and APP_ASSETS.resolve() in candidate.parents:
                 return candidate, None
         return None, None
@@ -131,8 +130,13 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         if isinstance(body, Path):
             suffix = body.suffix
             body = body.read_bytes()
-            kind = {".js": "application/javascript", ".wasm": "application/wasm", ".png": "image/png",
-                    ".ttf": "font/ttf", ".mcap": "application/octet-stream"}.get(suffix, "application/octet-stream")
+            kind = {
+                ".js": "application/javascript",
+                ".wasm": "application/wasm",
+                ".png": "image/png",
+                ".ttf": "font/ttf",
+                ".mcap": "application/octet-stream",
+            }.get(suffix, "application/octet-stream")
         size = len(body)
         match = re.fullmatch(r"bytes=(\d*)-(\d*)", self.headers.get("Range", "") or "")
         if match and (match.group(1) or match.group(2)):
@@ -148,7 +152,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
                 return
             self.send_response(206)
             self.send_header("Content-Range", f"bytes {start}-{end}/{size}")
-            body = body[start:end + 1]
+            body = body[start : end + 1]
         else:
             self.send_response(200)
         self.send_header("Content-Type", kind)
@@ -198,8 +202,10 @@ def missing() -> str | None:
 # ----------------------------------------------------------------------------------- expectations
 def layout_panels(layout: dict) -> dict:
     """{panel id: (title, [(path, colour), ...])} of a layout."""
-    return {pid: (config.get("foxglovePanelTitle"), [(p["value"], p.get("color")) for p in config.get("paths", [])])
-            for pid, config in layout["configById"].items()}
+    return {
+        pid: (config.get("foxglovePanelTitle"), [(p["value"], p.get("color")) for p in config.get("paths", [])])
+        for pid, config in layout["configById"].items()
+    }
 
 
 def expected_timeline(log: Path) -> tuple[str, str, float]:
@@ -211,7 +217,7 @@ def expected_timeline(log: Path) -> tuple[str, str, float]:
         statistics = make_reader(stream).get_summary().statistics
     start, end = statistics.message_start_time, statistics.message_end_time
     seconds = (end - start) / 1e9
-    date = datetime.fromtimestamp(start / 1e9, tz=timezone.utc).strftime("%Y-%m-%d")
+    date = datetime.fromtimestamp(start / 1e9, tz=UTC).strftime("%Y-%m-%d")
     whole, frac = divmod(round(seconds * 1000), 1000)
     return date, f"{whole // 3600}:{whole // 60 % 60:02d}:{whole % 60:02d}.{frac:03d}", seconds
 
@@ -243,7 +249,7 @@ def _image(path: Path):
 
 def _crop(image, box: dict):
     x0, y0 = int(box["x"]), int(box["y"])
-    return image[y0:y0 + int(box["height"]), x0:x0 + int(box["width"])]
+    return image[y0 : y0 + int(box["height"]), x0 : x0 + int(box["width"])]
 
 
 def robot_pixels(image, box: dict) -> dict:
@@ -267,7 +273,7 @@ def _darken(colour: str, amount: float) -> tuple:
     """tinycolor's darken (HSL lightness - amount), which Foxglove 1.48 draws plot points in."""
     import colorsys
 
-    r, g, b = (int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5))
+    r, g, b = (int(colour[i : i + 2], 16) / 255 for i in (1, 3, 5))
     h, lightness, s = colorsys.rgb_to_hls(r, g, b)
     return tuple(255 * v for v in colorsys.hls_to_rgb(h, max(0.0, lightness - amount), s))
 
@@ -327,8 +333,10 @@ class Check:
         seen = robot_pixels(image, {**box, "y": box["y"] + 30, "height": box["height"] - 30})  # below the title
         self.measured[step] = seen
         if seen["scene_fraction"] < ROBOT_SCENE_FRACTION or seen["orange_pixels"] < ROBOT_ORANGE_PIXELS:
-            self.fail(f"{step}: the robot is not drawn (scene {seen['scene_fraction']:.2f} of the 3D panel, "
-                      f"{seen['orange_pixels']} crank pixels)")
+            self.fail(
+                f"{step}: the robot is not drawn (scene {seen['scene_fraction']:.2f} of the 3D panel, "
+                f"{seen['orange_pixels']} crank pixels)"
+            )
 
     def plots(self, step: str) -> None:
         """Every plot panel titled, showing each curve's colour in its chart, its legend outside the
@@ -338,8 +346,10 @@ class Check:
             root = self.page.locator(f'[data-testid="panel-mouseenter-container {panel}"]')
             header = root.locator('[data-testid="mosaic-drag-handle"]')
             if not title or header.count() == 0 or header.first.inner_text().strip() != title:
-                self.fail(f"{panel}: title {header.first.inner_text().strip() if header.count() else None!r}, "
-                          f"layout {title!r}")
+                self.fail(
+                    f"{panel}: title {header.first.inner_text().strip() if header.count() else None!r}, "
+                    f"layout {title!r}"
+                )
             if not paths:
                 continue
             canvas = root.locator("canvas").first
@@ -378,8 +388,12 @@ class Check:
 
 
 def _overlap(a: dict, b: dict) -> bool:
-    return not (a["x"] + a["width"] <= b["x"] or b["x"] + b["width"] <= a["x"]
-                or a["y"] + a["height"] <= b["y"] or b["y"] + b["height"] <= a["y"])
+    return not (
+        a["x"] + a["width"] <= b["x"]
+        or b["x"] + b["width"] <= a["x"]
+        or a["y"] + a["height"] <= b["y"]
+        or b["y"] + b["height"] <= a["y"]
+    )
 
 
 LAYOUT_DATA: dict = {}
@@ -461,8 +475,10 @@ def check_log(browser, base: str, route: str, log: Path, out: Path, layout_file:
         expected = (start_s + fraction * seconds) % 86400
         check.measured[f"{step} time"] = shown
         if at is None or abs(at - expected) > 0.03 * seconds + 0.002:
-            check.fail(f"{step}: the timeline shows {shown!r}, a seek to {fraction:.0%} is at "
-                       f"{expected - start_s % 86400:.3f} s after the start")
+            check.fail(
+                f"{step}: the timeline shows {shown!r}, a seek to {fraction:.0%} is at "
+                f"{expected - start_s % 86400:.3f} s after the start"
+            )
     for error in errors:
         if "favicon" not in error:
             check.fail(error)

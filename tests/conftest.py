@@ -45,8 +45,13 @@ def rng():
 # The smallest budgets that still run every stage of `capaman reproduce` (each optimiser's
 # minimum plus a little, a two-point front of two NSGA-II generations, thumbnail videos): for the
 # tests that prove the pipeline runs on an input (a case file, a model), not how good its optima are.
-SMALL_REPRODUCE = {"budgets": {"timescale": None, "ga": 400, "slsqp": 300, "cmaes": 300},
-                   "pareto_durations": (0.3, 0.6), "nsga_generations": 2, "video_size": (160, 120), "ga_seeds": 1}
+SMALL_REPRODUCE = {
+    "budgets": {"timescale": None, "ga": 400, "slsqp": 300, "cmaes": 300},
+    "pareto_durations": (0.3, 0.6),
+    "nsga_generations": 2,
+    "video_size": (160, 120),
+    "ga_seeds": 1,
+}
 
 
 @pytest.fixture

@@ -34,7 +34,9 @@ def rewrite(source, target, attachments=None, metadata=None, state=None, extra_m
         writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
         writer.start()
         for name, data in names.items():
-            writer.add_attachment(create_time=0, log_time=0, name=name, media_type="application/octet-stream", data=data)
+            writer.add_attachment(
+                create_time=0, log_time=0, name=name, media_type="application/octet-stream", data=data
+            )
         for name, values in records.items():
             writer.add_metadata(name, values)
         schema = writer.register_schema("capaman.State", "jsonschema", b"{}")

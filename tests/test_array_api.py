@@ -8,7 +8,6 @@ import pytest
 
 from capaman_sim.evaluation import energy_and_validity
 from capaman_sim.model import RobotParameters
-
 from model_variants import VARIANT_EDITS, edited_model
 
 strict = pytest.importorskip("array_api_strict")
@@ -31,8 +30,9 @@ def test_the_hot_path_runs_on_the_standard_alone_and_gives_numpys_numbers(params
     T = np.array([0.3, 0.4, 0.5, 0.35, 0.45])
     for measure in ("absolute", "signed", "positive", "copper"):
         for taps in (False, True):
-            energy, valid = energy_and_validity(model_params, strict.asarray(control), strict.asarray(T), 201, measure,
-                                                taps=taps)
+            energy, valid = energy_and_validity(
+                model_params, strict.asarray(control), strict.asarray(T), 201, measure, taps=taps
+            )
             assert type(energy).__module__.startswith("array_api_strict") and energy.shape == valid.shape == (5,)
             reference, reference_valid = energy_and_validity(model_params, control, T, 201, measure, taps=taps)
             np.testing.assert_array_equal(np.asarray(valid), reference_valid)

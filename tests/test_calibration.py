@@ -9,15 +9,23 @@ import numpy as np
 import pytest
 
 from capaman.cli import build_parser
-from capaman_sim.calibration import (CALIBRATIONS, Calibration, calibrated_model, calibrated_parameters, fit_gravity,
-                                     initial_energy_at, paper_calibration_of, with_gravity)
+from capaman_sim.calibration import (
+    CALIBRATIONS,
+    Calibration,
+    calibrated_model,
+    calibrated_parameters,
+    fit_gravity,
+    initial_energy_at,
+    paper_calibration_of,
+    with_gravity,
+)
 from capaman_sim.cases import load_case
 from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
 from capaman_sim.recording.portable_model import load_attached_model, model_differences, portable_mjcf
+from cli_run import run
 from optimize import SEEDED_METHODS
 from optimize.results import result_name
-from cli_run import run
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -79,7 +87,8 @@ def test_a_changed_robot_gets_its_own_fit(params, cases):
     for (i, j), g in fit_gravity(heavy, cases)["per_pair"].items():  # its own ratios, met exactly
         p = with_gravity(heavy, g)
         assert initial_energy_at(p, cases[i - 1]) / initial_energy_at(p, cases[j - 1]) == pytest.approx(
-            cases[i - 1].paper["E0"] / cases[j - 1].paper["E0"], rel=1e-9)
+            cases[i - 1].paper["E0"] / cases[j - 1].paper["E0"], rel=1e-9
+        )
     tilted = RobotParameters.from_model(edited_model(_tilt_strongly))
     own = paper_calibration_of(tilted, cases)
     assert abs(own.gravity / nominal.gravity - 1) > 0.01  # a tilted base changes the work against gravity
@@ -119,12 +128,26 @@ def test_calibrate_command_prints_and_writes_the_fit_the_hypotheses_and_case_3s_
 def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsys, tmp_path, paper, monkeypatch):
     _, calibrated, record = paper
     out = tmp_path / "results"
-    code, text, err = run(capsys, "--calibration", "paper", "optimize", "--case", "all", "--method", "all",
-                          "--budget", "400", "--out", out)
+    code, text, err = run(
+        capsys,
+        "--calibration",
+        "paper",
+        "optimize",
+        "--case",
+        "all",
+        "--method",
+        "all",
+        "--budget",
+        "400",
+        "--out",
+        out,
+    )
     assert code == 0, err
     files = sorted(p.name for p in out.iterdir())
-    assert len(files) == 20 and all(name.endswith("_calpaper_seed0.json" if name.split("_")[1] in SEEDED_METHODS
-                                                  else "_calpaper.json") for name in files), files
+    assert len(files) == 20 and all(
+        name.endswith("_calpaper_seed0.json" if name.split("_")[1] in SEEDED_METHODS else "_calpaper.json")
+        for name in files
+    ), files
     for name in files:
         document = json.loads((out / name).read_text())
         assert document["settings"]["calibration"] == record.to_json()
@@ -132,15 +155,28 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
         # E0 on the optimisers' grid, where the fit computes it (the result's own E0 is on its check grid)
         assert document["search"]["E0"] == pytest.approx(initial_energy_at(calibrated, case), rel=1e-12)
     result = out / "case2_slsqp_budget400_calpaper.json"
-    code, text, err = run(capsys, "--calibration", "paper", "evaluate", "--trajectory", result, "--json", tmp_path / "e.json")
+    code, text, err = run(
+        capsys, "--calibration", "paper", "evaluate", "--trajectory", result, "--json", tmp_path / "e.json"
+    )
     assert code == 0 and "warning" not in err and "calibration paper" in text
     evaluated = json.loads((tmp_path / "e.json").read_text())
-    assert evaluated["energy"]["absolute"] == pytest.approx(json.loads(result.read_text())["energy"]["absolute"], rel=1e-12)
+    assert evaluated["energy"]["absolute"] == pytest.approx(
+        json.loads(result.read_text())["energy"]["absolute"], rel=1e-12
+    )
     code, text, err = run(capsys, "evaluate", "--trajectory", result)  # the nominal model: said on stderr
     assert code == 0 and "was made with --calibration paper" in err
 
-    code, text, err = run(capsys, "--calibration", "paper", "validate", "--trajectory", result, "--no-convergence",
-                          "--out", tmp_path / "v")
+    code, text, err = run(
+        capsys,
+        "--calibration",
+        "paper",
+        "validate",
+        "--trajectory",
+        result,
+        "--no-convergence",
+        "--out",
+        tmp_path / "v",
+    )
     assert code == 0, err
     validation = json.loads((tmp_path / "v" / "validation.json").read_text())
     assert validation["calibration"] == record.to_json()
@@ -152,10 +188,14 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
 
     import optimize.pareto
 
-    monkeypatch.setattr(optimize.pareto, "pareto_study", functools.partial(
-        optimize.pareto.pareto_study, durations=(0.3, 0.6), nsga_generations=2))
-    code, text, err = run(capsys, "--calibration", "paper", "pareto", "--case", "1", "--budget", "300",
-                          "--out", tmp_path / "p")
+    monkeypatch.setattr(
+        optimize.pareto,
+        "pareto_study",
+        functools.partial(optimize.pareto.pareto_study, durations=(0.3, 0.6), nsga_generations=2),
+    )
+    code, text, err = run(
+        capsys, "--calibration", "paper", "pareto", "--case", "1", "--budget", "300", "--out", tmp_path / "p"
+    )
     assert code == 0, err
     study = json.loads((tmp_path / "p" / "pareto_case1_budget300_calpaper.json").read_text())
     assert study["calibration"] == record.to_json()
@@ -175,7 +215,9 @@ def test_a_calibrated_log_resimulates_exactly_on_the_calibrated_model(capsys, tm
     assert tuple(model_from_log(recorded).opt.gravity) == record.gravity_vector
     code, text, err = run(capsys, "play", log, "--resimulate")
     assert code == 0, err
-    assert "calibration paper" in text and "max |qpos difference| = 0.000e+00, max |qvel difference| = 0.000e+00" in text
+    assert (
+        "calibration paper" in text and "max |qpos difference| = 0.000e+00, max |qvel difference| = 0.000e+00" in text
+    )
 
 
 def test_a_job_applies_its_recorded_calibration_without_fitting_again(params, cases):
@@ -190,13 +232,18 @@ def test_a_job_applies_its_recorded_calibration_without_fitting_again(params, ca
 def test_result_names_and_records(cases):
     assert result_name(cases[0], "ga", 0, {"calibration": "nominal"}) == "case1_ga_seed0.json"
     assert result_name(cases[0], "ga", 0, {"calibration": "paper"}) == "case1_ga_calpaper_seed0.json"
-    assert result_name(cases[0], "ga", 3, {"rest": "accel", "calibration": {"name": "paper"}}) == \
-        "case1_ga_restaccel_calpaper_seed3.json"
+    assert (
+        result_name(cases[0], "ga", 3, {"rest": "accel", "calibration": {"name": "paper"}})
+        == "case1_ga_restaccel_calpaper_seed3.json"
+    )
     assert result_name(cases[0], "slsqp", 3, {"calibration": "paper"}) == "case1_slsqp_calpaper.json"  # deterministic
     record = Calibration("paper", 1.5, (0.0, 0.0, -1.5), 900.0)
     assert Calibration.from_json(json.loads(json.dumps(record.to_json()))) == record
-    for bad in ({"name": "moon", "gravity": 1.6, "gravity_vector": [0, 0, -1.6]}, {"name": "paper"},
-                {"name": "paper", "gravity": "nan", "gravity_vector": [0, 0, -1]}):
+    for bad in (
+        {"name": "moon", "gravity": 1.6, "gravity_vector": [0, 0, -1.6]},
+        {"name": "paper"},
+        {"name": "paper", "gravity": "nan", "gravity_vector": [0, 0, -1]},
+    ):
         with pytest.raises(CapamanError):
             Calibration.from_json(bad)
     with pytest.raises(CapamanError, match="unknown calibration 'moon'"):

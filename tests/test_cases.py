@@ -42,27 +42,43 @@ def test_unknown_case():
         load_case("nonsense")
 
 
-@pytest.mark.parametrize("text,message", [
-    ("start_deg = [1, 2]\nend_deg = [1, 2, 3]\nT0 = 1", "'start_deg' must be a list of 3 angles in degrees within +-360"),
-    ("end_deg = [1, 2, 3]\nT0 = 1", "missing key 'start_deg'"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 0", "'T0' must be a positive duration"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [-1, 1]", "'weights' must be two non-negative"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [0, 0]", "not both zero"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nequal_legs = [[1, 2]]", "declared equal but their angles differ"),
-    ("start_deg = [1, 2, 3", "not valid TOML"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweigths = [0.2, 0.8]",
-     "unknown key 'weigths' (a case file holds number, title, start_deg, end_deg, equal_legs, weights, T0, paper, "
-     "limits, max_accel_deg, max_jerk_deg, torque_limit, servo_error)"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\n[paper]\nE_0 = 5.0", "[paper] unknown key 'E_0'"),
-    ("start_deg = [1, 1, 3]\nend_deg = [1, 1, 3]\nT0 = 1\nequal_legs = [[]]", "non-empty lists of leg numbers 1-3"),
-    ("start_deg = [1, 1, 3]\nend_deg = [1, 1, 3]\nT0 = 1\nequal_legs = [[true, 2]]", "lists of leg numbers 1-3"),
-    ("start_deg = [1, 1, 1]\nend_deg = [1, 1, 1]\nT0 = 1\nequal_legs = [[1, 2], [2, 3]]", "names a leg twice"),
-    ("start_deg = [1, 1, 1]\nend_deg = [1, 1, 1]\nT0 = 1\nequal_legs = [[1, 1]]", "names a leg twice"),
-    ("start_deg = [1e300, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1", "3 angles in degrees within +-360, got [1e+300, 2, 3]"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, -361]\nT0 = 1", "'end_deg' must be a list of 3 angles in degrees"),
-    ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [1e308, 1e308]",
-     "a weight = 1e+308 is outside the limit 0..1,000,000"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        (
+            "start_deg = [1, 2]\nend_deg = [1, 2, 3]\nT0 = 1",
+            "'start_deg' must be a list of 3 angles in degrees within +-360",
+        ),
+        ("end_deg = [1, 2, 3]\nT0 = 1", "missing key 'start_deg'"),
+        ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 0", "'T0' must be a positive duration"),
+        ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [-1, 1]", "'weights' must be two non-negative"),
+        ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [0, 0]", "not both zero"),
+        (
+            "start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nequal_legs = [[1, 2]]",
+            "declared equal but their angles differ",
+        ),
+        ("start_deg = [1, 2, 3", "not valid TOML"),
+        (
+            "start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweigths = [0.2, 0.8]",
+            "unknown key 'weigths' (a case file holds number, title, start_deg, end_deg, equal_legs, weights, T0, paper, "
+            "limits, max_accel_deg, max_jerk_deg, torque_limit, servo_error)",
+        ),
+        ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\n[paper]\nE_0 = 5.0", "[paper] unknown key 'E_0'"),
+        ("start_deg = [1, 1, 3]\nend_deg = [1, 1, 3]\nT0 = 1\nequal_legs = [[]]", "non-empty lists of leg numbers 1-3"),
+        ("start_deg = [1, 1, 3]\nend_deg = [1, 1, 3]\nT0 = 1\nequal_legs = [[true, 2]]", "lists of leg numbers 1-3"),
+        ("start_deg = [1, 1, 1]\nend_deg = [1, 1, 1]\nT0 = 1\nequal_legs = [[1, 2], [2, 3]]", "names a leg twice"),
+        ("start_deg = [1, 1, 1]\nend_deg = [1, 1, 1]\nT0 = 1\nequal_legs = [[1, 1]]", "names a leg twice"),
+        (
+            "start_deg = [1e300, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1",
+            "3 angles in degrees within +-360, got [1e+300, 2, 3]",
+        ),
+        ("start_deg = [1, 2, 3]\nend_deg = [1, 2, -361]\nT0 = 1", "'end_deg' must be a list of 3 angles in degrees"),
+        (
+            "start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweights = [1e308, 1e308]",
+            "a weight = 1e+308 is outside the limit 0..1,000,000",
+        ),
+    ],
+)
 def test_bad_case_files(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)
@@ -78,8 +94,11 @@ def test_a_case_file_may_not_pass_for_one_of_the_packages_cases(tmp_path):
     text = (CASE_DIR / "case1.toml").read_text()
     numbered = tmp_path / "mine.toml"
     numbered.write_text(text.replace("number = 1", "number = 3"))
-    with pytest.raises(CaseError, match=r"its key 'case3' is this package's case3 but its 'start_deg' differs "
-                                        r"\(\[50.0, 50.0, 50.0\], not \[80.0, 60.0, 50.0\]\).*another 'number'"):
+    with pytest.raises(
+        CaseError,
+        match=r"its key 'case3' is this package's case3 but its 'start_deg' differs "
+        r"\(\[50.0, 50.0, 50.0\], not \[80.0, 60.0, 50.0\]\).*another 'number'",
+    ):
         load_case(numbered)
     named = tmp_path / "case1.toml"
     named.write_text(text.replace("number = 1\n", "").replace("T0 = 0.3", "T0 = 0.4"))

@@ -24,8 +24,14 @@ def test_evaluate_prints_the_table_and_writes_the_documented_json(capsys, tmp_pa
     assert abs(document["energy"]["signed"]) < 1e-12
     samples = document["samples"]
     assert len(samples) == 101 and samples[0]["t"] == 0.0 and samples[-1]["t"] == pytest.approx(0.3)
-    for key, length in [("alpha", 3), ("alpha_dot", 3), ("alpha_ddot", 3), ("tau", 3),
-                        ("platform_position", 3), ("platform_quaternion", 4)]:
+    for key, length in [
+        ("alpha", 3),
+        ("alpha_dot", 3),
+        ("alpha_ddot", 3),
+        ("tau", 3),
+        ("platform_position", 3),
+        ("platform_quaternion", 4),
+    ]:
         assert all(len(s[key]) == length for s in samples)
     assert np.degrees(samples[0]["alpha"]) == pytest.approx([50, 50, 50])
     assert np.linalg.norm(samples[50]["platform_quaternion"]) == pytest.approx(1.0)
@@ -42,14 +48,17 @@ def test_time_scaling_and_all_cases(capsys, tmp_path):
     scaled, native = tmp_path / "scaled.json", tmp_path / "native.json"
     assert run(capsys, "evaluate", "--case", "all", "--T", "0.6", "--samples", "51", "--json", str(scaled))[0] == 0
     assert run(capsys, "evaluate", "--case", "all", "--samples", "51", "--json", str(native))[0] == 0
-    pairs = zip(json.loads(scaled.read_text())["evaluations"], json.loads(native.read_text())["evaluations"],
-                all_cases())
+    pairs = zip(
+        json.loads(scaled.read_text())["evaluations"], json.loads(native.read_text())["evaluations"], all_cases()
+    )
     for fast_or_slow, own, case in pairs:
         assert fast_or_slow["case"] == own["case"] == case.number and fast_or_slow["T"] == 0.6 and own["T"] == case.T0
         for a, b in zip(fast_or_slow["samples"], own["samples"]):  # same normalised times s = t / T
             np.testing.assert_allclose(a["alpha"], b["alpha"], rtol=0, atol=1e-13)
             np.testing.assert_allclose(a["alpha_dot"], np.array(b["alpha_dot"]) * case.T0 / 0.6, rtol=0, atol=1e-11)
-        assert fast_or_slow["energy"]["signed"] == pytest.approx(own["energy"]["signed"], abs=1e-3 * own["energy"]["absolute"])
+        assert fast_or_slow["energy"]["signed"] == pytest.approx(
+            own["energy"]["signed"], abs=1e-3 * own["energy"]["absolute"]
+        )
 
 
 def test_bad_inputs_give_one_line_errors(capsys, tmp_path):
@@ -59,8 +68,9 @@ def test_bad_inputs_give_one_line_errors(capsys, tmp_path):
     one_line_error(capsys, "evaluate", "--case", "1", "--points", "3", match="--points: 3 is outside the limit 4..500")
     one_line_error(capsys, "evaluate", "--case", "1", "--T", "abc", match="not a number of seconds")
     one_line_error(capsys, "evaluate", "--case", "1", "--energy", "heat", match="invalid choice")
-    one_line_error(capsys, "--model", str(tmp_path / "none.xml"), "evaluate", "--case", "1",
-                   match="model file not found")
+    one_line_error(
+        capsys, "--model", str(tmp_path / "none.xml"), "evaluate", "--case", "1", match="model file not found"
+    )
     broken = tmp_path / "broken.xml"
     broken.write_text(DEFAULT_MODEL_PATH.read_text().replace("</worldbody>", ""))
     one_line_error(capsys, "--model", str(broken), "evaluate", "--case", "1", match="does not compile")
@@ -71,10 +81,16 @@ def test_angles_outside_the_workspace_or_the_cases_range(capsys, tmp_path):
     case.write_text("start_deg = [10.0, 90.0, 90.0]\nend_deg = [90.0, 90.0, 90.0]\nT0 = 1.0\n")
     # evaluate judges it against the crank joint's range (exit 1 naming the joint); replay refuses it
     code, _, err = run(capsys, "evaluate", "--case", str(case))
-    assert code == 1 and err == ("capaman: low: joint 'crank_1' (crank) reaches [10.00 deg, 90.00 deg], limit "
-                                 "[20.00 deg, 160.00 deg]: 10.00 deg at t = 0.0000 s is beyond it\n"), err
-    one_line_error(capsys, "replay", str(case), match="alpha_1 = 10.000 deg at t = 0.0000 s leaves the crank range "
-                                                      "[20.0, 160.0] deg")
+    assert code == 1 and err == (
+        "capaman: low: joint 'crank_1' (crank) reaches [10.00 deg, 90.00 deg], limit "
+        "[20.00 deg, 160.00 deg]: 10.00 deg at t = 0.0000 s is beyond it\n"
+    ), err
+    one_line_error(
+        capsys,
+        "replay",
+        str(case),
+        match="alpha_1 = 10.000 deg at t = 0.0000 s leaves the crank range [20.0, 160.0] deg",
+    )
     # a trajectory of case 1 that overshoots the case's 130 deg
     trajectory = tmp_path / "overshoot.json"
     control = np.radians(np.linspace(50, 140, 12))
@@ -83,8 +99,9 @@ def test_angles_outside_the_workspace_or_the_cases_range(capsys, tmp_path):
 
 
 def test_the_installed_command_fails_without_a_traceback(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "capaman", "evaluate", "--case", "1", "--T", "0"],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "capaman", "evaluate", "--case", "1", "--T", "0"], capture_output=True, text=True
+    )
     assert result.returncode == 2
     assert result.stderr.startswith("capaman: error: argument --T: 0 is outside the limit 0.001..30 s")
     assert result.stderr.count("\n") == 1
@@ -129,7 +146,9 @@ def test_long_runs_report_their_progress_in_a_log(capsys, monkeypatch, tmp_path)
     assert main(["replay", "3", "--T", "0.15"]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err
-    assert re.search(r"^replay case 3: \d+/903 steps \(\d+ %\), \d\d:\d\d elapsed, ETA \S+, feedforward$", err, re.M), err
+    assert re.search(r"^replay case 3: \d+/903 steps \(\d+ %\), \d\d:\d\d elapsed, ETA \S+, feedforward$", err, re.M), (
+        err
+    )
     assert re.search(r"^replay case 3: 903/903 steps \(100 %\)", err, re.M), err
     # pareto: which of its durations, then which NSGA-II generation, within a budget
     assert main(["pareto", "--case", "1", "--budget", "300", "--out", str(tmp_path)]) == 0
@@ -142,10 +161,20 @@ def test_long_runs_report_their_progress_in_a_log(capsys, monkeypatch, tmp_path)
 
 def test_bad_video_options_give_one_line_errors(capsys, tmp_path):
     one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.avi"), match="must end in .mp4, .gif or .png")
-    one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.mp4"), "--speed", "0",
-                   match="--speed: 0 is outside the limit 0.001..1000 x real time")
+    one_line_error(
+        capsys,
+        "render",
+        "1",
+        "--video",
+        str(tmp_path / "x.mp4"),
+        "--speed",
+        "0",
+        match="--speed: 0 is outside the limit 0.001..1000 x real time",
+    )
     one_line_error(capsys, "render", "1", "--video", str(tmp_path / "x.mp4"), "--size", "64", match="WIDTHxHEIGHT")
-    one_line_error(capsys, "pareto", "--case", "1", "--budget", "0", match="--budget: 0 is outside the limit 1..2,000,000")
+    one_line_error(
+        capsys, "pareto", "--case", "1", "--budget", "0", match="--budget: 0 is outside the limit 1..2,000,000"
+    )
 
 
 def test_a_tilted_robots_torques_agree_with_mujocos_constrained_inverse_dynamics(capsys, tmp_path):
@@ -167,7 +196,9 @@ def test_a_tilted_robots_torques_agree_with_mujocos_constrained_inverse_dynamics
     tau = np.array([s["tau"] for s in document["samples"]])
     model = load_model(tilted)
     params = RobotParameters.from_model(model)
-    plan = plan_motion(params, CubicBSplineTrajectory.from_dict(document), np.array([s["t"] for s in document["samples"]]))
+    plan = plan_motion(
+        params, CubicBSplineTrajectory.from_dict(document), np.array([s["t"] for s in document["samples"]])
+    )
     inverse = inverse_replay(model, params, plan).tau
     assert np.max(np.abs(inverse - tau)) <= 1e-12 * np.max(np.abs(tau))
 
@@ -186,7 +217,10 @@ def test_model_and_calibration_go_before_or_after_the_command(capsys, tmp_path):
     from capaman.cli import build_parser
 
     parse = build_parser().parse_args
-    assert (parse(["evaluate", "--case", "1"]).model, parse(["evaluate", "--case", "1"]).calibration) == (None, "nominal")
+    assert (parse(["evaluate", "--case", "1"]).model, parse(["evaluate", "--case", "1"]).calibration) == (
+        None,
+        "nominal",
+    )
     before = parse(["--model", "a.xml", "--calibration", "paper", "evaluate", "--case", "1"])
     assert (before.model, before.calibration) == ("a.xml", "paper")  # not reset by the command's own options
     after = parse(["replay", "1", "--model", "b.xml", "--calibration", "paper"])
@@ -196,13 +230,18 @@ def test_model_and_calibration_go_before_or_after_the_command(capsys, tmp_path):
     tilted = tmp_path / "tilted.xml"
     tilted.write_text(DEFAULT_MODEL_PATH.read_text().replace('gravity="0 0 -9.81"', 'gravity="0.8 -0.5 -9.7"'))
     outputs = {}
-    for argv in (["evaluate", "--case", "3"], ["--model", str(tilted), "evaluate", "--case", "3"],
-                 ["evaluate", "--case", "3", "--model", str(tilted)]):
+    for argv in (
+        ["evaluate", "--case", "3"],
+        ["--model", str(tilted), "evaluate", "--case", "3"],
+        ["evaluate", "--case", "3", "--model", str(tilted)],
+    ):
         code, out, err = run(capsys, *argv)
         assert code == 0, err
         outputs[len(outputs)] = out
     assert outputs[1] == outputs[2] != outputs[0]
-    one_line_error(capsys, "evaluate", "--case", "1", "--model", str(tmp_path), match=f"model {tmp_path} is a directory")
+    one_line_error(
+        capsys, "evaluate", "--case", "1", "--model", str(tmp_path), match=f"model {tmp_path} is a directory"
+    )
 
 
 @pytest.fixture
@@ -216,21 +255,36 @@ def no_runs(monkeypatch, tmp_path):
     import optimize.sweep
     import validate.report
 
-    for module, name in [(validate.report, "run_validation"), (capaman.reproduce, "reproduce"),
-                         (optimize.sweep, "run_sweep"), (optimize.pareto, "pareto_study"),
-                         (capaman_sim.simulation.replay, "replay_trajectory"),
-                         (capaman_sim.simulation.replay, "dynamic_replay"),
-                         (capaman_sim.calibration_report, "calibration_report")]:
+    for module, name in [
+        (validate.report, "run_validation"),
+        (capaman.reproduce, "reproduce"),
+        (optimize.sweep, "run_sweep"),
+        (optimize.pareto, "pareto_study"),
+        (capaman_sim.simulation.replay, "replay_trajectory"),
+        (capaman_sim.simulation.replay, "dynamic_replay"),
+        (capaman_sim.calibration_report, "calibration_report"),
+    ]:
         monkeypatch.setattr(module, name, lambda *a, _name=name, **k: pytest.fail(f"{_name} started"))
     monkeypatch.chdir(tmp_path)
 
 
-@pytest.mark.parametrize("argv", [
-    ["evaluate", "--case", "1", "--json", ""], ["evaluate", "--trajectory", ""], ["--model", "", "evaluate", "--case", "1"],
-    ["replay", "1", "--log", ""], ["replay", "1", "--video", ""], ["replay", "1", "--json", " "],
-    ["render", "1", "--video", ""], ["optimize", "--case", "1", "--out", ""], ["validate", "--out", ""],
-    ["pareto", "--case", "1", "--out", ""], ["reproduce", "--out", ""], ["calibrate", "--json", ""],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--case", "1", "--json", ""],
+        ["evaluate", "--trajectory", ""],
+        ["--model", "", "evaluate", "--case", "1"],
+        ["replay", "1", "--log", ""],
+        ["replay", "1", "--video", ""],
+        ["replay", "1", "--json", " "],
+        ["render", "1", "--video", ""],
+        ["optimize", "--case", "1", "--out", ""],
+        ["validate", "--out", ""],
+        ["pareto", "--case", "1", "--out", ""],
+        ["reproduce", "--out", ""],
+        ["calibrate", "--json", ""],
+    ],
+)
 def test_an_empty_path_is_refused(capsys, no_runs, argv):
     # before, an empty --log or --video silently wrote nothing, --out "" wrote into the working
     # folder and --json "" ended in a traceback
@@ -240,8 +294,15 @@ def test_an_empty_path_is_refused(capsys, no_runs, argv):
 def test_options_that_do_not_apply_are_refused(capsys, tmp_path, no_runs):
     trajectory = tmp_path / "t.json"
     assert run(capsys, "evaluate", "--case", "1", "--samples", "11", "--json", trajectory)[0] == 0
-    one_line_error(capsys, "evaluate", "--trajectory", str(trajectory), "--points", "10",
-                   match="--points sets N_p of a case's initial trajectory")
+    one_line_error(
+        capsys,
+        "evaluate",
+        "--trajectory",
+        str(trajectory),
+        "--points",
+        "10",
+        match="--points sets N_p of a case's initial trajectory",
+    )
     one_line_error(capsys, "reproduce", "--cases", "", match="unknown case ''")  # not the paper's five
 
 
@@ -251,11 +312,16 @@ def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsy
     for folder in ("a", "b"):
         (tmp_path / folder).mkdir()
         (tmp_path / folder / "motion.toml").write_text(
-            "start_deg = [50.0, 55.0, 50.0]\nend_deg = [120.0, 115.0, 120.0]\nT0 = 0.3\n")
+            "start_deg = [50.0, 55.0, 50.0]\nend_deg = [120.0, 115.0, 120.0]\nT0 = 0.3\n"
+        )
     a, b = tmp_path / "a" / "motion.toml", tmp_path / "b" / "motion.toml"
     both = f"the case file {a} and the case file {b} both have the key 'motion'"
-    for command in (["evaluate", "--case"], ["optimize", "--method", "timescale", "--out", str(tmp_path), "--case"],
-                    ["validate", "--cases"], ["reproduce", "--out", str(tmp_path), "--cases"]):
+    for command in (
+        ["evaluate", "--case"],
+        ["optimize", "--method", "timescale", "--out", str(tmp_path), "--case"],
+        ["validate", "--cases"],
+        ["reproduce", "--out", str(tmp_path), "--cases"],
+    ):
         one_line_error(capsys, *command, f"{a},{b}", match=both)
     one_line_error(capsys, "evaluate", "--case", "1,case1", match="case 1 is given twice")
     trajectory = tmp_path / "a" / "x.json"
@@ -264,8 +330,10 @@ def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsy
     named = tmp_path / "case1.json"
     named.write_bytes(trajectory.read_bytes())
     for argv, match in [
-        (["--trajectory", trajectory, "--trajectory", tmp_path / "b" / "x.json"],
-         f"the trajectory file {trajectory} and the trajectory file {tmp_path / 'b' / 'x.json'} both have the key 'x'"),
+        (
+            ["--trajectory", trajectory, "--trajectory", tmp_path / "b" / "x.json"],
+            f"the trajectory file {trajectory} and the trajectory file {tmp_path / 'b' / 'x.json'} both have the key 'x'",
+        ),
         (["--cases", "1", "--trajectory", named], f"case 1 and the trajectory file {named} both have the key 'case1'"),
         (["--trajectory", trajectory, "--trajectory", trajectory], f"the trajectory file {trajectory} is given twice"),
     ]:

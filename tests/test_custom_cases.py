@@ -10,8 +10,8 @@ import threading
 import pytest
 
 from capaman_sim.cases import load_case
-from optimize.methods import run_method
 from cli_run import run
+from optimize.methods import run_method
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -69,30 +69,58 @@ def test_a_result_of_a_case_file_numbered_7_is_evaluated_and_validated_back(caps
 
 def test_settings_that_change_the_result_name_its_file(capsys, tmp_path):
     for weights in (("1", "0"), ("0", "1"), ("0.8", "0.2")):
-        assert run(capsys, "optimize", "--case", "1", "--method", "timescale", "--weights", *weights,
-                   "--out", tmp_path)[0] == 0
-    assert run(capsys, "optimize", "--case", "1", "--method", "timescale", "--energy", "copper", "--budget", "80",
-               "--seed", "3", "--out", tmp_path)[0] == 0
+        assert (
+            run(capsys, "optimize", "--case", "1", "--method", "timescale", "--weights", *weights, "--out", tmp_path)[0]
+            == 0
+        )
+    assert (
+        run(
+            capsys,
+            "optimize",
+            "--case",
+            "1",
+            "--method",
+            "timescale",
+            "--energy",
+            "copper",
+            "--budget",
+            "80",
+            "--seed",
+            "3",
+            "--out",
+            tmp_path,
+        )[0]
+        == 0
+    )
     names = sorted(p.name for p in tmp_path.glob("*.json"))
     # the case's own weights (0.8 0.2) are its default: the plain name; time scaling is
     # deterministic: no seed in its names
-    assert names == ["case1_timescale.json", "case1_timescale_Ecopper_budget80.json",
-                     "case1_timescale_w0-1.json", "case1_timescale_w1-0.json"]
+    assert names == [
+        "case1_timescale.json",
+        "case1_timescale_Ecopper_budget80.json",
+        "case1_timescale_w0-1.json",
+        "case1_timescale_w1-0.json",
+    ]
     assert json.loads((tmp_path / "case1_timescale_w0-1.json").read_text())["weights"] == [0.0, 1.0]
 
 
-def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch,
-                                                           small_reproduce):
+def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch, small_reproduce):
     code, text, err = run(capsys, "validate", "--cases", unnumbered, "--no-convergence", "--out", tmp_path / "v")
     assert code == 0, err
-    assert "my_motion" in (tmp_path / "v" / "report.md").read_text() and (tmp_path / "v" / "my_motion_torque.png").is_file()
+    assert (
+        "my_motion" in (tmp_path / "v" / "report.md").read_text()
+        and (tmp_path / "v" / "my_motion_torque.png").is_file()
+    )
 
     import optimize.methods
     import optimize.pareto
 
     # the front with fewer durations and generations, the weighted optimum with a small budget
-    monkeypatch.setattr(optimize.pareto, "pareto_study", functools.partial(
-        optimize.pareto.pareto_study, durations=(0.3, 0.6), nsga_generations=2))
+    monkeypatch.setattr(
+        optimize.pareto,
+        "pareto_study",
+        functools.partial(optimize.pareto.pareto_study, durations=(0.3, 0.6), nsga_generations=2),
+    )
     monkeypatch.setattr(optimize.methods, "run_slsqp", functools.partial(optimize.methods.run_slsqp, budget=300))
     code, text, err = run(capsys, "pareto", "--case", unnumbered, "--out", tmp_path / "p")
     assert code == 0, err
@@ -106,8 +134,11 @@ def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, un
     data = json.loads((tmp_path / "r" / "reproduce.json").read_text())
     assert list(data["cases"]) == ["my_motion"] and list(data["fronts"]) == ["my_motion"]
     report = (tmp_path / "r" / "report.md").read_text()
-    for link in [*data["cases"]["my_motion"]["results"].values(), data["cases"]["my_motion"]["log"],
-                 data["fronts"]["my_motion"]["figure"]]:
+    for link in [
+        *data["cases"]["my_motion"]["results"].values(),
+        data["cases"]["my_motion"]["log"],
+        data["fronts"]["my_motion"]["figure"],
+    ]:
         assert f"]({link})" in report and (tmp_path / "r" / link).is_file(), link
 
 
@@ -122,8 +153,14 @@ def test_the_same_seed_gives_the_same_result_for_every_method(params, cases):
     # CMA-ES draws from its own generator: threads running at once give the sequential results
     sequential = {seed: run_method("cmaes", params, cases[0], seed=seed, budget=300).objective for seed in (1, 2)}
     threaded = {}
-    workers = [threading.Thread(target=lambda s=s: threaded.__setitem__(
-        s, run_method("cmaes", params, cases[0], seed=s, budget=300).objective)) for s in (1, 2)]
+    workers = [
+        threading.Thread(
+            target=lambda s=s: threaded.__setitem__(
+                s, run_method("cmaes", params, cases[0], seed=s, budget=300).objective
+            )
+        )
+        for s in (1, 2)
+    ]
     for worker in workers:
         worker.start()
     for worker in workers:
@@ -141,25 +178,43 @@ def test_a_sweep_on_a_multi_process_dask_cluster_writes_its_results_at_the_clien
     worker_dir.mkdir()
     monkeypatch.chdir(client_dir)
     case = load_case(5)
-    jobs = [{"case": case.source, "case_key": case.key, "case_definition": case.to_dict(), "method": "timescale",
-             "budget": 80, "out": "results"},
-            {"case": "1", "method": "timescale", "budget": 80, "out": "results"}]
+    jobs = [
+        {
+            "case": case.source,
+            "case_key": case.key,
+            "case_definition": case.to_dict(),
+            "method": "timescale",
+            "budget": 80,
+            "out": "results",
+        },
+        {"case": "1", "method": "timescale", "budget": 80, "out": "results"},
+    ]
     inline = [r["objective"] for r in run_sweep([dict(j, out=None) for j in jobs], workers=1)]
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                      worker_dashboard_address=None, silence_logs=logging.ERROR, memory_limit=None) as cluster:
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        worker_dashboard_address=None,
+        silence_logs=logging.ERROR,
+        memory_limit=None,
+    ) as cluster:
         with Client(cluster) as client:
             client.run(os.chdir, str(worker_dir))  # the workers' disks stand apart from the client's
             pids = set(client.run(os.getpid).values())
             results = run_sweep(jobs, dask_address=cluster.scheduler_address)
     assert len(pids) == 2 and os.getpid() not in pids
     assert [r["objective"] for r in results] == inline
-    assert sorted(p.name for p in (client_dir / "results").iterdir()) == ["case1_timescale_budget80.json",
-                                                                          "case5_timescale_budget80.json"]
+    assert sorted(p.name for p in (client_dir / "results").iterdir()) == [
+        "case1_timescale_budget80.json",
+        "case5_timescale_budget80.json",
+    ]
     assert not (worker_dir / "results").exists()
 
 
-@pytest.mark.parametrize("address", ["not an address", "localhost:notaport", "http://127.0.0.1:8786", "tls://127.0.0.1:1"])
+@pytest.mark.parametrize(
+    "address", ["not an address", "localhost:notaport", "http://127.0.0.1:8786", "tls://127.0.0.1:1"]
+)
 def test_a_bad_dask_address_is_one_line(capsys, tmp_path, address):
-    code, _, err = run(capsys, "optimize", "--case", "1", "--method", "timescale", "--dask", address,
-                       "--out", tmp_path)
+    code, _, err = run(capsys, "optimize", "--case", "1", "--method", "timescale", "--dask", address, "--out", tmp_path)
     assert code == 2 and err.count("\n") == 1 and f"cannot reach the Dask scheduler at {address!r}" in err, err

@@ -4,13 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from capaman_sim.simulation.assembly import close_loops, mechanical_energy, mjcf_state
-from capaman_sim.simulation.replay import inverse_replay, plan_motion
 from capaman_sim.cases import all_cases
 from capaman_sim.dynamics import gravity_torques, rnea
 from capaman_sim.energy import energies
 from capaman_sim.evaluation import evaluate_trajectory, trajectory_energy
 from capaman_sim.kinematics import platform_motion
+from capaman_sim.simulation.assembly import close_loops, mechanical_energy, mjcf_state
+from capaman_sim.simulation.replay import inverse_replay, plan_motion
 from capaman_sim.trajectory import CubicBSplineTrajectory
 from model_variants import edited_model
 
@@ -20,11 +20,13 @@ CASES = all_cases()
 def mujoco_energy_rate(model, params, trajectory, t, h):
     """d/dt of MuJoCo's kinetic + potential energy at times t, by a 4th-order central difference
     of mj_energyPos + mj_energyVel evaluated at the assembled states t + j h."""
+
     def energy_at(times):
         alpha, rate, accel = (trajectory(times, d) for d in range(3))
         qpos, qvel = mjcf_state(params, alpha, rate, platform_motion(params, alpha, rate, accel))
         potential, kinetic = mechanical_energy(model, qpos, qvel)
         return potential + kinetic
+
     return (-energy_at(t + 2 * h) + 8 * energy_at(t + h) - 8 * energy_at(t - h) + energy_at(t - 2 * h)) / (12 * h)
 
 
@@ -119,8 +121,7 @@ def assert_virtual_work(model, params, alpha):
     for k in range(3):
         step = np.zeros(3)
         step[k] = eps
-        up, down = (mechanical_energy(model, close_loops(model, params, alpha + s * step), zero)[0]
-                    for s in (1, -1))
+        up, down = (mechanical_energy(model, close_loops(model, params, alpha + s * step), zero)[0] for s in (1, -1))
         virtual[k] = (up - down) / (2 * eps)
     np.testing.assert_allclose(gravity_torques(params, alpha), virtual, rtol=0, atol=1e-7)
 
@@ -142,8 +143,9 @@ def test_ball_joint_forces_satisfy_the_platforms_newton_euler_equations(params, 
     dyn = rnea(params, alpha, rate, accel)
     m = dyn.motion
     F = dyn.leg_forces
-    np.testing.assert_allclose(F.sum(axis=-2) + params.platform_mass * params.gravity,
-                               params.platform_mass * m.acceleration, atol=1e-10)
+    np.testing.assert_allclose(
+        F.sum(axis=-2) + params.platform_mass * params.gravity, params.platform_mass * m.acceleration, atol=1e-10
+    )
     R = m.pose.rotation
     rho = params.platform_radius * np.einsum("nij,kj->nki", R, params.radial)
     inertia = R @ params.platform_inertia @ np.swapaxes(R, -1, -2)
@@ -162,8 +164,9 @@ def test_along_the_prismatic_axis_the_ball_joint_carries_the_sliders_weight_and_
     mass = model.body_mass[[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"slider_{k}") for k in (1, 2, 3)]]
     inertia = mass + model.dof_armature[params.layout.slider_dof]
     expected = mass * (params.radial @ model.opt.gravity) - inertia * dyn.motion.slider_acceleration
-    np.testing.assert_allclose(np.einsum("nki,ki->nk", dyn.leg_forces, params.radial), expected,
-                               rtol=0, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(
+        np.einsum("nki,ki->nk", dyn.leg_forces, params.radial), expected, rtol=0, atol=1e-12, err_msg=name
+    )
 
 
 def test_external_wrench_enters_by_virtual_power(params, rng):
@@ -182,10 +185,14 @@ def test_a_batch_is_evaluated_as_its_members(params, cases, rng):
     durations = np.array([0.3, 0.5, 0.7, 1.1])
     batch = CubicBSplineTrajectory(control, durations)
     together = trajectory_energy(params, batch, 201, "absolute")
-    alone = [trajectory_energy(params, CubicBSplineTrajectory(c, T), 201, "absolute") for c, T in zip(control, durations)]
+    alone = [
+        trajectory_energy(params, CubicBSplineTrajectory(c, T), 201, "absolute") for c, T in zip(control, durations)
+    ]
     np.testing.assert_allclose(together, alone, rtol=1e-13)
     # and the batch path gives what the single evaluation reports
-    assert alone[0] == pytest.approx(evaluate_trajectory(params, batch_member(batch, 0), 201).energy["absolute"], rel=1e-13)
+    assert alone[0] == pytest.approx(
+        evaluate_trajectory(params, batch_member(batch, 0), 201).energy["absolute"], rel=1e-13
+    )
 
 
 def batch_member(batch, i):
@@ -215,8 +222,12 @@ def test_energy_integrand_definitions():
     tau = np.array([[1.0, -2.0, 0.0]] * 3)
     rate = np.array([[1.0, 1.0, 5.0]] * 3)
     e = energies(t, tau, rate)
-    assert e == {"signed": pytest.approx(-1.0), "absolute": pytest.approx(3.0),
-                 "positive": pytest.approx(1.0), "copper": pytest.approx(5.0)}
+    assert e == {
+        "signed": pytest.approx(-1.0),
+        "absolute": pytest.approx(3.0),
+        "positive": pytest.approx(1.0),
+        "copper": pytest.approx(5.0),
+    }
 
 
 def legs_alone(spec: mujoco.MjSpec) -> mujoco.MjSpec:
@@ -243,8 +254,10 @@ def test_the_torque_splits_into_the_platforms_share_and_the_legs_own(variant, rn
     rate, accel = rng.normal(size=alpha.shape) * 3, rng.normal(size=alpha.shape) * 30
     dyn = rnea(params, alpha, rate, accel)
     m = dyn.motion
-    joint = {n: mujoco.mj_name2id(legs, mujoco.mjtObj.mjOBJ_JOINT, n) for n in
-             [f"{j}_{k}" for j in ("crank", "coupler", "follower", "slider") for k in (1, 2, 3)]}
+    joint = {
+        n: mujoco.mj_name2id(legs, mujoco.mjtObj.mjOBJ_JOINT, n)
+        for n in [f"{j}_{k}" for j in ("crank", "coupler", "follower", "slider") for k in (1, 2, 3)]
+    }
     qadr = lambda j, k: legs.jnt_qposadr[joint[f"{j}_{k}"]]  # noqa: E731
     vadr = lambda j, k: legs.jnt_dofadr[joint[f"{j}_{k}"]]  # noqa: E731
     legs.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT  # f = M qacc + bias, loops apart
@@ -258,14 +271,17 @@ def test_the_torque_splits_into_the_platforms_share_and_the_legs_own(variant, rn
         for k in (1, 2, 3):
             a, r, c = alpha[i, k - 1], rate[i, k - 1], accel[i, k - 1]
             coupler = ref.coupler_ref[k - 1] - (a - ref.crank_ref[k - 1])
-            for j, (q, v, acc) in {"crank": (a, r, c), "follower": (a, r, c), "coupler": (coupler, -r, -c),
-                                   "slider": (m.slider[i, k - 1], m.slider_velocity[i, k - 1],
-                                              m.slider_acceleration[i, k - 1])}.items():
+            for j, (q, v, acc) in {
+                "crank": (a, r, c),
+                "follower": (a, r, c),
+                "coupler": (coupler, -r, -c),
+                "slider": (m.slider[i, k - 1], m.slider_velocity[i, k - 1], m.slider_acceleration[i, k - 1]),
+            }.items():
                 data.qpos[qadr(j, k)], data.qvel[vadr(j, k)], data.qacc[vadr(j, k)] = q, v, acc
         mujoco.mj_inverse(legs, data)
         _, jac = loop_constraints(legs, data)
         _, singular, vt = np.linalg.svd(jac)
-        null = vt[np.sum(singular > 1e-9 * singular[0]):].T
+        null = vt[np.sum(singular > 1e-9 * singular[0]) :].T
         assert null.shape[1] == 6  # three cranks and three slides
         tau_legs, slide_force = np.split(np.linalg.solve(null.T @ B, null.T @ data.qfrc_inverse), 2)
         np.testing.assert_allclose(dyn.tau_legs[i], tau_legs, rtol=0, atol=1e-12, err_msg=name)

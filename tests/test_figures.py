@@ -9,8 +9,13 @@ from PIL import Image
 
 from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
 from optimize.pareto import front_figure, plot_front
-from validate.figures import (convergence_figure, crank_angles_figure, platform_path_figure, plot_crank_angles,
-                              torques_figure)
+from validate.figures import (
+    convergence_figure,
+    crank_angles_figure,
+    platform_path_figure,
+    plot_crank_angles,
+    torques_figure,
+)
 
 
 def legend_labels(fig):
@@ -66,8 +71,10 @@ def test_a_curve_a_hundredth_of_a_degree_from_another_is_named_too(params, cases
     labels = legend_labels(crank_angles_figure(case, {"initial": initial, "paper's GA": nudged}))
     assert "paper's GA, T = 0.300 s; indistinguishable from initial (within 1 %)" in labels
     moved = CubicBSplineTrajectory(initial.control_points + np.radians(2.0), initial.duration)
-    assert not any("initial" in label for label in legend_labels(
-        crank_angles_figure(case, {"initial": initial, "moved": moved}))[1:])
+    assert not any(
+        "initial" in label
+        for label in legend_labels(crank_angles_figure(case, {"initial": initial, "moved": moved}))[1:]
+    )
 
 
 def test_the_inverse_replay_hidden_under_the_analytic_torque_is_named(model, params, cases):
@@ -79,9 +86,17 @@ def test_the_inverse_replay_hidden_under_the_analytic_torque_is_named(model, par
 
 
 def test_convergence_plot_has_a_first_order_slope_and_plain_timestep_ticks():
-    rows = [{"loop_timeconst": 0.002, "timestep": dt, "mode": mode, "rms_rel": 1e-4 * dt / 0.00025 * (1 + k),
-             "loop_violation": 2e-6 * dt / 0.00025} for dt in (0.00025, 0.0005, 0.001, 0.002)
-            for k, mode in enumerate(("feedforward", "feedback"))]
+    rows = [
+        {
+            "loop_timeconst": 0.002,
+            "timestep": dt,
+            "mode": mode,
+            "rms_rel": 1e-4 * dt / 0.00025 * (1 + k),
+            "loop_violation": 2e-6 * dt / 0.00025,
+        }
+        for dt in (0.00025, 0.0005, 0.001, 0.002)
+        for k, mode in enumerate(("feedforward", "feedback"))
+    ]
     fig = convergence_figure(rows)
     for ax in fig.axes:
         reference = next(line for line in ax.lines if line.get_label().startswith("first order"))
@@ -92,9 +107,12 @@ def test_convergence_plot_has_a_first_order_slope_and_plain_timestep_ticks():
 
 
 def test_pareto_ticks_are_plain_numbers():
-    study = {"measure": "absolute", "epsilon_constraint": {"T": [0.2, 0.5, 1.0], "E": [2.0, 1.0, 0.9]},
-             "nsga2": {"T": [0.15, 0.4, 1.2], "E": [3.0, 1.2, 0.88]},
-             "time_scaling": {"T": [0.2, 0.5, 1.0], "E": [2.5, 1.3, 1.0]}}
+    study = {
+        "measure": "absolute",
+        "epsilon_constraint": {"T": [0.2, 0.5, 1.0], "E": [2.0, 1.0, 0.9]},
+        "nsga2": {"T": [0.15, 0.4, 1.2], "E": [3.0, 1.2, 0.88]},
+        "time_scaling": {"T": [0.2, 0.5, 1.0], "E": [2.5, 1.3, 1.0]},
+    }
     fig = front_figure(study, type("Case", (), {"name": "case 1"})(), {"initial trajectory": (0.3, 1.5)})
     fig.canvas.draw()
     ax = fig.axes[0]
@@ -110,7 +128,11 @@ def test_figures_are_written_at_200_dpi_with_an_svg_beside(tmp_path, cases):
     dpi = Image.open(written[0]).info["dpi"]
     assert min(dpi) >= 150 and round(dpi[0]) == 200
     assert written[1].read_text().lstrip().startswith("<?xml") and "<svg" in written[1].read_text()[:1000]
-    study = {"measure": "absolute", "epsilon_constraint": {"T": [0.2, 1.0], "E": [2.0, 0.9]},
-             "nsga2": {"T": [0.2, 1.0], "E": [2.1, 0.9]}, "time_scaling": {"T": [0.2, 1.0], "E": [2.5, 1.0]}}
+    study = {
+        "measure": "absolute",
+        "epsilon_constraint": {"T": [0.2, 1.0], "E": [2.0, 0.9]},
+        "nsga2": {"T": [0.2, 1.0], "E": [2.1, 0.9]},
+        "time_scaling": {"T": [0.2, 1.0], "E": [2.5, 1.0]},
+    }
     front = plot_front(tmp_path / "front.png", study, case, {})
     assert front[1].is_file() and round(Image.open(front[0]).info["dpi"][0]) == 200

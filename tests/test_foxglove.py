@@ -61,9 +61,16 @@ ALL_GEOMS = """
   </worldbody>
 </mujoco>
 """
-PRIMITIVES = {"box": {"cubes": 1}, "plane": {"cubes": 1}, "cylinder": {"cylinders": 1},
-              "capsule": {"cylinders": 1, "spheres": 2}, "sphere": {"spheres": 1}, "ellipsoid": {"spheres": 1},
-              "mesh": {"triangles": 1}, "hfield": {"triangles": 1}}
+PRIMITIVES = {
+    "box": {"cubes": 1},
+    "plane": {"cubes": 1},
+    "cylinder": {"cylinders": 1},
+    "capsule": {"cylinders": 1, "spheres": 2},
+    "sphere": {"spheres": 1},
+    "ellipsoid": {"spheres": 1},
+    "mesh": {"triangles": 1},
+    "hfield": {"triangles": 1},
+}
 
 
 class _JsonDecoderFactory(_DecoderFactory):
@@ -84,9 +91,13 @@ def decode(path):
 def rotation(q) -> np.ndarray:
     """Rotation matrix of a decoded quaternion (x, y, z, w fields), by its own formula."""
     x, y, z, w = np.array([q.x, q.y, q.z, q.w]) / np.linalg.norm([q.x, q.y, q.z, q.w])
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def pose(p):
@@ -95,8 +106,14 @@ def pose(p):
 
 def world_frames(tf_message) -> dict:
     """Every frame of a decoded FrameTransforms composed down from 'world': {frame: (x, R)}."""
-    edges = {t.child_frame_id: (t.parent_frame_id, np.array([t.translation.x, t.translation.y, t.translation.z]),
-                                rotation(t.rotation)) for t in tf_message.transforms}
+    edges = {
+        t.child_frame_id: (
+            t.parent_frame_id,
+            np.array([t.translation.x, t.translation.y, t.translation.z]),
+            rotation(t.rotation),
+        )
+        for t in tf_message.transforms
+    }
     frames = {"world": (np.zeros(3), np.eye(3))}
 
     def resolve(frame):
@@ -121,12 +138,12 @@ def random_states(model, n, rng):
     for j in range(model.njnt):
         a, kind = model.jnt_qposadr[j], model.jnt_type[j]
         if kind == mujoco.mjtJoint.mjJNT_FREE:
-            qpos[:, a:a + 3] += rng.normal(0, 0.1, (n, 3))
+            qpos[:, a : a + 3] += rng.normal(0, 0.1, (n, 3))
             q = rng.normal(size=(n, 4))
-            qpos[:, a + 3:a + 7] = q / np.linalg.norm(q, axis=1, keepdims=True)
+            qpos[:, a + 3 : a + 7] = q / np.linalg.norm(q, axis=1, keepdims=True)
         elif kind == mujoco.mjtJoint.mjJNT_BALL:
             q = rng.normal(size=(n, 4))
-            qpos[:, a:a + 4] = q / np.linalg.norm(q, axis=1, keepdims=True)
+            qpos[:, a : a + 4] = q / np.linalg.norm(q, axis=1, keepdims=True)
         else:
             qpos[:, a] += rng.normal(0, 0.5, n)
     return qpos
@@ -138,8 +155,9 @@ def capaman_log(model, params, cases, folder):
 
     trajectory = cases[2].initial_trajectory().with_duration(0.2)
     path = folder / "case3.mcap"
-    log = replay_log(path, model, (ROOT / "models" / "capaman.xml").read_text(), trajectory, ReplaySettings(),
-                     "case3", "initial")
+    log = replay_log(
+        path, model, (ROOT / "models" / "capaman.xml").read_text(), trajectory, ReplaySettings(), "case3", "initial"
+    )
     replay_trajectory(model, params, trajectory, ReplaySettings(), open_loop=False, recorder=log.recording)
     return path
 
@@ -154,17 +172,28 @@ def all_geoms_log(folder, steps=41):
     with ReplayLog(path, model, ALL_GEOMS, {"T": float(t[-1])}, {"timestep": 0.0005}) as log:
         for block in (slice(0, 18), slice(18, steps)):  # two blocks: the /tf stride runs across them
             n = len(t[block])
-            log.write_steps(t[block], qpos[block], np.zeros((n, model.nv)),
-                            {k: np.zeros((n, 3)) for k in JOINT_FIELDS}, {k: np.zeros(n) for k in ENERGY_FIELDS},
-                            np.zeros(n))
+            log.write_steps(
+                t[block],
+                qpos[block],
+                np.zeros((n, model.nv)),
+                {k: np.zeros((n, 3)) for k in JOINT_FIELDS},
+                {k: np.zeros(n) for k in ENERGY_FIELDS},
+                np.zeros(n),
+            )
     return model, path
 
 
 def _logged(name, write):
     before = time.time_ns()
     model, path = write()
-    return {"name": name, "model": model, "path": path, "messages": decode(path), "before": before,
-            "after": time.time_ns()}
+    return {
+        "name": name,
+        "model": model,
+        "path": path,
+        "messages": decode(path),
+        "before": before,
+        "after": time.time_ns(),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -192,13 +221,16 @@ def test_the_whole_scene_is_sent_at_the_first_log_time_and_every_tf_time_and_log
     first = min(items[0][0] for items in messages.values())
     assert messages["/scene"][0][0] == first
     assert [ns for ns, _ in messages["/scene"]] == [ns for ns, _ in messages["/tf"]]
-    scenes = [[(e.id, e.frame_id, str(e.cubes), str(e.cylinders), str(e.spheres), str(e.triangles)) for e in m.entities]
-              for _, m in messages["/scene"]]
+    scenes = [
+        [(e.id, e.frame_id, str(e.cubes), str(e.cylinders), str(e.spheres), str(e.triangles)) for e in m.entities]
+        for _, m in messages["/scene"]
+    ]
     assert len(scenes[0]) == logged["model"].ngeom and all(scene == scenes[0] for scene in scenes)
     assert logged["before"] <= first <= logged["after"]  # the wall clock of the run, not 1970
     states = messages["/capaman/state"]
-    np.testing.assert_array_equal([ns - first for ns, _ in states],
-                                  [round(m["t"] * 1e9) for _, m in states])  # start + simulation time
+    np.testing.assert_array_equal(
+        [ns - first for ns, _ in states], [round(m["t"] * 1e9) for _, m in states]
+    )  # start + simulation time
     with open(logged["path"], "rb") as stream:
         metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}["capaman"]
     assert int(metadata["log_start_time_ns"]) == first and metadata["tf_rate_hz"] == "500"
@@ -211,12 +243,16 @@ def test_one_scene_entity_per_geom_matching_it_in_type_size_pose_and_frame(logge
     entities = messages["/scene"][0][1].entities
     assert [e.id for e in entities] == [name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(model.ngeom)]
     for g, entity in enumerate(entities):
-        kind = mujoco.mjtGeom(model.geom_type[g]).name[len("mjGEOM_"):].lower()
-        counts = {k: len(getattr(entity, k)) for k in ("cubes", "cylinders", "spheres", "triangles", "models",
-                                                       "lines", "arrows", "texts") if len(getattr(entity, k))}
+        kind = mujoco.mjtGeom(model.geom_type[g]).name[len("mjGEOM_") :].lower()
+        counts = {
+            k: len(getattr(entity, k))
+            for k in ("cubes", "cylinders", "spheres", "triangles", "models", "lines", "arrows", "texts")
+            if len(getattr(entity, k))
+        }
         assert counts == PRIMITIVES[kind], (entity.id, counts)
         assert entity.frame_id == name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]) or (
-            model.geom_bodyid[g] == 0 and entity.frame_id == "world")
+            model.geom_bodyid[g] == 0 and entity.frame_id == "world"
+        )
         assert entity.frame_locked and entity.lifetime.seconds == 0 and entity.lifetime.nanos == 0
     data = mujoco.MjData(model)
     tf = messages["/tf"]
@@ -234,8 +270,13 @@ def test_one_scene_entity_per_geom_matching_it_in_type_size_pose_and_frame(logge
                 p, Rp = pose(primitive.pose)
                 worst = max(worst, np.max(np.abs(x_body + R_body @ p - centre)), np.max(np.abs(R_body @ Rp - R)))
                 if size is not None:
-                    np.testing.assert_allclose([primitive.size.x, primitive.size.y, primitive.size.z], size,
-                                               rtol=0, atol=1e-15, err_msg=entity.id)
+                    np.testing.assert_allclose(
+                        [primitive.size.x, primitive.size.y, primitive.size.z],
+                        size,
+                        rtol=0,
+                        atol=1e-15,
+                        err_msg=entity.id,
+                    )
 
             kind = int(model.geom_type[g])
             G = mujoco.mjtGeom
@@ -243,8 +284,11 @@ def test_one_scene_entity_per_geom_matching_it_in_type_size_pose_and_frame(logge
                 check(entity.cubes[0], x, 2 * s)
             elif kind == G.mjGEOM_PLANE:
                 half = plane_half_extent(model)
-                check(entity.cubes[0], x - R[:, 2] * PLANE_THICKNESS / 2,
-                      [2 * (s[0] or half), 2 * (s[1] or half), PLANE_THICKNESS])
+                check(
+                    entity.cubes[0],
+                    x - R[:, 2] * PLANE_THICKNESS / 2,
+                    [2 * (s[0] or half), 2 * (s[1] or half), PLANE_THICKNESS],
+                )
             elif kind in (G.mjGEOM_CYLINDER, G.mjGEOM_CAPSULE):
                 check(entity.cylinders[0], x, [2 * s[0], 2 * s[0], 2 * s[1]])
                 assert entity.cylinders[0].bottom_scale == 1.0 and entity.cylinders[0].top_scale == 1.0
@@ -267,9 +311,12 @@ def test_scene_colours_are_the_ones_mujoco_draws(logged):
     scene = mujoco.MjvScene(model, maxgeom=1000)
     option = mujoco.MjvOption()
     option.geomgroup[:] = 1
-    mujoco.mjv_updateScene(model, data, option, mujoco.MjvPerturb(), mujoco.MjvCamera(), mujoco.mjtCatBit.mjCAT_ALL,
-                           scene)
-    drawn = {int(s.objid): np.array(s.rgba) for s in scene.geoms[:scene.ngeom] if s.objtype == mujoco.mjtObj.mjOBJ_GEOM}
+    mujoco.mjv_updateScene(
+        model, data, option, mujoco.MjvPerturb(), mujoco.MjvCamera(), mujoco.mjtCatBit.mjCAT_ALL, scene
+    )
+    drawn = {
+        int(s.objid): np.array(s.rgba) for s in scene.geoms[: scene.ngeom] if s.objtype == mujoco.mjtObj.mjOBJ_GEOM
+    }
     for g, entity in enumerate(logged["messages"]["/scene"][0][1].entities):
         for kind in ("cubes", "cylinders", "spheres", "triangles"):
             for primitive in getattr(entity, kind):
@@ -425,7 +472,9 @@ def test_the_shipped_layout_reads_in_foxglove_and_lichtblick(capaman_logged):
     messages = capaman_logged["messages"]
     frames = {t.child_frame_id for t in messages["/tf"][0][1].transforms} | {"world"}
     for panel, config in layout["configById"].items():
-        assert config.get("foxglovePanelTitle") and config.get("lichtblickPanelTitle") == config["foxglovePanelTitle"], panel
+        assert (
+            config.get("foxglovePanelTitle") and config.get("lichtblickPanelTitle") == config["foxglovePanelTitle"]
+        ), panel
         if panel.startswith("3D"):
             assert {f"frame:{f}" for f in frames} <= set(config["transforms"])
             assert all(config["transforms"][f"frame:{f}"]["visible"] is False for f in frames)
@@ -434,7 +483,7 @@ def test_the_shipped_layout_reads_in_foxglove_and_lichtblick(capaman_logged):
         colours = [path["color"] for path in config["paths"]]
         assert len(set(colours)) == len(colours), panel
         for path in config["paths"]:
-            r, g, b = (int(path["color"][i:i + 2], 16) / 255 for i in (1, 3, 5))
+            r, g, b = (int(path["color"][i : i + 2], 16) / 255 for i in (1, 3, 5))
             hue = colorsys.rgb_to_hls(r, g, b)[0] * 360
             simulated = "_sim" in path["value"] or "loop_violation" in path["value"]
             assert (15 <= hue <= 60) if simulated else (200 <= hue <= 280), (path["value"], path["color"])
@@ -444,4 +493,6 @@ def test_the_shipped_layout_reads_in_foxglove_and_lichtblick(capaman_logged):
             values = np.abs([m[name] if index is None else m[name][index] for _, m in messages[topic]])
             assert values.max() > 1e-3, path["value"]  # not a flat 0 on a three-decimal axis
     loop = layout["configById"]["Plot!loop"]
-    assert [p["value"] for p in loop["paths"]] == ["/capaman/joints.loop_violation_nm"] and "(nm)" in loop["foxglovePanelTitle"]
+    assert [p["value"] for p in loop["paths"]] == ["/capaman/joints.loop_violation_nm"] and "(nm)" in loop[
+        "foxglovePanelTitle"
+    ]

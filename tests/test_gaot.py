@@ -52,6 +52,7 @@ class Generations(Callback):
 
 # ---- the schedule of the non-uniform mutations (GAOT's delta) -------------------------------
 
+
 def test_non_uniform_mutation_moves_one_gene_by_gaots_delta():
     # nonUnifMutation: gene round(rand*(n-1))+1, towards the upper bound when round(rand) = 1, by
     # delta = y (rand (1 - gen/maxGen))^3, y the distance to that bound
@@ -118,6 +119,7 @@ def test_pymoos_n_gen_alias_does_not_reach_the_schedule():
 
 # ---- selection, picks, crossovers, the other mutations -------------------------------------
 
+
 def test_normalised_geometric_selection_probabilities_follow_gaots_ranking():
     # normGeomSelect ranks GAOT's fitness (-F) in ascending order, stably, rank 1 to the last:
     # among equal F the later index ranks better
@@ -135,8 +137,9 @@ def test_normalised_geometric_selection_probabilities_follow_gaots_ranking():
 def test_parents_are_drawn_with_half_weight_at_the_ends():
     # round(rand*(P-1)+1): slots 1 and P have half the weight of the others
     index = gaot.gaot_index(np.random.default_rng(4).random(400_000), 5)
-    np.testing.assert_allclose(np.bincount(index, minlength=5) / len(index), [1 / 8, 1 / 4, 1 / 4, 1 / 4, 1 / 8],
-                               atol=3e-3)
+    np.testing.assert_allclose(
+        np.bincount(index, minlength=5) / len(index), [1 / 8, 1 / 4, 1 / 4, 1 / 4, 1 / 8], atol=3e-3
+    )
     assert gaot.gaot_index(np.array([0.0, 0.125 - 1e-12, 0.125, 0.9999]), 5).tolist() == [0, 0, 1, 4]
 
 
@@ -194,6 +197,7 @@ def test_rounds_apply_each_application_after_those_it_shares_a_slot_with():
 
 # ---- elitism, termination, evaluations -----------------------------------------------------
 
+
 def test_elitism_copies_the_old_best_over_the_new_worst_even_when_the_best_survived():
     X, F = np.arange(8.0).reshape(4, 2), np.array([0.5, 2.0, 0.1, 2.0])
     assert gaot.elitism(X, F, np.array([4.0, 5.0]), 0.1) == 1  # the first of the equal worst
@@ -237,8 +241,9 @@ def test_the_run_keeps_true_fitnesses_and_counts_gaots_evaluations():
 
 def test_seeding_initial_puts_the_initial_genes_in_and_uniform_does_not():
     initial = np.full(4, 0.3)
-    seeded = minimize(Sphere(), gaot.GaotGA(pop_size=10, n_gen=1, initial=initial, seeding="initial"),
-                      ("n_gen", 1), seed=2).algorithm
+    seeded = minimize(
+        Sphere(), gaot.GaotGA(pop_size=10, n_gen=1, initial=initial, seeding="initial"), ("n_gen", 1), seed=2
+    ).algorithm
     uniform = minimize(Sphere(), gaot.GaotGA(pop_size=10, n_gen=1, initial=initial), ("n_gen", 1), seed=2).algorithm
     assert np.array_equal(seeded.X[0], initial) and seeded.best_f == 0.0
     assert not np.any(np.all(uniform.X == initial, axis=1)) and uniform.best_f > 0
@@ -247,11 +252,35 @@ def test_seeding_initial_puts_the_initial_genes_in_and_uniform_does_not():
 
 
 def test_the_ga_seeding_option_names_its_results_and_is_refused_without_a_ga(capsys, tmp_path):
-    from cli_run import one_line_error, run as run_cli
+    from cli_run import one_line_error
+    from cli_run import run as run_cli
 
-    one_line_error(capsys, "optimize", "--case", "1", "--method", "slsqp", "--ga-seeding", "initial",
-                   "--out", tmp_path, match="--method slsqp runs no GA")
-    code, _, err = run_cli(capsys, "optimize", "--case", "1", "--method", "ga", "--budget", "400",
-                           "--ga-seeding", "initial", "--out", tmp_path)
+    one_line_error(
+        capsys,
+        "optimize",
+        "--case",
+        "1",
+        "--method",
+        "slsqp",
+        "--ga-seeding",
+        "initial",
+        "--out",
+        tmp_path,
+        match="--method slsqp runs no GA",
+    )
+    code, _, err = run_cli(
+        capsys,
+        "optimize",
+        "--case",
+        "1",
+        "--method",
+        "ga",
+        "--budget",
+        "400",
+        "--ga-seeding",
+        "initial",
+        "--out",
+        tmp_path,
+    )
     assert code == 0 and (tmp_path / "case1_ga_budget400_gaseedinitial_seed0.json").exists()
     assert "changed/applied: arith " in err and " multinonunif " in err  # the progress line counts the operators

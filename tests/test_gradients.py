@@ -13,13 +13,12 @@ import sys
 import numpy as np
 import pytest
 
-from capaman_sim.evaluation import trajectory_energy
 from capaman_sim.dynamics import rnea_leg_first
+from capaman_sim.evaluation import trajectory_energy
 from capaman_sim.trajectory import CubicBSplineTrajectory, spline_samples
+from model_variants import ROOT, _tilt, edited_model
 from optimize import gradients
 from optimize.problem import TrajectoryProblem
-
-from model_variants import ROOT, _tilt, edited_model
 
 STEP = 1e-5  # rad (and T / T0): a control point of N_p = 80 moved by 1e-3 changes alpha_ddot by ~60 rad/s^2
 # and flips the sign of many samples' power; at 1e-5 round-off limits the differences to ~4e-11
@@ -39,7 +38,7 @@ def richardson_gradient(function, x, step=STEP):
     eye = np.eye(n)
     stencil = np.vstack([x + step * eye, x - step * eye, x + step / 2 * eye, x - step / 2 * eye])
     f = function(stencil)
-    coarse, fine = (f[:n] - f[n:2 * n]) / (2 * step), (f[2 * n:3 * n] - f[3 * n:]) / step
+    coarse, fine = (f[:n] - f[n : 2 * n]) / (2 * step), (f[2 * n : 3 * n] - f[3 * n :]) / step
     return (4 * fine - coarse) / 3, stencil
 
 
@@ -66,7 +65,7 @@ def off_symmetric(problem, rng, size=0.08):
         a, b = rng.uniform(-size, size, 2)
         warped = np.clip(s + a * np.sin(np.pi * s) + b * np.sin(2 * np.pi * s), 0.0, 1.0)
         start, end = problem.case.start[group[0]], problem.case.end[group[0]]
-        x[i * problem.n_free:(i + 1) * problem.n_free] = start + (end - start) * (3 * warped**2 - 2 * warped**3)
+        x[i * problem.n_free : (i + 1) * problem.n_free] = start + (end - start) * (3 * warped**2 - 2 * warped**3)
     return x
 
 
@@ -121,13 +120,15 @@ def test_gradient_of_the_energy_in_control_points_and_duration(params, cases):
     exact = gradients.ExactEnergy(params, 201, "absolute")
     value, valid, d_control, d_duration = exact(control, T)
     assert valid
-    assert value == pytest.approx(float(trajectory_energy(params, CubicBSplineTrajectory(control, T), 201, "absolute")),
-                                  rel=1e-13)
+    assert value == pytest.approx(
+        float(trajectory_energy(params, CubicBSplineTrajectory(control, T), 201, "absolute")), rel=1e-13
+    )
     x = np.append(control.ravel(), T)
 
     def energy_of(X):
-        return trajectory_energy(params, CubicBSplineTrajectory(X[:, :-1].reshape(-1, 3, 82), X[:, -1]), 201,
-                                 "absolute", check=False)
+        return trajectory_energy(
+            params, CubicBSplineTrajectory(X[:, :-1].reshape(-1, 3, 82), X[:, -1]), 201, "absolute", check=False
+        )
 
     reference, stencil = richardson_gradient(energy_of, x)
     kinks = straddling(lambda X: sample_powers(params, X[:, :-1].reshape(-1, 3, 82), X[:, -1], 201), x, stencil)
@@ -179,7 +180,7 @@ def test_at_a_kink_the_objective_is_the_exact_one_and_the_gradient_a_one_sided_s
     h = 1e-7
     n = len(x)
     values = problem.evaluate(np.vstack([x[None], x + h * np.eye(n), x - h * np.eye(n)])).f
-    right, left = (values[1:n + 1] - values[0]) / h, (values[0] - values[n + 1:]) / h
+    right, left = (values[1 : n + 1] - values[0]) / h, (values[0] - values[n + 1 :]) / h
     kinked = np.abs(right - left) > 1e-3 * np.max(np.abs(gradient))
     assert kinked.sum() >= 5  # the kink is real: several genes see two different slopes
     tol = 1e-5 * np.max(np.abs(gradient))
@@ -203,8 +204,10 @@ def test_no_angle_bound_on_the_grid_can_bind_inside_the_gene_box(params, cases, 
 
 
 def test_importing_the_optimisers_and_the_command_loads_no_jax():
-    code = ("import sys; import optimize.methods, optimize.problem, optimize.ladder, capaman.cli; "
-            "print('jax' in sys.modules)")
+    code = (
+        "import sys; import optimize.methods, optimize.problem, optimize.ladder, capaman.cli; "
+        "print('jax' in sys.modules)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"
@@ -230,15 +233,24 @@ def test_a_compilation_cache_that_cannot_be_a_folder_is_one_warning_line_and_the
     # JAX itself would warn, in several lines, at every entry it fails to read or write
     cache = tmp_path / "cache"
     cache.write_text("not a folder")
-    code = ("from capaman_sim.cases import load_case; from capaman_sim.model import RobotParameters; "
-            "from optimize.gradients import batch_energy; t = load_case(1).initial_trajectory(n_points=8); "
-            "print(batch_energy(RobotParameters.load(), t.control_points[None], [t.duration], 5, 'absolute')[0])")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
-                            env={**__import__("os").environ, "CAPAMAN_JAX_CACHE": str(cache)})
+    code = (
+        "from capaman_sim.cases import load_case; from capaman_sim.model import RobotParameters; "
+        "from optimize.gradients import batch_energy; t = load_case(1).initial_trajectory(n_points=8); "
+        "print(batch_energy(RobotParameters.load(), t.control_points[None], [t.duration], 5, 'absolute')[0])"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**__import__("os").environ, "CAPAMAN_JAX_CACHE": str(cache)},
+    )
     assert result.returncode == 0, result.stderr
     assert 0.5 < float(result.stdout) < 5  # case 1's initial trajectory: a joule or so, on 5 samples
-    assert result.stderr == (f"capaman: warning: the JAX compilation cache {cache} cannot be used (it is a file, not "
-                             "a folder; set $CAPAMAN_JAX_CACHE to a folder): compiling without it\n"), result.stderr
+    assert result.stderr == (
+        f"capaman: warning: the JAX compilation cache {cache} cannot be used (it is a file, not "
+        "a folder; set $CAPAMAN_JAX_CACHE to a folder): compiling without it\n"
+    ), result.stderr
     assert cache.read_text() == "not a folder"
 
 
@@ -248,8 +260,9 @@ def test_the_limit_constraints_have_exact_jacobians_and_bound_what_the_problem_c
     # the problem calls the candidate within its limits. KS (rho 500) is stiff: measured 2.5e-6
     # relative at h = 1e-6 (truncation), 4e-5 allowed
     robot = dataclasses.replace(params, torque_limit=np.tile([-1.0, 1.0], (3, 1)))
-    problem = TrajectoryProblem(robot, cases[2], n_points=20,
-                                limits={"max_jerk": 1e4, "servo_error": 0.05, "max_accel": 400.0})
+    problem = TrajectoryProblem(
+        robot, cases[2], n_points=20, limits={"max_jerk": 1e4, "servo_error": 0.05, "max_accel": 400.0}
+    )
     constraints = gradients.LimitConstraints(problem)
     assert constraints.linear and constraints.dynamic and constraints.quadratic is not None
     rng = np.random.default_rng(3)
@@ -257,8 +270,7 @@ def test_the_limit_constraints_have_exact_jacobians_and_bound_what_the_problem_c
     x[-1] = 1.3
     g, jac = constraints(x)
     h = 1e-6
-    numeric = np.array([(constraints(x + h * e)[0] - constraints(x - h * e)[0]) / (2 * h)
-                        for e in np.eye(len(x))]).T
+    numeric = np.array([(constraints(x + h * e)[0] - constraints(x - h * e)[0]) / (2 * h) for e in np.eye(len(x))]).T
     assert np.max(np.abs(numeric - jac)) < 4e-5 * np.max(np.abs(jac))
     for scale in (1.3, 0.6, 0.35):  # slower to faster: within, then beyond some limit
         x[-1] = scale

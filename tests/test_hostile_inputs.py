@@ -5,8 +5,8 @@ sweep never hangs, and a main-job folder always holds one whole run. Every craft
 here."""
 
 import json
-import re
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -34,10 +34,16 @@ def custom_case(tmp_path, text: str, name: str = "hostile.toml") -> Path:
     return path
 
 
-@pytest.mark.parametrize("argv", [
-    ["evaluate", "--case", "1", "--samples", "11", "--json", "{long}.json"], ["evaluate", "--case", "{long}.toml"],
-    ["evaluate", "--case", "1", "--model", "{long}.xml"], ["replay", "3", "--T", "0.1", "--log", "{long}.mcap"],
-    ["optimize", "--case", "1", "--method", "timescale", "--out", "{long}"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--case", "1", "--samples", "11", "--json", "{long}.json"],
+        ["evaluate", "--case", "{long}.toml"],
+        ["evaluate", "--case", "1", "--model", "{long}.xml"],
+        ["replay", "3", "--T", "0.1", "--log", "{long}.mcap"],
+        ["optimize", "--case", "1", "--method", "timescale", "--out", "{long}"],
+    ],
+)
 def test_a_path_component_of_300_bytes_is_one_line_naming_it(tmp_path, capsys, argv):
     long = tmp_path / ("x" * 300)
     argv = [a.format(long=long) for a in argv]
@@ -51,8 +57,9 @@ def test_a_newline_or_escape_in_an_output_path_is_one_line_escaped(tmp_path, cap
 
 
 def test_a_case_title_with_control_characters_is_refused_escaped(tmp_path, capsys):
-    path = custom_case(tmp_path, CASE1.replace("number = 1", "number = 7").replace('title = "',
-                                                                                 'title = "\\u001b]0;pwned\\u0007'))
+    path = custom_case(
+        tmp_path, CASE1.replace("number = 1", "number = 7").replace('title = "', 'title = "\\u001b]0;pwned\\u0007')
+    )
     err = one_line_error(capsys, "evaluate", "--case", path, match="'title' must be printable text")
     assert "\x1b" not in err and "\\x1b]0;pwned\\x07" in err
 
@@ -76,8 +83,13 @@ def test_huge_control_points_are_refused_naming_the_file_with_no_numpy_warning(t
         path.write_text(json.dumps(document))
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # a numpy overflow warning fails the test
-            one_line_error(capsys, "evaluate", "--trajectory", path,
-                           match=f"trajectory file {path}: 'control_points' holds a number beyond +-100 rad")
+            one_line_error(
+                capsys,
+                "evaluate",
+                "--trajectory",
+                path,
+                match=f"trajectory file {path}: 'control_points' holds a number beyond +-100 rad",
+            )
 
 
 def test_a_case_file_above_its_limit_is_refused_before_parsing(tmp_path, capsys):
@@ -94,20 +106,31 @@ def test_a_video_pattern_is_refused_before_any_name_is_built(tmp_path, capsys, n
 
 def test_missing_ffmpeg_is_named(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(tmp_path / "no-ffmpeg"))
-    one_line_error(capsys, "render", "1", "--video", tmp_path / "x.mp4", match="an MP4 needs ffmpeg, which is not found")
+    one_line_error(
+        capsys, "render", "1", "--video", tmp_path / "x.mp4", match="an MP4 needs ffmpeg, which is not found"
+    )
 
 
 def test_an_empty_dask_address_is_refused(capsys):
-    one_line_error(capsys, "optimize", "--case", "1", "--method", "timescale", "--dask", "",
-                   match="'' is not a scheduler address")
+    one_line_error(
+        capsys, "optimize", "--case", "1", "--method", "timescale", "--dask", "", match="'' is not a scheduler address"
+    )
 
 
 def test_an_invalid_mujoco_gl_is_one_line(tmp_path):
     env = dict(os.environ, MUJOCO_GL="garbage", PYTHONPATH=str(ROOT))
-    result = subprocess.run([sys.executable, "-m", "capaman", "evaluate", "--case", "1", "--samples", "11"],
-                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and result.stderr == \
-        "capaman: error: RuntimeError: invalid value for environment variable MUJOCO_GL: garbage\n", result.stderr
+    result = subprocess.run(
+        [sys.executable, "-m", "capaman", "evaluate", "--case", "1", "--samples", "11"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert (
+        result.returncode == 2
+        and result.stderr == "capaman: error: RuntimeError: invalid value for environment variable MUJOCO_GL: garbage\n"
+    ), result.stderr
 
 
 def test_a_library_exception_is_one_line_exit_2(capsys, monkeypatch):
@@ -115,6 +138,7 @@ def test_a_library_exception_is_one_line_exit_2(capsys, monkeypatch):
 
     def boom(args):
         raise RuntimeError("Error: engine error\nsecond line \x1b[2J")
+
     monkeypatch.setattr(cli, "cmd_evaluate", boom)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), boom))
@@ -136,9 +160,14 @@ def test_a_worker_failure_is_one_sweep_error_line():
     from optimize.sweep import SweepError, _result
 
     job = {"case_key": "case1", "method": "slsqp"}
-    for exc, match in ((BrokenProcessPool("gone"), "a worker process died while running case1 slsqp"),
-                       (KilledWorker("run_job-1", SimpleNamespace(address="tcp://127.0.0.1:1"), 3), "failed on its worker (KilledWorker"),
-                       (ConnectionError("lost"), "failed on its worker (ConnectionError: lost)")):
+    for exc, match in (
+        (BrokenProcessPool("gone"), "a worker process died while running case1 slsqp"),
+        (
+            KilledWorker("run_job-1", SimpleNamespace(address="tcp://127.0.0.1:1"), 3),
+            "failed on its worker (KilledWorker",
+        ),
+        (ConnectionError("lost"), "failed on its worker (ConnectionError: lost)"),
+    ):
         future = Future()
         future.set_exception(exc)
         with pytest.raises(SweepError, match=re.escape(match)) as refusal:
@@ -161,9 +190,21 @@ def scheduler(tmp_path):
         port = s.getsockname()[1]
     folder = tmp_path / "cluster"
     folder.mkdir()
-    process = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                "--port", str(port), "--no-dashboard"], cwd=folder, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--no-dashboard",
+        ],
+        cwd=folder,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     address = f"tcp://127.0.0.1:{port}"
     for _ in range(200):
         with socket.socket() as s:
@@ -188,15 +229,19 @@ def test_a_dask_sweep_ends_with_one_line_when_no_worker_can_run_it(scheduler, mo
     # a worker that cannot import the package: python -S with site-packages on its path but not the
     # editable install's finder, from a folder without the package
     site = next(p for p in sys.path if p.endswith("site-packages"))
-    code = (f"import sys; sys.path.append({site!r}); sys.argv = ['dask-worker', {address!r}, '--nthreads', '1', "
-            "'--no-nanny']; from distributed.cli.dask_worker import main; main()")
+    code = (
+        f"import sys; sys.path.append({site!r}); sys.argv = ['dask-worker', {address!r}, '--nthreads', '1', "
+        "'--no-nanny']; from distributed.cli.dask_worker import main; main()"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    worker = subprocess.Popen([sys.executable, "-S", "-c", code], cwd=folder, env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = subprocess.Popen(
+        [sys.executable, "-S", "-c", code], cwd=folder, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         monkeypatch.setattr(sweep, "WORKER_WAIT", 60.0)
-        with pytest.raises(sweep.SweepError, match="cannot run this package \\(ModuleNotFoundError: No module "
-                                                   "named 'optimize'\\)"):
+        with pytest.raises(
+            sweep.SweepError, match="cannot run this package \\(ModuleNotFoundError: No module named 'optimize'\\)"
+        ):
             sweep.run_sweep(jobs, dask_address=address)
     finally:
         worker.terminate()
@@ -234,6 +279,7 @@ def test_reproduce_writes_through_a_stage(tmp_path, monkeypatch):
         seen.append(Path(out))
         (Path(out) / "report.md").write_text("partial")
         raise RuntimeError("stopped")
+
     monkeypatch.setattr(reproduce, "_reproduce_into", fake)
     out = tmp_path / "out"
     out.mkdir()
@@ -249,6 +295,10 @@ def test_a_json_file_of_empty_lists_is_refused_before_it_is_decoded(tmp_path, ca
     # 3.1 MB of "[]," decode to a million Python lists (23 MB took 0.7 GB): counted first
     path = tmp_path / "lists.json"
     path.write_text('{"T": 0.3, "control_points": [' + "[]," * 1_000_001 + "[]]}")
-    one_line_error(capsys, "evaluate", "--trajectory", path,
-                   match=f"trajectory file {path} holds 1,000,004 JSON lists and objects, more than the limit of "
-                         "1,000,000")
+    one_line_error(
+        capsys,
+        "evaluate",
+        "--trajectory",
+        path,
+        match=f"trajectory file {path} holds 1,000,004 JSON lists and objects, more than the limit of 1,000,000",
+    )

@@ -2,8 +2,8 @@
 calls corruption an error and truncation a warning, and refuses every crafted field in one line."""
 
 import json
-import re
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -52,16 +52,19 @@ def test_a_rewritten_log_still_plays_and_resimulates_exactly(good, capsys, tmp_p
     assert "re-simulated 301 steps from the log alone: max |qpos difference| = 0.000e+00" in out
 
 
-@pytest.mark.parametrize("key,value,match", [
-    ("settle", "1e9", "metadata 'settle' = 1e+09 is outside the limit 0..1 s"),
-    ("timestep", "1e-12", "metadata 'timestep' = 1e-12 is outside the limit 1e-05..0.002 s"),
-    ("timestep", "nan", "metadata 'timestep' = 'nan' is not a finite number"),
-    ("kp", "abc", "metadata 'kp' = 'abc' is not a finite number"),
-    ("kv", "1" * 100, "is not a finite number"),
-    ("settle", None, "the metadata record lacks 'settle'"),
-    ("mode", "backwards", "metadata 'mode' = 'backwards' is not one of feedback, feedforward, open_loop"),
-    ("transient", "-1", "metadata 'transient' = -1 is outside the limit 0..1 s"),
-])
+@pytest.mark.parametrize(
+    "key,value,match",
+    [
+        ("settle", "1e9", "metadata 'settle' = 1e+09 is outside the limit 0..1 s"),
+        ("timestep", "1e-12", "metadata 'timestep' = 1e-12 is outside the limit 1e-05..0.002 s"),
+        ("timestep", "nan", "metadata 'timestep' = 'nan' is not a finite number"),
+        ("kp", "abc", "metadata 'kp' = 'abc' is not a finite number"),
+        ("kv", "1" * 100, "is not a finite number"),
+        ("settle", None, "the metadata record lacks 'settle'"),
+        ("mode", "backwards", "metadata 'mode' = 'backwards' is not one of feedback, feedforward, open_loop"),
+        ("transient", "-1", "metadata 'transient' = -1 is outside the limit 0..1 s"),
+    ],
+)
 def test_crafted_metadata_is_refused_before_any_work(good, capsys, tmp_path, monkeypatch, key, value, match):
     log = rewrite(good, tmp_path / "crafted.mcap", metadata={"capaman": {key: value}})
 
@@ -73,16 +76,19 @@ def test_crafted_metadata_is_refused_before_any_work(good, capsys, tmp_path, mon
     refused(capsys, log, "--resimulate", match=match)
 
 
-@pytest.mark.parametrize("document,match", [
-    ({"T": 1e9}, "trajectory.json: 'T' = 1e+09 is outside the limit 0.001..30 s"),
-    ({"T": "abc"}, "'T' must be a finite number of seconds"),
-    ({"control_points": [[[0.9] * 12] * 3] * 2}, "'control_points' must be 3 lists of N_p + 2 numbers"),
-    ({"control_points": [[0.9] * 1000] * 3}, "N_p = 998 is outside the limit 4..500"),
-    ({"control_points": [[0.9, "x"] + [0.9] * 10] * 3}, "'control_points' must be finite numbers"),
-    ({"T": 30.0}, "(T + settle) / dt = (30 s + 1 s) / 0.0001 s = 310,001 steps, more than the limit of 200,000"),
-    ([1, 2], "trajectory.json is not a JSON object"),
-    ("[" * 100_000, "nested too deeply"),
-])
+@pytest.mark.parametrize(
+    "document,match",
+    [
+        ({"T": 1e9}, "trajectory.json: 'T' = 1e+09 is outside the limit 0.001..30 s"),
+        ({"T": "abc"}, "'T' must be a finite number of seconds"),
+        ({"control_points": [[[0.9] * 12] * 3] * 2}, "'control_points' must be 3 lists of N_p + 2 numbers"),
+        ({"control_points": [[0.9] * 1000] * 3}, "N_p = 998 is outside the limit 4..500"),
+        ({"control_points": [[0.9, "x"] + [0.9] * 10] * 3}, "'control_points' must be finite numbers"),
+        ({"T": 30.0}, "(T + settle) / dt = (30 s + 1 s) / 0.0001 s = 310,001 steps, more than the limit of 200,000"),
+        ([1, 2], "trajectory.json is not a JSON object"),
+        ("[" * 100_000, "nested too deeply"),
+    ],
+)
 def test_crafted_trajectories_are_refused_in_one_line(good, capsys, tmp_path, document, match):
     original = json.loads(read_log(good).attachments["trajectory.json"])
     if isinstance(document, dict):
@@ -94,21 +100,33 @@ def test_crafted_trajectories_are_refused_in_one_line(good, capsys, tmp_path, do
     refused(capsys, log, "--resimulate", match=match)
 
 
-@pytest.mark.parametrize("change,match", [
-    (lambda i, m: {**m, "qpos": m["qpos"][:-1]} if i == 10 else m,
-     "/capaman/state message 10: 'qpos' must be 19 finite numbers, got 18 values"),
-    (lambda i, m: {**m, "qpos": m["qpos"][:-1]},  # every state one short: consistent, but not the model's
-     "/capaman/state message 0: 'qpos' must be 19 finite numbers (the attached model's nq), got 18 values"),
-    (lambda i, m: b"not json" if i == 3 else m, "the /capaman/state message 3 is not valid JSON"),
-    (lambda i, m: json.dumps({**m, "t": "NaN"}).replace('"NaN"', "NaN").encode() if i == 5 else m,
-     "NaN is not a finite number"),
-    (lambda i, m: {k: v for k, v in m.items() if k != "t"} if i == 7 else m, "message 7 has no finite 't'"),
-    (lambda i, m: {**m, "t": -1.0} if i == 9 else m, "/capaman/state message 9 goes back in time"),
-    (lambda i, m: {**m, "qvel": "fast"} if i == 0 else m, "message 0: 'qvel' must be a list of finite numbers, got str"),
-    (lambda i, m: {**m, "qvel": 5} if i == 0 else m, "message 0: 'qvel' must be a list of finite numbers, got int"),
-    (lambda i, m: {**m, "t": "soon"} if i == 4 else m, "/capaman/state message 4 has no finite 't'"),
-    (lambda i, m: [m] if i == 2 else m, "the /capaman/state message 2 is not a JSON object"),
-])
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (
+            lambda i, m: {**m, "qpos": m["qpos"][:-1]} if i == 10 else m,
+            "/capaman/state message 10: 'qpos' must be 19 finite numbers, got 18 values",
+        ),
+        (
+            lambda i, m: {**m, "qpos": m["qpos"][:-1]},  # every state one short: consistent, but not the model's
+            "/capaman/state message 0: 'qpos' must be 19 finite numbers (the attached model's nq), got 18 values",
+        ),
+        (lambda i, m: b"not json" if i == 3 else m, "the /capaman/state message 3 is not valid JSON"),
+        (
+            lambda i, m: json.dumps({**m, "t": "NaN"}).replace('"NaN"', "NaN").encode() if i == 5 else m,
+            "NaN is not a finite number",
+        ),
+        (lambda i, m: {k: v for k, v in m.items() if k != "t"} if i == 7 else m, "message 7 has no finite 't'"),
+        (lambda i, m: {**m, "t": -1.0} if i == 9 else m, "/capaman/state message 9 goes back in time"),
+        (
+            lambda i, m: {**m, "qvel": "fast"} if i == 0 else m,
+            "message 0: 'qvel' must be a list of finite numbers, got str",
+        ),
+        (lambda i, m: {**m, "qvel": 5} if i == 0 else m, "message 0: 'qvel' must be a list of finite numbers, got int"),
+        (lambda i, m: {**m, "t": "soon"} if i == 4 else m, "/capaman/state message 4 has no finite 't'"),
+        (lambda i, m: [m] if i == 2 else m, "the /capaman/state message 2 is not a JSON object"),
+    ],
+)
 def test_crafted_states_are_refused_in_one_line(good, capsys, tmp_path, change, match):
     log = rewrite(good, tmp_path / "crafted.mcap", state=change)
     refused(capsys, log, "--resimulate", match=match)
@@ -122,8 +140,10 @@ def test_crafted_joint_messages_are_refused_before_the_summary_reads_them(good, 
     log = read_log(bad)
     assert [m for _, m in log.messages["/capaman/joints"]] == [m for _, m in joints]
     # a joint message without tau_sim, then one with a string where a number belongs
-    for message, match in (({k: v for k, v in joints[0][1].items() if k != "tau_sim"}, "'tau_sim' must be 3 finite"),
-                           ({**joints[0][1], "loop_violation_nm": "x"}, "'loop_violation_nm' must be a finite number")):
+    for message, match in (
+        ({k: v for k, v in joints[0][1].items() if k != "tau_sim"}, "'tau_sim' must be 3 finite"),
+        ({**joints[0][1], "loop_violation_nm": "x"}, "'loop_violation_nm' must be a finite number"),
+    ):
         crafted = tmp_path / "crafted.mcap"
         rewrite(good, crafted, extra_messages=[("/capaman/joints", json.dumps(message).encode())])
         refused(capsys, crafted, match=match)
@@ -165,10 +185,16 @@ def test_a_truncated_log_plays_what_is_complete_and_says_where_it_ends(good, cap
     cut.write_bytes(data[: pos + length // 2])  # inside the second chunk
     code, out, err = play(capsys, cut, "--resimulate")
     assert code == 0, err
-    assert err.count("\n") == 1 and f"is truncated: the file ends early at byte {pos + length // 2:,}, inside the " \
-        f"CHUNK record at byte {pos:,}; messages complete up to t = " in err
+    assert (
+        err.count("\n") == 1
+        and f"is truncated: the file ends early at byte {pos + length // 2:,}, inside the "
+        f"CHUNK record at byte {pos:,}; messages complete up to t = "
+        in err
+    )
     steps = read_log(cut).counts["/capaman/state"]
-    assert 0 < steps < 301 and f"re-simulated {steps} steps from the log alone: max |qpos difference| = 0.000e+00" in out
+    assert (
+        0 < steps < 301 and f"re-simulated {steps} steps from the log alone: max |qpos difference| = 0.000e+00" in out
+    )
 
 
 HOSTILE_MODELS = {
@@ -176,17 +202,17 @@ HOSTILE_MODELS = {
     "include_uppercase": '<mujoco><Include file="{canary}.xml"/><worldbody/></mujoco>',
     "include_relative": '<mujoco><include file="{name}.xml"/><worldbody/></mujoco>',
     "model_asset": '<mujoco><asset><model name="m" file="{canary}.xml"/></asset></mujoco>',
-    "entity": '<!DOCTYPE m [<!ENTITY inc "<include file=\'{canary}.xml\'/>">]><mujoco>&inc;</mujoco>',
+    "entity": "<!DOCTYPE m [<!ENTITY inc \"<include file='{canary}.xml'/>\">]><mujoco>&inc;</mujoco>",
     "mesh_absolute": '<mujoco><asset><mesh name="m" file="{canary}.stl"/></asset></mujoco>',
     "mesh_meshdir": '<mujoco><compiler meshdir="{folder}"/><asset><mesh name="m" file="{name}.stl"/></asset></mujoco>',
     "mesh_not_carried": '<mujoco><asset><mesh name="m" file="{name}.stl"/></asset></mujoco>',
     "texture_dotdot_embed_false": '<mujoco><asset><texture name="t" type="2d" file="../{name}.png" embed="false"/>'
-                                  '</asset></mujoco>',
+    "</asset></mujoco>",
     "texture_cube": '<mujoco><asset><texture name="t" type="cube" fileright="{canary}.png"/></asset></mujoco>',
     "texturedir": '<mujoco><compiler texturedir="{folder}"/></mujoco>',
     "hfield": '<mujoco><asset><hfield name="h" nrow="20000" ncol="20000" size="1 1 1 1"/></asset></mujoco>',
     "texture_huge": '<mujoco><asset><texture name="t" type="2d" builtin="flat" width="30000" height="30000"/>'
-                    '</asset></mujoco>',
+    "</asset></mujoco>",
     "arena": '<mujoco><size memory="8G"/></mujoco>',
     "not_mujoco": '<robot name="r"/>',
 }
@@ -214,10 +240,11 @@ def test_hostile_models_are_refused_in_one_line_quoting_nothing_local(tmp_path):
         message = str(refusal.value)
         assert message.startswith(f"log {label}: ") and "\n" not in message and SECRET not in message, message
     # an asset that travels with the model is used, and only it
-    model = load_attached_model(f'<mujoco><asset><mesh name="m" file="{files["name"]}.obj"/></asset>'
-                                '<worldbody><geom type="mesh" mesh="m"/></worldbody></mujoco>',
-                                {f"{files['name']}.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n"
-                                                         b"f 1 3 4\nf 2 3 4\n"})
+    model = load_attached_model(
+        f'<mujoco><asset><mesh name="m" file="{files["name"]}.obj"/></asset>'
+        '<worldbody><geom type="mesh" mesh="m"/></worldbody></mujoco>',
+        {f"{files['name']}.obj": b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"},
+    )
     assert model.nmesh == 1 and model.mesh_vertnum[0] == 4
 
 
@@ -249,9 +276,11 @@ def test_play_opens_no_file_a_hostile_log_names(good, tmp_path):
         "include_rel": base.replace("<worldbody>", f'<include file="{files["name"]}.xml"/><worldbody>', 1),
         "include_etc": base.replace("<worldbody>", '<include file="/etc/passwd"/><worldbody>', 1),
         "mesh_meshdir": base.replace("<compiler ", f'<compiler meshdir="{files["folder"]}" ', 1).replace(
-            "<asset>", f'<asset><mesh name="canary" file="{files["name"]}.stl"/>', 1),
-        "texture_dotdot": base.replace("<asset>", f'<asset><texture name="canary" type="2d" file="../{files["name"]}'
-                                                  '.png" embed="false"/>', 1),
+            "<asset>", f'<asset><mesh name="canary" file="{files["name"]}.stl"/>', 1
+        ),
+        "texture_dotdot": base.replace(
+            "<asset>", f'<asset><texture name="canary" type="2d" file="../{files["name"]}.png" embed="false"/>', 1
+        ),
     }
     runs = []
     for label, xml in hostile.items():
@@ -261,9 +290,26 @@ def test_play_opens_no_file_a_hostile_log_names(good, tmp_path):
     trace = tmp_path / "strace.txt"
     calls = "open,openat,openat2,creat,stat,lstat,newfstatat,statx,access,faccessat,faccessat2,readlink,readlinkat"
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONPATH=str(ROOT))
-    result = subprocess.run([strace, "-f", "-qq", "-e", f"trace={calls}", "-o", str(trace), sys.executable, "-c",
-                             PLAY_DRIVER, json.dumps(runs)], cwd=files["cwd"], env=env, capture_output=True, text=True,
-                            timeout=600)
+    result = subprocess.run(
+        [
+            strace,
+            "-f",
+            "-qq",
+            "-e",
+            f"trace={calls}",
+            "-o",
+            str(trace),
+            sys.executable,
+            "-c",
+            PLAY_DRIVER,
+            json.dumps(runs),
+        ],
+        cwd=files["cwd"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     opened = [line for line in trace.read_text().splitlines() if files["tag"] in line]
     assert opened == [], opened[:3]
@@ -293,17 +339,23 @@ def test_a_log_carries_a_self_contained_model_that_plays_anywhere(capsys, tmp_pa
     (source / "meshes").mkdir()
     (source / "textures").mkdir()
     (source / "meshes" / "tet.stl").write_bytes(tetrahedron_stl())
-    (source / "textures" / "wood.png").write_bytes(iio.imwrite("<bytes>", np.full((8, 8, 3), 150, np.uint8),
-                                                               extension=".png"))
+    (source / "textures" / "wood.png").write_bytes(
+        iio.imwrite("<bytes>", np.full((8, 8, 3), 150, np.uint8), extension=".png")
+    )
     text = (ROOT / "models" / "capaman.xml").read_text()
     light = '<light name="key" pos="0.4 -0.6 1.2" dir="-0.3 0.5 -1" directional="true"/>'
     assert light in text
     (source / "parts" / "scenery.xml").write_text(
-        f'<mujoco>{light}<geom name="tet" type="mesh" mesh="tet" pos="0.3 0.3 0" material="wood"/></mujoco>')
+        f'<mujoco>{light}<geom name="tet" type="mesh" mesh="tet" pos="0.3 0.3 0" material="wood"/></mujoco>'
+    )
     text = text.replace(light, '<include file="parts/scenery.xml"/>', 1)
-    text = text.replace('<compiler ', '<compiler meshdir="meshes" texturedir="textures" ', 1)
-    text = text.replace("<asset>", '<asset><mesh name="tet" file="tet.stl"/><texture name="wood" type="2d" '
-                                   'file="wood.png"/><material name="wood" texture="wood"/>', 1)
+    text = text.replace("<compiler ", '<compiler meshdir="meshes" texturedir="textures" ', 1)
+    text = text.replace(
+        "<asset>",
+        '<asset><mesh name="tet" file="tet.stl"/><texture name="wood" type="2d" '
+        'file="wood.png"/><material name="wood" texture="wood"/>',
+        1,
+    )
     (source / "main.xml").write_text(text)
     log = tmp_path / "run.mcap"
     assert main(["--model", str(source / "main.xml"), "replay", "3", "--T", "0.15", "--log", str(log)]) == 0
@@ -333,9 +385,14 @@ def png(width: int, height: int) -> bytes:
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
     rows = zlib.compress(b"".join(b"\0" + bytes(3 * width) for _ in range(min(height, 64))), 9)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", rows)
+        + chunk(b"IEND", b"")
+    )
 
 
 WORLD = "<worldbody><geom size='1'/></worldbody>"
@@ -345,23 +402,41 @@ COSTLY_MODELS = {  # each compiled (or rendered) by MuJoCo 4.0.1 costs GBs or ne
     "nuserdata": (f'<mujoco><size nuserdata="100000000"/>{WORLD}</mujoco>', "nuserdata='100000000' is outside"),
     "nkey": (f'<mujoco><size nkey="1000000"/>{WORLD}</mujoco>', "nkey='1000000' is outside the limit 0..1000"),
     "njmax": (f'<mujoco><size njmax="1000000"/>{WORLD}</mujoco>', "njmax='1000000' is outside"),
-    "cone": (f'<mujoco><asset><mesh name="m" builtin="cone" params="1000000 1"/></asset>{WORLD}</mujoco>',
-             "builtin mesh"),
-    "plate": (f'<mujoco><asset><mesh name="m" builtin="plate" params="100000 100000"/></asset>{WORLD}</mujoco>',
-              "builtin mesh"),
-    "custom": ("<mujoco><custom>" + "".join(f'<numeric name="n{i}" size="10000000"/>' for i in range(20))
-               + f"</custom>{WORLD}</mujoco>", "sizes total 200,000,000 values"),
-    "quality": (f'<mujoco><visual><quality numslices="20000"/></visual>{WORLD}</mujoco>',
-                "numslices='20000' is outside the limit 0..256"),
+    "cone": (
+        f'<mujoco><asset><mesh name="m" builtin="cone" params="1000000 1"/></asset>{WORLD}</mujoco>',
+        "builtin mesh",
+    ),
+    "plate": (
+        f'<mujoco><asset><mesh name="m" builtin="plate" params="100000 100000"/></asset>{WORLD}</mujoco>',
+        "builtin mesh",
+    ),
+    "custom": (
+        "<mujoco><custom>"
+        + "".join(f'<numeric name="n{i}" size="10000000"/>' for i in range(20))
+        + f"</custom>{WORLD}</mujoco>",
+        "sizes total 200,000,000 values",
+    ),
+    "quality": (
+        f'<mujoco><visual><quality numslices="20000"/></visual>{WORLD}</mujoco>',
+        "numslices='20000' is outside the limit 0..256",
+    ),
     "iterations": (f'<mujoco><option iterations="1000000000"/>{WORLD}</mujoco>', "iterations='1000000000'"),
-    "png": (f'<mujoco><asset><texture name="t" type="2d" file="big.png"/></asset>{WORLD}</mujoco>',
-            "a texture of 144,000,000 pixels exceeds"),
-    "png x4": ("<mujoco><asset>" + "".join(f'<texture name="t{i}" type="2d" file="mid.png"/>' for i in range(4))
-               + f"</asset>{WORLD}</mujoco>", "decode to 9,000,000 pixels (every use of an image counted)"),
-    "cube faces": ('<mujoco><asset><texture name="t" type="cube" fileright="mid.png" fileleft="mid.png" '
-                   f'fileup="mid.png" filedown="mid.png"/></asset>{WORLD}</mujoco>', "a texture of 9,000,000 pixels"),
-    "not png": (f'<mujoco><asset><texture name="t" type="2d" file="raw.png"/></asset>{WORLD}</mujoco>',
-                "is not a PNG"),
+    "png": (
+        f'<mujoco><asset><texture name="t" type="2d" file="big.png"/></asset>{WORLD}</mujoco>',
+        "a texture of 144,000,000 pixels exceeds",
+    ),
+    "png x4": (
+        "<mujoco><asset>"
+        + "".join(f'<texture name="t{i}" type="2d" file="mid.png"/>' for i in range(4))
+        + f"</asset>{WORLD}</mujoco>",
+        "decode to 9,000,000 pixels (every use of an image counted)",
+    ),
+    "cube faces": (
+        '<mujoco><asset><texture name="t" type="cube" fileright="mid.png" fileleft="mid.png" '
+        f'fileup="mid.png" filedown="mid.png"/></asset>{WORLD}</mujoco>',
+        "a texture of 9,000,000 pixels",
+    ),
+    "not png": (f'<mujoco><asset><texture name="t" type="2d" file="raw.png"/></asset>{WORLD}</mujoco>', "is not a PNG"),
 }
 
 
@@ -379,12 +454,14 @@ def test_a_model_that_declares_a_costly_size_is_refused_before_mujoco_sees_it(la
 
 
 def test_sizes_within_the_limits_compile_and_the_png_header_is_the_decoded_size():
-    model = load_attached_model('<mujoco><size nkey="3" nuser_geom="2" nuserdata="10"/>'
-                                '<custom><numeric name="n" size="5"/></custom>'
-                                '<visual><quality numslices="32"/></visual>'
-                                '<asset><texture name="t" type="2d" file="a.png"/>'
-                                '<texture name="u" type="2d" file="a.png"/></asset>' + WORLD + "</mujoco>",
-                                {"a.png": png(64, 32)})
+    model = load_attached_model(
+        '<mujoco><size nkey="3" nuser_geom="2" nuserdata="10"/>'
+        '<custom><numeric name="n" size="5"/></custom>'
+        '<visual><quality numslices="32"/></visual>'
+        '<asset><texture name="t" type="2d" file="a.png"/>'
+        '<texture name="u" type="2d" file="a.png"/></asset>' + WORLD + "</mujoco>",
+        {"a.png": png(64, 32)},
+    )
     assert model.nkey == 3 and model.nuser_geom == 2 and model.nuserdata == 10 and model.vis.quality.numslices == 32
     assert list(model.tex_width) == [64, 64] and list(model.tex_height) == [32, 32]
 
@@ -407,8 +484,11 @@ def test_only_the_read_topics_are_decoded_and_decoded_values_are_bounded(good, c
     assert "\x1b" not in out + err and "\x07" not in out + err and "/other?" in out  # the name shown escaped
     # on a topic it reads, the lists and objects of a message are counted before decoding
     crowded = rewrite(good, tmp_path / "crowded.mcap", state=lambda i, m: dict(m, extra=[[0]] * 100) if i == 5 else m)
-    refused(capsys, crowded, match="the /capaman/state message 5 holds 104 JSON lists and objects, more than the "
-                                   "limit of 64")
+    refused(
+        capsys,
+        crowded,
+        match="the /capaman/state message 5 holds 104 JSON lists and objects, more than the limit of 64",
+    )
     # and the values of all messages (the limit made small: the log has 81 per step)
     from capaman_sim.limits import LIMITS, Limit
 

@@ -6,13 +6,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from capaman_sim.simulation.assembly import close_loops, loop_violation, mjcf_state
 from capaman_sim.cases import all_cases
 from capaman_sim.errors import WorkspaceError
-from capaman_sim.kinematics import (euler_rotation, forward_kinematics, inverse_kinematics,
-                                    loop_residual, platform_motion, rotation_to_quaternion,
-                                    slider_travel)
+from capaman_sim.kinematics import (
+    euler_rotation,
+    forward_kinematics,
+    inverse_kinematics,
+    loop_residual,
+    platform_motion,
+    rotation_to_quaternion,
+    slider_travel,
+)
 from capaman_sim.model import RobotParameters, load_model
+from capaman_sim.simulation.assembly import close_loops, loop_violation, mjcf_state
 
 PARAMS = RobotParameters.from_model(load_model())
 CASES = all_cases()
@@ -107,8 +113,9 @@ def test_mjcf_closed_by_mujoco_has_the_closed_form_pose(model, params, case):
         pose = forward_kinematics(params, alpha)
         np.testing.assert_allclose(data.xpos[platform], pose.position, atol=1e-9)
         np.testing.assert_allclose(data.xmat[platform].reshape(3, 3), pose.rotation, atol=1e-9)
-        np.testing.assert_allclose(qpos[params.layout.slider_qpos],
-                                   slider_travel(params, pose.position, pose.rotation), atol=1e-9)
+        np.testing.assert_allclose(
+            qpos[params.layout.slider_qpos], slider_travel(params, pose.position, pose.rotation), atol=1e-9
+        )
 
 
 def test_analytic_state_closes_the_mjcf_loops(model, params, rng):
@@ -150,10 +157,12 @@ def test_twist_and_its_derivative_agree_with_finite_differences(params, rng):
     at = lambda s: platform_motion(params, s[..., :3], s[..., 3:], accel)  # noqa: E731
     scale = 1e-5  # s along the motion: rate * 1e-5 keeps the step within the 1e-4 rad above
     np.testing.assert_allclose(m.acceleration, derivative(lambda s: at(s).velocity, state, along, scale), atol=1e-6)
-    np.testing.assert_allclose(m.angular_acceleration,
-                               derivative(lambda s: at(s).angular_velocity, state, along, scale), atol=1e-6)
-    np.testing.assert_allclose(m.slider_acceleration,
-                               derivative(lambda s: at(s).slider_velocity, state, along, scale), atol=1e-6)
+    np.testing.assert_allclose(
+        m.angular_acceleration, derivative(lambda s: at(s).angular_velocity, state, along, scale), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        m.slider_acceleration, derivative(lambda s: at(s).slider_velocity, state, along, scale), atol=1e-6
+    )
 
 
 def test_angles_outside_the_crank_range_are_refused(params):

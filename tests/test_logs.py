@@ -33,12 +33,18 @@ def test_log_opens_with_an_independent_reader_and_valid_crcs(recorded):
         summary = reader.get_summary()
         counts = {summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()}
         # 0.2 s at 0.5 ms: one message per step; /tf at 500 Hz (every 4th step); the scene with each /tf
-        assert counts == {**{topic: 401 for topic in STEP_TOPICS}, "/tf": 101, "/scene": 101} and set(counts) == set(TOPICS)
-        schemas = {summary.channels[i].topic: summary.schemas[summary.channels[i].schema_id].name for i in summary.channels}
+        assert counts == {**{topic: 401 for topic in STEP_TOPICS}, "/tf": 101, "/scene": 101} and set(counts) == set(
+            TOPICS
+        )
+        schemas = {
+            summary.channels[i].topic: summary.schemas[summary.channels[i].schema_id].name for i in summary.channels
+        }
         assert schemas["/tf"] == "foxglove.FrameTransforms" and schemas["/scene"] == "foxglove.SceneUpdate"
         assert {a.name for a in reader.iter_attachments()} == {"capaman.xml", "trajectory.json"}
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}["capaman"]
-        assert {"case", "method", "timestep", "integrator", "loop_solref", "kp", "kv", "version_mujoco"} <= set(metadata)
+        assert {"case", "method", "timestep", "integrator", "loop_solref", "kp", "kv", "version_mujoco"} <= set(
+            metadata
+        )
         assert all(idx.compression == "zstd" for idx in summary.chunk_indexes)
         times = [message.log_time for _, channel, message in reader.iter_messages(topics=["/capaman/state"])]
     np.testing.assert_array_equal(np.diff(times), 500_000)  # log_time: the start time plus simulation time (ns)
@@ -59,25 +65,45 @@ def test_log_contents_match_the_replay(recorded, replayed, model):
     states = [m for _, m in contents.messages["/capaman/state"]]
     np.testing.assert_array_equal([m["qpos"] for m in states], fb.qpos)
     np.testing.assert_array_equal([m["qvel"] for m in states], fb.qvel)
-    joints = {name: np.array([m[name] for _, m in contents.messages["/capaman/joints"]])
-              for name in ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", "alpha_dot_sim",
-                           "tau_analytic", "tau_inverse", "tau_sim", "loop_violation_nm")}
-    for name, expected in (("alpha_plan", plan.alpha), ("alpha_dot_plan", plan.alpha_dot),
-                           ("alpha_ddot_plan", plan.alpha_ddot), ("alpha_sim", fb.alpha),
-                           ("alpha_dot_sim", fb.alpha_dot), ("tau_analytic", plan.tau),
-                           ("tau_inverse", replayed.inverse.tau), ("tau_sim", fb.tau),
-                           ("loop_violation_nm", fb.loop_violation * 1e9)):
+    joints = {
+        name: np.array([m[name] for _, m in contents.messages["/capaman/joints"]])
+        for name in (
+            "alpha_plan",
+            "alpha_dot_plan",
+            "alpha_ddot_plan",
+            "alpha_sim",
+            "alpha_dot_sim",
+            "tau_analytic",
+            "tau_inverse",
+            "tau_sim",
+            "loop_violation_nm",
+        )
+    }
+    for name, expected in (
+        ("alpha_plan", plan.alpha),
+        ("alpha_dot_plan", plan.alpha_dot),
+        ("alpha_ddot_plan", plan.alpha_ddot),
+        ("alpha_sim", fb.alpha),
+        ("alpha_dot_sim", fb.alpha_dot),
+        ("tau_analytic", plan.tau),
+        ("tau_inverse", replayed.inverse.tau),
+        ("tau_sim", fb.tau),
+        ("loop_violation_nm", fb.loop_violation * 1e9),
+    ):
         np.testing.assert_array_equal(joints[name], expected, err_msg=name)
-    energy = {name: contents.series("/capaman/energy", name) for name in
-              ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")}
+    energy = {
+        name: contents.series("/capaman/energy", name)
+        for name in ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")
+    }
     potential, kinetic = mechanical_energy(model, plan.qpos, plan.qvel)
     np.testing.assert_array_equal(energy["mechanical_sim"], fb.energy)
     np.testing.assert_allclose(energy["mechanical_plan"], potential + kinetic, rtol=0, atol=1e-13)
     for side, tau, rate in (("analytic", plan.tau, plan.alpha_dot), ("sim", fb.tau, fb.alpha_dot)):
         power = np.sum(tau * rate, axis=1)
         np.testing.assert_allclose(energy[f"power_{side}"], power, rtol=0, atol=1e-13)
-        np.testing.assert_allclose(energy[f"work_{side}"], cumulative_trapezoid(power, fb.t, initial=0.0),
-                                   rtol=0, atol=1e-13, err_msg=side)
+        np.testing.assert_allclose(
+            energy[f"work_{side}"], cumulative_trapezoid(power, fb.t, initial=0.0), rtol=0, atol=1e-13, err_msg=side
+        )
 
 
 def _protobuf_fields(data: bytes):
@@ -90,12 +116,12 @@ def _protobuf_fields(data: bytes):
         if kind == 0:
             value, i = _varint(data, i)
         elif kind == 1:
-            value, i = struct.unpack("<d", data[i:i + 8])[0], i + 8
+            value, i = struct.unpack("<d", data[i : i + 8])[0], i + 8
         elif kind == 2:
             size, i = _varint(data, i)
-            value, i = data[i:i + size], i + size
+            value, i = data[i : i + size], i + size
         elif kind == 5:
-            value, i = struct.unpack("<f", data[i:i + 4])[0], i + 4
+            value, i = struct.unpack("<f", data[i : i + 4])[0], i + 4
         else:
             raise ValueError(f"wire type {kind}")
         yield number, value
@@ -123,9 +149,11 @@ def _frame_transforms(message: bytes) -> dict:
         fields = dict(_protobuf_fields(transform))
         xyz = dict(_protobuf_fields(fields.get(4, b"")))
         quat = dict(_protobuf_fields(fields[5])) if 5 in fields else {4: 1.0}
-        frames[fields[3].decode()] = (fields.get(2, b"").decode(),
-                                      np.array([xyz.get(k, 0.0) for k in (1, 2, 3)]),
-                                      np.array([quat.get(k, 0.0) for k in (4, 1, 2, 3)]))
+        frames[fields[3].decode()] = (
+            fields.get(2, b"").decode(),
+            np.array([xyz.get(k, 0.0) for k in (1, 2, 3)]),
+            np.array([quat.get(k, 0.0) for k in (4, 1, 2, 3)]),
+        )
     return frames
 
 
@@ -146,8 +174,9 @@ def test_tf_gives_every_bodys_pose_as_mujoco_computes_it(recorded, replayed, mod
     # /tf, composed from each frame up to world (flat or as a tree), against MuJoCo's own body
     # poses at the replay's states, at sampled steps
     with recorded[0].open("rb") as stream:
-        messages = [(message.log_time, message.data)
-                    for _, _, message in make_reader(stream).iter_messages(topics=["/tf"])]
+        messages = [
+            (message.log_time, message.data) for _, _, message in make_reader(stream).iter_messages(topics=["/tf"])
+        ]
     qpos, timestep = replayed.feedback.qpos, replayed.feedback.timestep
     # /tf goes at a display rate: each message belongs to the step at its time from the first
     steps = [round((log_time - messages[0][0]) / (1e9 * timestep)) for log_time, _ in messages]
@@ -161,8 +190,9 @@ def test_tf_gives_every_bodys_pose_as_mujoco_computes_it(recorded, replayed, mod
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
             position, rotation = _world_pose(frames, name)
             np.testing.assert_allclose(position, data.xpos[body], rtol=0, atol=1e-12, err_msg=f"step {n} {name}")
-            np.testing.assert_allclose(rotation, data.xmat[body].reshape(3, 3), rtol=0, atol=1e-12,
-                                       err_msg=f"step {n} {name}")
+            np.testing.assert_allclose(
+                rotation, data.xmat[body].reshape(3, 3), rtol=0, atol=1e-12, err_msg=f"step {n} {name}"
+            )
 
 
 def test_resimulating_from_the_log_alone_is_identical(recorded):
@@ -270,9 +300,11 @@ def test_the_opengl_backend_is_chosen_before_mujoco_is_imported():
     import subprocess
     import sys
 
-    code = ("import os, sys; from capaman_sim.recording.gl import select_backend; "
-            "chosen = select_backend(); import mujoco; print(chosen, os.environ['MUJOCO_GL'], "
-            "select_backend())")
+    code = (
+        "import os, sys; from capaman_sim.recording.gl import select_backend; "
+        "chosen = select_backend(); import mujoco; print(chosen, os.environ['MUJOCO_GL'], "
+        "select_backend())"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert result.returncode == 0, result.stderr
@@ -290,8 +322,11 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
     from capaman_sim.trajectory import CubicBSplineTrajectory
     from validate.verdict import log_start_window, recorded_torque_agreement, summarise
 
-    trajectory = (CubicBSplineTrajectory.from_points(np.full((3, 8), np.radians(90.0)), 0.05) if motion == "holding still"
-                  else cases[0].initial_trajectory())
+    trajectory = (
+        CubicBSplineTrajectory.from_points(np.full((3, 8), np.radians(90.0)), 0.05)
+        if motion == "holding still"
+        else cases[0].initial_trajectory()
+    )
     settings = ReplaySettings()
     log = replay_log(tmp_path / "run.mcap", model, default_model_path().read_text(), trajectory, settings)
     verdict = summarise(replay_trajectory(model, params, trajectory, settings, open_loop=False, recorder=log.recording))
@@ -299,7 +334,13 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
     assert log_start_window(recorded) == verdict.figures["start_window"]
     played = recorded_torque_agreement(recorded, log_start_window(recorded))
     figures = verdict.figures
-    assert played == pytest.approx({"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
-                                    "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
-                                    "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
-                                    "max_loop_violation": figures["feedback_loop_violation"]}, rel=1e-12, abs=0)
+    assert played == pytest.approx(
+        {
+            "rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
+            "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
+            "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
+            "max_loop_violation": figures["feedback_loop_violation"],
+        },
+        rel=1e-12,
+        abs=0,
+    )

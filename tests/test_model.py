@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from capaman_sim.simulation.assembly import close_loops, home_qpos, loop_constraints, loop_violation
 from capaman_sim.errors import ModelError
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
+from capaman_sim.simulation.assembly import close_loops, home_qpos, loop_constraints, loop_violation
 
 
 def _constraint_rank(model, qpos):
@@ -57,9 +57,12 @@ def test_inertias_match_shapes_and_densities(model, params):
     np.testing.assert_allclose(params.slider_mass, 7850 * 0.04 * 0.03 * 0.02, rtol=1e-9)
     np.testing.assert_allclose(params.platform_com, 0, atol=1e-15)
     moving = model.body_mass.sum()
-    assert moving == pytest.approx(params.platform_mass + params.translating_mass.sum()
-                                   + 2 * sum(model.body_mass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"crank_{k}")]
-                                             for k in (1, 2, 3)), rel=1e-12)
+    assert moving == pytest.approx(
+        params.platform_mass
+        + params.translating_mass.sum()
+        + 2 * sum(model.body_mass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"crank_{k}")] for k in (1, 2, 3)),
+        rel=1e-12,
+    )
 
 
 def test_missing_model_file_is_refused():
@@ -84,15 +87,19 @@ def _edited_model(tmp_path, old, new):
 
 
 def test_a_model_that_is_not_a_parallelogram_is_refused(tmp_path):
-    model = _edited_model(tmp_path, '<site name="follower_C_1" pos="0 0 0.08"/>',
-                          '<site name="follower_C_1" pos="0 0 0.09"/>')
+    model = _edited_model(
+        tmp_path, '<site name="follower_C_1" pos="0 0 0.08"/>', '<site name="follower_C_1" pos="0 0 0.09"/>'
+    )
     with pytest.raises(ModelError, match="parallelogram"):
         RobotParameters.from_model(model)
 
 
 def test_a_crank_ref_that_is_not_alpha_is_refused(tmp_path):
-    model = _edited_model(tmp_path, '<joint name="crank_2" class="crank" ref="1.5707963267948966"/>',
-                          '<joint name="crank_2" class="crank" ref="0"/>')
+    model = _edited_model(
+        tmp_path,
+        '<joint name="crank_2" class="crank" ref="1.5707963267948966"/>',
+        '<joint name="crank_2" class="crank" ref="0"/>',
+    )
     with pytest.raises(ModelError, match="crank_2's ref"):
         RobotParameters.from_model(model)
 
@@ -109,9 +116,11 @@ def test_a_changed_robot_is_read_not_assumed(tmp_path):
     text = text.replace('<body name="platform" pos="0 0 0.13">', '<body name="platform" pos="0 0 0.15">')
     for k in (1, 2, 3):
         text = text.replace(f'<body name="slider_{k}" pos="0 0.1 0.05">', f'<body name="slider_{k}" pos="0 0.1 0.07">')
-        text = text.replace(f'<geom name="bar_{k}" type="cylinder" fromto="0 0.1 0 0 0.1 0.05"',
-                            f'<geom name="bar_{k}" type="cylinder" fromto="0 0.1 0 0 0.1 0.07"')
-    text = text.replace('0 0 0.13 1 0 0 0', '0 0 0.15 1 0 0 0')
+        text = text.replace(
+            f'<geom name="bar_{k}" type="cylinder" fromto="0 0.1 0 0 0.1 0.05"',
+            f'<geom name="bar_{k}" type="cylinder" fromto="0 0.1 0 0 0.1 0.07"',
+        )
+    text = text.replace("0 0 0.13 1 0 0 0", "0 0 0.15 1 0 0 0")
     text = text.replace('size="0.12 0.005" rgba', 'size="0.12 0.005" density="5400" rgba')
     path = tmp_path / "taller.xml"
     path.write_text(text)
@@ -137,6 +146,7 @@ def _set(kind, name, **values):
         element = getattr(spec, kind)(name)
         for key, value in values.items():
             setattr(element, key, value)
+
     return edit
 
 
@@ -190,28 +200,32 @@ def _no_room(spec):  # margins that leave nothing of the crank's range
     spec.joint("crank_2").margin = 1.3
 
 
-@pytest.mark.parametrize("edit,message", [
-    (_set("actuator", "motor_2", gainprm=[2] + [0] * 9), "actuator 'motor_2' has gain 2"),
-    (_position_servo, "actuator 'motor_1' has gain 100"),
-    (_damped_motor, "actuator 'motor_3' has bias terms (biasprm 0 0 -0.05)"),
-    (_filtered_motor, "actuator 'motor_2' has activation dynamics"),
-    (_no_actuation_flag, "actuation (the motors) disabled"),
-    (_no_room, "joint 'crank_2' has margin 1.3 that leaves nothing of its range"),
-    (_delete("equality", "ball_2"), "no connect closes the loop slider_H_2 - platform_H_2"),
-    (_delete("equality", "parallelogram_1"), "no connect closes the loop coupler_C_1 - follower_C_1"),
-    (_extra_weld, "is not one of the six loop connects"),
-    (_set("equality", "ball_3", active=False), "loop connect 'ball_3' is inactive"),
-    (_set("actuator", "motor_1", target="follower_1"), "no actuators drive crank_1"),
-    (_second_motor, "2 actuators drive crank_1"),
-    (_motor_on_a_slider, "4 actuators"),
-    (_set("actuator", "motor_2", gear=[2, 0, 0, 0, 0, 0]), "actuator 'motor_2' has gear 2"),
-    (_set("actuator", "motor_3", armature=0.01), "actuator 'motor_3' has armature or damping"),
-    (_wrist, "unexpected joint 'wrist'"),
-    (_touching_links, "contacts are enabled between geoms 'coupler_1' and 'follower_1'"),
-    (_set("body", "platform", gravcomp=1.0), "gravity compensation"),
-    (_set("joint", "platform", armature=0.1), "joint 'platform' has armature"),
-    (_no_gravity_flag, "gravity disabled"),
-], ids=lambda x: x if isinstance(x, str) else "")
+@pytest.mark.parametrize(
+    "edit,message",
+    [
+        (_set("actuator", "motor_2", gainprm=[2] + [0] * 9), "actuator 'motor_2' has gain 2"),
+        (_position_servo, "actuator 'motor_1' has gain 100"),
+        (_damped_motor, "actuator 'motor_3' has bias terms (biasprm 0 0 -0.05)"),
+        (_filtered_motor, "actuator 'motor_2' has activation dynamics"),
+        (_no_actuation_flag, "actuation (the motors) disabled"),
+        (_no_room, "joint 'crank_2' has margin 1.3 that leaves nothing of its range"),
+        (_delete("equality", "ball_2"), "no connect closes the loop slider_H_2 - platform_H_2"),
+        (_delete("equality", "parallelogram_1"), "no connect closes the loop coupler_C_1 - follower_C_1"),
+        (_extra_weld, "is not one of the six loop connects"),
+        (_set("equality", "ball_3", active=False), "loop connect 'ball_3' is inactive"),
+        (_set("actuator", "motor_1", target="follower_1"), "no actuators drive crank_1"),
+        (_second_motor, "2 actuators drive crank_1"),
+        (_motor_on_a_slider, "4 actuators"),
+        (_set("actuator", "motor_2", gear=[2, 0, 0, 0, 0, 0]), "actuator 'motor_2' has gear 2"),
+        (_set("actuator", "motor_3", armature=0.01), "actuator 'motor_3' has armature or damping"),
+        (_wrist, "unexpected joint 'wrist'"),
+        (_touching_links, "contacts are enabled between geoms 'coupler_1' and 'follower_1'"),
+        (_set("body", "platform", gravcomp=1.0), "gravity compensation"),
+        (_set("joint", "platform", armature=0.1), "joint 'platform' has armature"),
+        (_no_gravity_flag, "gravity disabled"),
+    ],
+    ids=lambda x: x if isinstance(x, str) else "",
+)
 def test_what_the_analytic_model_does_not_describe_is_refused_in_one_line(edit, message):
     from model_variants import edited_model
 
@@ -238,8 +252,11 @@ def test_the_motors_torque_limits_are_read_and_intersected(params):
     np.testing.assert_array_equal(params.torque_limit, [[-4, 4]] * 3)  # the shipped gearmotors
     limited = RobotParameters.from_model(edited_model(_limited))
     np.testing.assert_array_equal(limited.torque_limit, [[-0.5, 0.5], [-0.3, 0.7], [-0.2, 0.25]])
-    unlimited = RobotParameters.from_model(edited_model(
-        *(_set("actuator", f"motor_{k}", forcelimited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3))))
+    unlimited = RobotParameters.from_model(
+        edited_model(
+            *(_set("actuator", f"motor_{k}", forcelimited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3))
+        )
+    )
     assert np.all(np.isinf(unlimited.torque_limit)) and np.all(unlimited.torque_limit[:, 0] < 0)
 
 
@@ -266,8 +283,9 @@ def test_the_crank_range_is_every_joint_range_of_the_leg_mapped_to_alpha_less_it
     crank_margin = RobotParameters.from_model(edited_model(_set("joint", "crank_3", margin=np.radians(10.0))))
     np.testing.assert_allclose(np.degrees(crank_margin.crank_range[2]), [30, 150], atol=1e-12)
     # no range at all: unlimited, and sin alpha is no longer taken from cos alpha
-    free = RobotParameters.from_model(edited_model(
-        *(_set("joint", f"crank_{k}", limited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3))))
+    free = RobotParameters.from_model(
+        edited_model(*(_set("joint", f"crank_{k}", limited=mujoco.mjtLimited.mjLIMITED_FALSE) for k in (1, 2, 3)))
+    )
     assert np.all(np.isinf(free.crank_range)) and free.crank_range_joint[0] == (None, None)
     assert params.structure.sin_from_cos and not free.structure.sin_from_cos
 
@@ -286,8 +304,11 @@ def test_a_tilted_base_and_an_unnamed_joint_are_named_as_they_are():
         body.add_joint(type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0])
 
-    for edit, message in ((tilted, "base_1 is tilted by 11.5 deg"), (turned, "base_1 is rotated by 5.730 deg about Z"),
-                          (unnamed, "unexpected joint '#13 (unnamed) on body #17, a child of platform'")):
+    for edit, message in (
+        (tilted, "base_1 is tilted by 11.5 deg"),
+        (turned, "base_1 is rotated by 5.730 deg about Z"),
+        (unnamed, "unexpected joint '#13 (unnamed) on body #17, a child of platform'"),
+    ):
         with pytest.raises(ModelError) as info:
             RobotParameters.from_model(edited_model(edit))
         assert message in str(info.value) and "None" not in str(info.value), str(info.value)

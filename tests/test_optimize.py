@@ -8,7 +8,15 @@ import pytest
 from capaman.cli import main
 from capaman_sim.errors import CapamanError
 from capaman_sim.trajectory import CubicBSplineTrajectory, check_bounds
-from optimize.methods import Tracker, finite_difference_gradient, run_cmaes, run_ga, run_method, run_slsqp, run_timescale
+from optimize.methods import (
+    Tracker,
+    finite_difference_gradient,
+    run_cmaes,
+    run_ga,
+    run_method,
+    run_slsqp,
+    run_timescale,
+)
 from optimize.pareto import epsilon_constraint, hypervolume
 from optimize.problem import TrajectoryProblem, check_weights
 
@@ -60,7 +68,9 @@ def test_rest_accel_genes_fix_end_angles_rates_and_accelerations(params, cases, 
     np.testing.assert_allclose(problem.encode(trajectory), x, atol=1e-15)
     # its initial genes are the case's rest-accel trajectory, scored against the paper's E0 and T0
     initial = problem.decode(problem.initial_x())
-    np.testing.assert_array_equal(initial.control_points, cases[1].initial_trajectory(n_points=10, rest="accel").control_points)
+    np.testing.assert_array_equal(
+        initial.control_points, cases[1].initial_trajectory(n_points=10, rest="accel").control_points
+    )
     assert problem.E0 == TrajectoryProblem(params, cases[1], n_points=10).E0
     # the closest N_p = 80 rest-accel spline on the grid reproduces a rest-accel optimum
     full = TrajectoryProblem(params, cases[1], rest="accel")
@@ -72,8 +82,24 @@ def test_rest_accel_genes_fix_end_angles_rates_and_accelerations(params, cases, 
 
 
 def test_optimize_rest_accel_command_records_the_condition(capsys, tmp_path):
-    assert main(["optimize", "--case", "1", "--method", "cmaes", "--budget", "400", "--rest", "accel",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--case",
+                "1",
+                "--method",
+                "cmaes",
+                "--budget",
+                "400",
+                "--rest",
+                "accel",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     document = json.loads((tmp_path / "case1_cmaes_restaccel_budget400_seed0.json").read_text())
     assert document["rest"] == "accel" and document["settings"]["rest"] == "accel" and document["n_points"] == 10
     trajectory = CubicBSplineTrajectory.from_dict(document)
@@ -108,8 +134,9 @@ def test_bound_violation_is_measured_on_the_grid(problem):
     assert violation > 0.05 and np.isinf(problem.evaluate(x).objective[0])
 
 
-@pytest.mark.parametrize("weights,message", [((-0.1, 1.0), "non-negative"), ((0, 0), "not both zero"),
-                                             (("a", 1), "two numbers")])
+@pytest.mark.parametrize(
+    "weights,message", [((-0.1, 1.0), "non-negative"), ((0, 0), "not both zero"), (("a", 1), "two numbers")]
+)
 def test_bad_weights(weights, message):
     with pytest.raises(CapamanError, match=message):
         check_weights(weights)
@@ -152,7 +179,9 @@ def test_gradient_agrees_with_a_fourth_order_difference(params, cases):
     h = 1e-4
     n = len(x)
     f = lambda y: tracker.penalised_f(y)  # noqa: E731
-    ref = (-f(x + 2 * h * np.eye(n)) + 8 * f(x + h * np.eye(n)) - 8 * f(x - h * np.eye(n)) + f(x - 2 * h * np.eye(n))) / (12 * h)
+    ref = (
+        -f(x + 2 * h * np.eye(n)) + 8 * f(x + h * np.eye(n)) - 8 * f(x - h * np.eye(n)) + f(x - 2 * h * np.eye(n))
+    ) / (12 * h)
     np.testing.assert_allclose(grad, ref, rtol=1e-5, atol=1e-7 * np.abs(ref).max())
 
 
@@ -188,8 +217,24 @@ def test_deterministic_methods_record_and_name_no_seed(params, cases, capsys, tm
         np.testing.assert_array_equal(first.control_points, again.control_points)
         assert first.seed is None and again.seed is None
     for method in ("timescale", "slsqp", "cmaes"):
-        assert main(["optimize", "--case", "1", "--method", method, "--seed", "5", "--budget", "200",
-                     "--out", str(tmp_path)]) == 0
+        assert (
+            main(
+                [
+                    "optimize",
+                    "--case",
+                    "1",
+                    "--method",
+                    method,
+                    "--seed",
+                    "5",
+                    "--budget",
+                    "200",
+                    "--out",
+                    str(tmp_path),
+                ]
+            )
+            == 0
+        )
     capsys.readouterr()
     names = sorted(p.name for p in tmp_path.glob("*.json"))
     assert names == ["case1_cmaes_budget200_seed5.json", "case1_slsqp_budget200.json", "case1_timescale_budget200.json"]
@@ -217,8 +262,9 @@ def test_a_budget_below_a_methods_minimum_is_refused_and_every_budget_is_kept(pa
 
     case, minimum = load_case(number), MINIMUM_BUDGETS[method, number]
     for budget in (1, minimum - 1):
-        with pytest.raises(CapamanError, match=f"a {method} budget of {budget} evaluations? is below its minimum of "
-                                               f"{minimum}: "):
+        with pytest.raises(
+            CapamanError, match=f"a {method} budget of {budget} evaluations? is below its minimum of {minimum}: "
+        ):
             run_method(method, params, case, budget=budget)
     for budget in (minimum, minimum + 7):  # a run named with a budget never spends more
         result = run_method(method, params, case, budget=budget)
@@ -232,7 +278,9 @@ def test_optimize_command_refuses_a_budget_below_the_minimum_in_one_line(capsys,
     for method, minimum in (("timescale", 66), ("slsqp", 68), ("cmaes", 75)):
         assert main(["optimize", "--case", "1", "--method", method, "--budget", "1", "--out", str(tmp_path)]) == 2
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and f"a {method} budget of 1 evaluation is below its minimum of {minimum}" in err, err
+        assert err.count("\n") == 1 and f"a {method} budget of 1 evaluation is below its minimum of {minimum}" in err, (
+            err
+        )
     assert not list(tmp_path.iterdir())  # nothing named budget1
 
 
@@ -268,8 +316,21 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     assert "slsqp" in out and "Beside the paper" in out
     path = tmp_path / "case4_slsqp_budget1500.json"  # a budget not at its default names the file
     document = json.loads(path.read_text())
-    for key in ("case", "method", "seed", "weights", "T", "objective", "energy", "E0", "T0", "control_points",
-                "settings", "versions", "history"):
+    for key in (
+        "case",
+        "method",
+        "seed",
+        "weights",
+        "T",
+        "objective",
+        "energy",
+        "E0",
+        "T0",
+        "control_points",
+        "settings",
+        "versions",
+        "history",
+    ):
         assert key in document
     assert document["rest"] == "velocity"
     # E, E0 and f on the check grid, 20 times finer than the 201 samples searched on, whose own
@@ -283,8 +344,9 @@ def test_optimize_command_writes_results_that_evaluate_reproduces(model, params,
     energy = mujoco_absolute_work(model, params, trajectory, samples)
     assert document["energy"]["absolute"] == pytest.approx(energy, rel=1e-11)
     k1, k2 = document["weights"]
-    assert document["objective"] == pytest.approx(k1 * energy / document["E0"] + k2 * document["T"] / document["T0"],
-                                                  rel=1e-11)
+    assert document["objective"] == pytest.approx(
+        k1 * energy / document["E0"] + k2 * document["T"] / document["T0"], rel=1e-11
+    )
     # evaluate --trajectory on the result's own grid by default: the same E and T
     evaluated = tmp_path / "evaluated.json"
     assert main(["evaluate", "--trajectory", str(path), "--json", str(evaluated)]) == 0
@@ -299,12 +361,28 @@ def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cas
     for weights in ((1e308, 1e308), (1.7e308, 1.7e308)):  # K1 + K2, f of the initial trajectory, is inf
         with pytest.raises(CapamanError, match="overflow f = K1 E/E0 \\+ K2 T/T0"):
             check_weights(weights)
-        assert main(["optimize", "--case", "1", "--method", "timescale", "--weights", *map(str, weights),
-                     "--out", str(tmp_path)]) == 2
+        assert (
+            main(
+                [
+                    "optimize",
+                    "--case",
+                    "1",
+                    "--method",
+                    "timescale",
+                    "--weights",
+                    *map(str, weights),
+                    "--out",
+                    str(tmp_path),
+                ]
+            )
+            == 2
+        )
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "weights" in err, err
     # K1 + K2 finite, but f of a short motion is not: no result of it
-    problem = TrajectoryProblem(params, cases[0], weights=(1e308, 0.5e308), limits={"mode": "none"})  # 0.1 s: 838 rad/s^2
+    problem = TrajectoryProblem(
+        params, cases[0], weights=(1e308, 0.5e308), limits={"mode": "none"}
+    )  # 0.1 s: 838 rad/s^2
     with pytest.raises(CapamanError, match="case 1 timescale: f of eq. 13 = inf is not finite"):
         make_result(problem, "timescale", problem.initial_x(0.1), None, 1, 0.0, [], {})
     outside = problem.initial_x()
@@ -313,8 +391,10 @@ def test_weights_that_overflow_f_and_non_finite_results_are_one_line(params, cas
         make_result(problem, "timescale", outside, None, 1, 0.0, [], {})
     # a result document is strict JSON: a number that is not finite is refused where it is, nothing written
     good = make_result(problem, "timescale", problem.initial_x(), None, 1, 0.0, [], {}).to_json()
-    for key, bad, where in (("objective", float("inf"), "objective"),
-                            ("extra", {"stages": [{"f": float("nan")}]}, "extra.stages[0].f")):
+    for key, bad, where in (
+        ("objective", float("inf"), "objective"),
+        ("extra", {"stages": [{"f": float("nan")}]}, "extra.stages[0].f"),
+    ):
         path = tmp_path / f"bad_{key}.json"
         with pytest.raises(CapamanError) as refused:
             save_document(path, dict(good, **{key: bad}))
@@ -333,8 +413,10 @@ def test_an_empty_output_folder_is_refused_before_any_run(capsys, tmp_path, monk
     assert err.startswith("capaman: error: ") and err.count("\n") == 1 and "empty" in err and not out, err
     ran = []
     with pytest.raises(CapamanError, match="the output folder is empty"):
-        run_sweep([{"case": 1, "method": "timescale", "out": str(tmp_path)}, {"case": 1, "method": "timescale", "out": " "}],
-                  progress=lambda *args: ran.append(args))
+        run_sweep(
+            [{"case": 1, "method": "timescale", "out": str(tmp_path)}, {"case": 1, "method": "timescale", "out": " "}],
+            progress=lambda *args: ran.append(args),
+        )
     assert not ran and not list(tmp_path.iterdir())
 
 
@@ -342,7 +424,8 @@ def test_optimize_command_bad_input(capsys, tmp_path):
     for argv, message in [
         (["--weights", "-1", "1"], "--weights: -1 is outside the limit 0..1,000,000"),
         (["--weights", "0", "0"], "not both zero"),
-        (["--method", "annealing"], "unknown method"), (["--budget", "0"], "--budget: 0 is outside the limit 1..2,000,000"),
+        (["--method", "annealing"], "unknown method"),
+        (["--budget", "0"], "--budget: 0 is outside the limit 1..2,000,000"),
     ]:
         assert main(["optimize", "--case", "1", *argv, "--out", str(tmp_path)]) == 2
         err = capsys.readouterr().err
@@ -356,7 +439,10 @@ def test_optimize_command_bad_input(capsys, tmp_path):
 def test_a_sweep_checks_every_budget_before_any_run(tmp_path, capsys):
     # --method all at 100 evaluations: time scaling could run, the GA cannot (one generation is 200);
     # nothing runs, nothing is written, and the one line names the GA's minimum
-    for argv in (["--case", "1", "--method", "all", "--budget", "100"], ["--case", "all", "--method", "cmaes", "--budget", "76"]):
+    for argv in (
+        ["--case", "1", "--method", "all", "--budget", "100"],
+        ["--case", "all", "--method", "cmaes", "--budget", "76"],
+    ):
         out = tmp_path / argv[3]
         assert main(["optimize", *argv, "--out", str(out)]) == 2
         err = capsys.readouterr().err
@@ -365,6 +451,7 @@ def test_a_sweep_checks_every_budget_before_any_run(tmp_path, capsys):
 
 
 # -- the robot's limits as constraints (optimize.limits) ----------------------------------------
+
 
 def _limited(params, torque=None, slider=None):
     import dataclasses
@@ -378,9 +465,8 @@ def _limited(params, torque=None, slider=None):
 
 
 def _peaks(params, result):
-    from optimize.limits import knot_accelerations
-
     from capaman_sim.evaluation import evaluate_trajectory
+    from optimize.limits import knot_accelerations
 
     trajectory = result.trajectory
     evaluation = evaluate_trajectory(params, trajectory, result.settings["samples"])
@@ -477,8 +563,24 @@ def test_a_case_whose_ends_leave_a_joint_range_is_refused_in_one_line(params, ca
 def test_the_command_line_sets_and_relaxes_the_limits_and_names_the_results(capsys, tmp_path):
     out = tmp_path / "out"
     assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--limits", "none"]) == 0
-    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--max-accel", "20000",
-                 "--torque-limit", "3"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--case",
+                "1",
+                "--method",
+                "timescale",
+                "--out",
+                str(out),
+                "--max-accel",
+                "20000",
+                "--torque-limit",
+                "3",
+            ]
+        )
+        == 0
+    )
     assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
     assert names == ["case1_timescale.json", "case1_timescale_limamax20000-tau3.json", "case1_timescale_limnone.json"]
@@ -494,9 +596,11 @@ def test_the_command_line_sets_and_relaxes_the_limits_and_names_the_results(caps
 def test_a_case_file_sets_the_limits(params, tmp_path):
     from capaman_sim.cases import load_case
 
-    text = (tmp_path / "slow.toml")
-    text.write_text('title = "slow"\nstart_deg = [50, 50, 50]\nend_deg = [130, 130, 130]\nequal_legs = [[1, 2, 3]]\n'
-                    'weights = [0.8, 0.2]\nT0 = 0.3\nmax_accel_deg = 5000\ntorque_limit = "inf"\n')
+    text = tmp_path / "slow.toml"
+    text.write_text(
+        'title = "slow"\nstart_deg = [50, 50, 50]\nend_deg = [130, 130, 130]\nequal_legs = [[1, 2, 3]]\n'
+        'weights = [0.8, 0.2]\nT0 = 0.3\nmax_accel_deg = 5000\ntorque_limit = "inf"\n'
+    )
     problem = TrajectoryProblem(params, load_case(str(text)))
     assert problem.limits.accel == pytest.approx(np.radians(5000.0)) and not problem.limits.torque_active
     text.write_text(text.read_text().replace("5000", "-1"))

@@ -5,10 +5,10 @@ import pytest
 
 from capaman_sim.cases import load_case
 from capaman_sim.errors import CapamanError
+from cli_run import one_line_error
 from optimize.methods import run_slsqp
 from optimize.pareto import epsilon_constraint, nsga2
 from optimize.problem import E0_FLOOR, TrajectoryProblem
-from cli_run import one_line_error
 
 STILL = "start_deg = [70.0, 70.0, 70.0]\nend_deg = [70.0, 70.0, 70.0]\nT0 = 0.5\n"
 ONE_LEG_STILL = "start_deg = [60.0, 70.0, 60.0]\nend_deg = [110.0, 70.0, 110.0]\nT0 = 0.5\n"
@@ -19,14 +19,17 @@ def test_a_case_that_does_not_move_is_refused_in_one_line(params, capsys, tmp_pa
     still = tmp_path / "still.toml"
     still.write_text(STILL)
     floor = E0_FLOOR * params.torque_scale
-    for argv in (["optimize", "--case", still, "--method", "timescale", "--out", tmp_path / "o"],
-                 ["pareto", "--case", still, "--budget", "300", "--out", tmp_path / "p"]):
+    for argv in (
+        ["optimize", "--case", still, "--method", "timescale", "--out", tmp_path / "o"],
+        ["pareto", "--case", still, "--budget", "300", "--out", tmp_path / "p"],
+    ):
         err = one_line_error(capsys, *argv)
         assert "absolute energy E0 = " in err and f"is below {floor:.3g} J" in err and "does not move" in err, err
     assert not (tmp_path / "o").exists() or not list((tmp_path / "o").iterdir())
     # signed work cancels on case 1 (it ends at its start height): refused whatever its round-off sign
-    err = one_line_error(capsys, "optimize", "--case", "1", "--energy", "signed", "--method", "timescale",
-                         "--out", tmp_path / "o")
+    err = one_line_error(
+        capsys, "optimize", "--case", "1", "--energy", "signed", "--method", "timescale", "--out", tmp_path / "o"
+    )
     assert "signed energy E0 = " in err and "signed work cancels" in err
     # the copper measure of a case that holds still is the holding torque's, a real number
     problem = TrajectoryProblem(params, load_case(still), measure="copper")

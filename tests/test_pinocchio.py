@@ -30,8 +30,9 @@ def pinocchio_figures(params):
         trajectory = case.initial_trajectory()
         t = np.linspace(0.0, case.T0, 61)
         ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
-        figures[case.name] = max_rel(pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, t), ours,
-                                     params.torque_scale)
+        figures[case.name] = max_rel(
+            pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, t), ours, params.torque_scale
+        )
     return figures
 
 
@@ -86,12 +87,16 @@ COMPILER = '<compiler angle="radian" autolimits="true" inertiafromgeom="true"/>'
 PLATFORM_GEOM = '<geom name="platform" type="cylinder"'
 
 
-@pytest.mark.parametrize("old,new", [
-    # an <inertial> MuJoCo ignores under inertiafromgeom="true" (Pinocchio read it: 3.7e-2 off)
-    (PLATFORM_GEOM, '<inertial pos="0 0 0.01" mass="2" diaginertia="0.01 0.01 0.02"/>' + PLATFORM_GEOM),
-    # every mass rescaled by the compiler to 5 kg in all (Pinocchio read the unscaled ones: 2.2e-1 off)
-    (COMPILER, COMPILER.replace('inertiafromgeom="true"', 'inertiafromgeom="true" settotalmass="5"')),
-], ids=["ignored-inertial", "settotalmass"])
+@pytest.mark.parametrize(
+    "old,new",
+    [
+        # an <inertial> MuJoCo ignores under inertiafromgeom="true" (Pinocchio read it: 3.7e-2 off)
+        (PLATFORM_GEOM, '<inertial pos="0 0 0.01" mass="2" diaginertia="0.01 0.01 0.02"/>' + PLATFORM_GEOM),
+        # every mass rescaled by the compiler to 5 kg in all (Pinocchio read the unscaled ones: 2.2e-1 off)
+        (COMPILER, COMPILER.replace('inertiafromgeom="true"', 'inertiafromgeom="true" settotalmass="5"')),
+    ],
+    ids=["ignored-inertial", "settotalmass"],
+)
 def test_pinocchio_reads_the_inertias_mujoco_compiled(tmp_path, old, new):
     from capaman_sim.model import RobotParameters, load_model
 
@@ -102,7 +107,8 @@ def test_pinocchio_reads_the_inertias_mujoco_compiled(tmp_path, old, new):
     params = RobotParameters.from_model(load_model(path))
     theirs = pinocchio_model(path)
     assert sum(theirs.inertias[i].mass for i in range(theirs.njoints)) == pytest.approx(
-        load_model(path).body_mass.sum(), rel=1e-12)
+        load_model(path).body_mass.sum(), rel=1e-12
+    )
     case = all_cases()[0]
     trajectory = case.initial_trajectory()
     t = np.linspace(0.0, case.T0, 31)

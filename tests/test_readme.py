@@ -14,7 +14,9 @@ def test_the_quick_start_is_the_two_commands_first():
     text = README.read_text()
     first = re.search(r"```bash\n(.*?)```", text, re.S).group(1).splitlines()
     assert [line.split("#")[0].strip() for line in first] == [
-        "bash scripts/setup.sh && capaman reproduce", "bash scripts/setup.sh && python3 -m pytest -q"]
+        "bash scripts/setup.sh && capaman reproduce",
+        "bash scripts/setup.sh && python3 -m pytest -q",
+    ]
 
 
 def test_the_python_snippets_run(tmp_path, monkeypatch, capsys):

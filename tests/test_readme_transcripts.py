@@ -24,7 +24,9 @@ README = ROOT / "README.md"
 PAGES = (README, ROOT / "docs" / "cli.md")  # every transcript a user reads: the README's, then the reference's
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 # lines that hold a wall time: "in 0.44 s", a table row under a "wall (s)" header, a compile time
-TIMED = re.compile(r" in \d+(?:\.\d+)? s\b|\d s \(| s, [\d.]+ evaluations/s|^\S+\s+\S+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|no)$")
+TIMED = re.compile(
+    r" in \d+(?:\.\d+)? s\b|\d s \(| s, [\d.]+ evaluations/s|^\S+\s+\S+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|no)$"
+)
 ANNOTATION = re.compile(r"\s+\(stderr\)$")
 
 
@@ -74,8 +76,11 @@ def unmatched(shown: list[str], printed: list[str]) -> list[str]:
 
 
 def test_there_are_transcripts_of_the_main_commands():
-    commands = [words[1] if not words[1].startswith("--") else words[3]
-                for words in (command.split() for command, _ in transcripts()) if words[0] == "capaman"]
+    commands = [
+        words[1] if not words[1].startswith("--") else words[3]
+        for words in (command.split() for command, _ in transcripts())
+        if words[0] == "capaman"
+    ]
     assert {"evaluate", "replay", "play", "optimize", "calibrate"} <= set(commands)
 
 
@@ -91,11 +96,16 @@ def test_every_transcript_is_what_the_command_prints(tmp_path):
             continue
         assert words[0] == "capaman", f"the README shows a command the test cannot run: {command}"
         argv = [sys.executable, "-m", "capaman", *words[1:]]
-        run = subprocess.run(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, timeout=600)
+        run = subprocess.run(
+            argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600
+        )
         assert run.returncode == 0, f"{command}: exit {run.returncode}\n{run.stdout[-2000:]}"
         missing = unmatched(shown, run.stdout.splitlines())
         if missing:
-            stale.append(f"$ {command}\n  README shows, not printed:\n    " + "\n    ".join(missing)
-                         + "\n  printed:\n    " + "\n    ".join(run.stdout.splitlines()))
+            stale.append(
+                f"$ {command}\n  README shows, not printed:\n    "
+                + "\n    ".join(missing)
+                + "\n  printed:\n    "
+                + "\n    ".join(run.stdout.splitlines())
+            )
     assert not stale, "README transcripts out of date:\n" + "\n".join(stale)

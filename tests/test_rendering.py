@@ -10,8 +10,16 @@ import pytest
 from PIL import Image
 
 from capaman.cli import main
-from capaman_sim.recording.rendering import (FrameRenderer, default_speed, frame_fill, frame_indices, framed_camera,
-                                             overlay, render_states, robot_geoms)
+from capaman_sim.recording.rendering import (
+    FrameRenderer,
+    default_speed,
+    frame_fill,
+    frame_indices,
+    framed_camera,
+    overlay,
+    render_states,
+    robot_geoms,
+)
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 SMALL = "160x120"
@@ -67,7 +75,12 @@ def test_overlay_writes_light_text_on_dark_boxes_in_the_corners_only():
     frame = np.full((240, 320, 3), 128, dtype=np.uint8)
     drawn = overlay(frame, "case 1, slsqp optimum", "start (held)", "t = 0.000 s / 0.300 s", "x0.1 (10x slow motion)")
     changed = np.any(drawn != frame, axis=2)
-    assert changed[:30, :160].any() and changed[:30, 220:].any() and changed[-30:, :160].any() and changed[-30:, 200:].any()
+    assert (
+        changed[:30, :160].any()
+        and changed[:30, 220:].any()
+        and changed[-30:, :160].any()
+        and changed[-30:, 200:].any()
+    )
     assert not changed[60:180, :].any()  # the middle, where the robot is, is left alone
     assert drawn.max() > 240 and drawn[changed].min() < 80  # white text on translucent dark boxes
 

@@ -10,17 +10,23 @@ import numpy as np
 import pytest
 
 from capaman.cli import main
-from cli_run import one_line_error
-from capaman_sim.model import DEFAULT_MODEL_PATH
 from capaman_sim.dynamics import rnea
 from capaman_sim.errors import CapamanError, TrajectoryError
 from capaman_sim.evaluation import check_trajectory
 from capaman_sim.kinematics import platform_motion
+from capaman_sim.model import DEFAULT_MODEL_PATH
 from capaman_sim.simulation.assembly import loop_violation, mjcf_acceleration, mjcf_state
-from capaman_sim.simulation.replay import (DEFAULT_GAINS, SimulationDiverged, dynamic_replay, plan_simulation,
-                                           replay_trajectory, servo_model)
+from capaman_sim.simulation.replay import (
+    DEFAULT_GAINS,
+    SimulationDiverged,
+    dynamic_replay,
+    plan_simulation,
+    replay_trajectory,
+    servo_model,
+)
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
+from cli_run import one_line_error
 from validate.report import run_validation
 from validate.verdict import FIGURE_LABELS, TOLERANCES, check_outlasts_window, rms, summarise
 
@@ -79,8 +85,12 @@ def test_feedback_torques_are_the_machines_own_not_zero(comparison, summary):
     fb, plan = comparison.feedback, comparison.plan
     assert summary.figures["rms_tau_analytic"] > 0.1
     assert rms(fb.tau) == pytest.approx(rms(plan.tau), rel=1e-2)
-    np.testing.assert_allclose(np.mean(fb.tau * fb.alpha_dot, axis=0), np.mean(plan.tau * plan.alpha_dot, axis=0),
-                               rtol=0, atol=1e-2 * np.max(np.abs(plan.tau * plan.alpha_dot)))
+    np.testing.assert_allclose(
+        np.mean(fb.tau * fb.alpha_dot, axis=0),
+        np.mean(plan.tau * plan.alpha_dot, axis=0),
+        rtol=0,
+        atol=1e-2 * np.max(np.abs(plan.tau * plan.alpha_dot)),
+    )
 
 
 def test_open_loop_holds_the_plan_with_the_right_torques_and_loses_it_with_wrong_ones(model, params, comparison):
@@ -108,7 +118,9 @@ def test_what_is_recorded_at_a_step_belongs_to_the_state_at_its_start(model, par
             mujoco.mj_forward(sim, data)
             np.testing.assert_allclose(run.tau[n], data.qfrc_actuator[params.layout.crank_dof], rtol=0, atol=1e-11)
             assert run.energy[n] == pytest.approx(data.energy.sum(), abs=1e-12)
-        np.testing.assert_allclose(run.loop_violation[::50], loop_violation(model, run.qpos[::50]), rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(
+            run.loop_violation[::50], loop_violation(model, run.qpos[::50]), rtol=1e-9, atol=1e-15
+        )
 
 
 def test_the_stage_table_is_the_plan_at_every_half_step(comparison):
@@ -122,8 +134,12 @@ def test_the_stage_table_is_the_plan_at_every_half_step(comparison):
     np.testing.assert_allclose(plan.stage_alpha_dot, trajectory(t, 1), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(plan.stage_tau[0:-1:2], plan.tau)
     between = t[1::2].tolist() + [t[-1]]  # the half steps and the last step's end (knots: round-off 3e-13 N m)
-    np.testing.assert_allclose(np.concatenate([plan.stage_tau[1::2], plan.stage_tau[-1:]]),
-                               rnea(comparison.params, *(trajectory(between, d) for d in range(3))).tau, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        np.concatenate([plan.stage_tau[1::2], plan.stage_tau[-1:]]),
+        rnea(comparison.params, *(trajectory(between, d) for d in range(3))).tau,
+        rtol=0,
+        atol=1e-10,
+    )
 
 
 def test_the_stage_control_callback_is_per_data_chained_and_always_removed(model):
@@ -177,8 +193,9 @@ def test_the_start_window_is_where_the_servos_answer_to_the_start_has_decayed(mo
     # than ln(1/eps) / sigma_min (measured 4.0 and 7.5 ms against 4.2 and 8.4 ms predicted)
     a0, accel, T = np.radians([80.0, 80, 80]), np.array([-300.0, 300, 0]), 0.06
     knots = np.linspace(0, T, 40)
-    trajectory = CubicBSplineTrajectory.from_points(a0[:, None] + 0.5 * accel[:, None] * knots**2, T,
-                                                    start_rate=0.0, end_rate=accel * T)
+    trajectory = CubicBSplineTrajectory.from_points(
+        a0[:, None] + 0.5 * accel[:, None] * knots**2, T, start_rate=0.0, end_rate=accel * T
+    )
     gains = DEFAULT_GAINS["feedback"]
     run = dynamic_replay(model, params, trajectory, "feedback")
     plan = plan_simulation(params, trajectory, run.timestep)
@@ -203,9 +220,11 @@ def test_mjcf_acceleration_is_the_derivative_of_the_mjcf_velocity(params, cases)
     # the free joint's angular qacc is d/dt (R^T w): checked against differences of qvel
     trajectory = cases[2].initial_trajectory()
     t, h = np.linspace(0.02, 0.28, 27), 1e-5
+
     def qvel(times):
         a, r, acc = (trajectory(times, d) for d in range(3))
         return mjcf_state(params, a, r, platform_motion(params, a, r, acc))[1]
+
     a, r, acc = (trajectory(t, d) for d in range(3))
     qacc = mjcf_acceleration(params, a, acc, platform_motion(params, a, r, acc))
     np.testing.assert_allclose(qacc, (qvel(t + h) - qvel(t - h)) / (2 * h), atol=1e-5 * np.abs(qacc).max())
@@ -263,8 +282,11 @@ def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, pa
     # 13.7 ms to answer: no sample lies after the window, so the figures after it are undefined
     short = cases[0].initial_trajectory().with_duration(0.01)
     replays = replay_trajectory(model, params, short)
-    with pytest.raises(CapamanError, match=r"the motion \(T = 10 ms\) ends before the feedback servo's start window "
-                                           r"of 13\.7 ms .*--rest accel") as refused:
+    with pytest.raises(
+        CapamanError,
+        match=r"the motion \(T = 10 ms\) ends before the feedback servo's start window "
+        r"of 13\.7 ms .*--rest accel",
+    ) as refused:
         summarise(replays)
     with pytest.raises(CapamanError) as before:  # the same refusal before anything is simulated
         check_outlasts_window(model, params, short)
@@ -276,7 +298,9 @@ def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, pa
     imposed = replace(replays, settings=replace(replays.settings, transient=0.0101))
     with pytest.raises(CapamanError, match=r"ends before the start window of 10\.1 ms the replay settings impose"):
         summarise(imposed)
-    assert summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).figures["start_window"] == 0.01
+    assert (
+        summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).figures["start_window"] == 0.01
+    )
     assert main(["replay", "1", "--T", "0.01"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("capaman: error: the motion (T = 10 ms) ends before") and err.count("\n") == 1
@@ -289,11 +313,14 @@ def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
     from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
 
     text = " ".join(replay.__doc__.split())
-    mu = np.concatenate([np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(c.initial_trajectory()))).ravel()
-                         for c in cases])
+    mu = np.concatenate(
+        [np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(c.initial_trajectory()))).ravel() for c in cases]
+    )
     fb, ff = DEFAULT_GAINS["feedback"], DEFAULT_GAINS["feedforward"]
     zeta = {mode: g.kv / (2 * np.sqrt(g.kp * mu)) for mode, g in (("feedback", fb), ("feedforward", ff))}
-    assert f"kp = {ff.kp:g} N m/rad ({fb.kp / ff.kp:g} times softer than the feedback servo's) and kv = {ff.kv:g}" in text
+    assert (
+        f"kp = {ff.kp:g} N m/rad ({fb.kp / ff.kp:g} times softer than the feedback servo's) and kv = {ff.kv:g}" in text
+    )
     assert f"kp = {fb.kp:g} N m/rad and kv = {fb.kv:g} N m s/rad" in text
     for mode, z in zeta.items():
         assert f"damping ratios {z.min():.2f}-{z.max():.2f}" in text, mode
@@ -311,26 +338,41 @@ def _variant_file(tmp_path, name, *replacements):
     return path
 
 
-HALF_NEWTON_METRE = [(f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-4 4"/>',
-                      f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-0.5 0.5"/>') for k in (1, 2, 3)]
-COUPLER_RANGE = [('<joint name="coupler_1" class="coupler" ref="-1.5707963267948966"/>',
-                  '<joint name="coupler_1" class="coupler" ref="-1.5707963267948966" '
-                  'range="-2.0943951023931953 -1.0471975511965976"/>')]  # -120..-60 deg: alpha_1 60..120
+HALF_NEWTON_METRE = [
+    (
+        f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-4 4"/>',
+        f'<motor name="motor_{k}" joint="crank_{k}" forcerange="-0.5 0.5"/>',
+    )
+    for k in (1, 2, 3)
+]
+COUPLER_RANGE = [
+    (
+        '<joint name="coupler_1" class="coupler" ref="-1.5707963267948966"/>',
+        '<joint name="coupler_1" class="coupler" ref="-1.5707963267948966" '
+        'range="-2.0943951023931953 -1.0471975511965976"/>',
+    )
+]  # -120..-60 deg: alpha_1 60..120
 
 
 def test_evaluate_judges_a_trajectory_against_every_motor_and_joint_limit(capsys, tmp_path):
     from cli_run import run
 
     code, out, err = run(capsys, "evaluate", "--case", "1", "--json", tmp_path / "ok.json")
-    assert code == 0 and err == "" and re.search(r"motor_1 torque \(N m\) +-0\.8705 +0\.8705 +\[-4\.0000, 4\.0000\] +yes", out)
+    assert (
+        code == 0
+        and err == ""
+        and re.search(r"motor_1 torque \(N m\) +-0\.8705 +0\.8705 +\[-4\.0000, 4\.0000\] +yes", out)
+    )
     document = json.loads((tmp_path / "ok.json").read_text())
     assert document["within_limits"] and {f["name"] for f in document["limits"]} >= {"motor_3", "crank_2", "slider_1"}
     # each crank motor limited to 0.5 N m: case 1's initial trajectory needs 0.87 N m
     half = _variant_file(tmp_path, "half.xml", *HALF_NEWTON_METRE)
     code, out, err = run(capsys, "evaluate", "--case", "1", "--model", half, "--json", tmp_path / "half.json")
     assert code == 1 and err.count("\n") == 3, err
-    assert ("capaman: case 1: motor 'motor_1' torque reaches [-0.8705 N m, 0.8705 N m], limit [-0.5 N m, 0.5 N m]: "
-            "0.8705 N m at t = 0.0000 s is beyond it") in err
+    assert (
+        "capaman: case 1: motor 'motor_1' torque reaches [-0.8705 N m, 0.8705 N m], limit [-0.5 N m, 0.5 N m]: "
+        "0.8705 N m at t = 0.0000 s is beyond it"
+    ) in err
     document = json.loads((tmp_path / "half.json").read_text())
     motor = next(f for f in document["limits"] if f["name"] == "motor_2")
     assert not document["within_limits"] and not motor["passed"] and motor["limit"] == [-0.5, 0.5]
@@ -338,12 +380,22 @@ def test_evaluate_judges_a_trajectory_against_every_motor_and_joint_limit(capsys
     # a passive joint range that case 1 crosses: judged, not refused (and not the unlimited robot's verdict)
     coupler = _variant_file(tmp_path, "coupler.xml", *COUPLER_RANGE)
     code, out, err = run(capsys, "evaluate", "--case", "1", "--model", coupler)
-    assert code == 1 and err.count("\n") == 1 and "joint 'coupler_1' (coupler) reaches [-130.00 deg, -50.00 deg], " \
-        "limit [-120.00 deg, -60.00 deg]: -50.00 deg at t = 0.0000 s is beyond it" in err, err
+    assert (
+        code == 1
+        and err.count("\n") == 1
+        and "joint 'coupler_1' (coupler) reaches [-130.00 deg, -50.00 deg], "
+        "limit [-120.00 deg, -60.00 deg]: -50.00 deg at t = 0.0000 s is beyond it"
+        in err
+    ), err
     # a replay refuses it before simulating, naming the joint that sets the crank range
-    one_line_error(capsys, "replay", "1", "--model", coupler,
-                   match="alpha_1 = 50.000 deg at t = 0.0000 s leaves the crank range [60.0, 120.0] deg (set by joint "
-                         "coupler_1)")
+    one_line_error(
+        capsys,
+        "replay",
+        "1",
+        "--model",
+        coupler,
+        match="alpha_1 = 50.000 deg at t = 0.0000 s leaves the crank range [60.0, 120.0] deg (set by joint coupler_1)",
+    )
 
 
 def test_the_replay_keeps_the_motors_torque_limit_and_names_it_when_it_acts(capsys, tmp_path):
@@ -360,8 +412,11 @@ def test_the_replay_keeps_the_motors_torque_limit_and_names_it_when_it_acts(caps
     code, out, err = run(capsys, "replay", "1", "--model", half)
     assert code == 1 and "SOME FIGURES EXCEED" in out
     lines = [line for line in err.splitlines() if line.startswith("capaman: ")]  # not the progress lines
-    assert len(lines) == 6 and all("a limit of the model acted in the" in line and "motor_1, motor_2, motor_3 saturated at the "
-                         "torque limit [-0.5, 0.5] N m" in line for line in lines), err
+    assert len(lines) == 6 and all(
+        "a limit of the model acted in the" in line
+        and "motor_1, motor_2, motor_3 saturated at the torque limit [-0.5, 0.5] N m" in line
+        for line in lines
+    ), err
     assert not any("smoother" in line or "--dt" in line for line in lines)  # not the servo or timestep hints
 
 
@@ -378,8 +433,14 @@ def test_the_replays_recorded_torque_is_the_saturated_one(params, cases, tmp_pat
 @pytest.mark.parametrize("integrator", ["implicit", "implicitfast"])
 def test_integrators_the_replay_is_not_defined_for_are_refused_before_simulating(capsys, tmp_path, integrator):
     path = _variant_file(tmp_path, "implicit.xml", ('integrator="RK4"', f'integrator="{integrator}"'))
-    one_line_error(capsys, "replay", "1", "--model", path,
-                   match=f'the model\'s integrator="{integrator}" cannot replay this closed chain')
+    one_line_error(
+        capsys,
+        "replay",
+        "1",
+        "--model",
+        path,
+        match=f'the model\'s integrator="{integrator}" cannot replay this closed chain',
+    )
 
 
 def test_a_motion_far_shorter_than_the_start_window_is_refused_before_simulating(capsys, monkeypatch):
@@ -390,8 +451,14 @@ def test_a_motion_far_shorter_than_the_start_window_is_refused_before_simulating
         raise AssertionError("simulated before the refusal")
 
     monkeypatch.setattr(replay_module, "replay_trajectory", simulated)
-    one_line_error(capsys, "replay", "1", "--T", "0.001", match="the motion (T = 1 ms) ends before the feedback servo's "
-                                                               "start window")
+    one_line_error(
+        capsys,
+        "replay",
+        "1",
+        "--T",
+        "0.001",
+        match="the motion (T = 1 ms) ends before the feedback servo's start window",
+    )
 
 
 def test_a_motors_ctrlrange_limits_the_servo_as_its_torque_limit_not_its_position_reference(tmp_path):
@@ -399,8 +466,14 @@ def test_a_motors_ctrlrange_limits_the_servo_as_its_torque_limit_not_its_positio
     # forcerange; kept as a ctrlrange it clamped the servo's position reference (the open loop drifted 2 rad)
     from capaman_sim.model import RobotParameters, load_model
 
-    path = _variant_file(tmp_path, "ctrl.xml", ('<motor name="motor_2" joint="crank_2" forcerange="-4 4"/>',
-                                                '<motor name="motor_2" joint="crank_2" ctrlrange="-3 2"/>'))
+    path = _variant_file(
+        tmp_path,
+        "ctrl.xml",
+        (
+            '<motor name="motor_2" joint="crank_2" forcerange="-4 4"/>',
+            '<motor name="motor_2" joint="crank_2" ctrlrange="-3 2"/>',
+        ),
+    )
     model = load_model(path)
     params = RobotParameters.from_model(model)
     np.testing.assert_array_equal(params.torque_limit[1], [-3, 2])

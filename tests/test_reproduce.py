@@ -44,7 +44,8 @@ def test_report_shows_every_figure_inline_and_names_no_path_of_this_machine(repr
     report = (out / "report.md").read_text()
     inline = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     expected = [f for c in data["cases"].values() for f in c["figures"].values()] + [
-        f["figure"] for f in data["fronts"].values()]
+        f["figure"] for f in data["fronts"].values()
+    ]
     assert sorted(inline) == sorted(expected) and len(inline) >= 10  # 5 x (angles, path, torque) + 3 fronts
     for figure in inline:
         assert (out / figure).is_file() and (out / figure).with_suffix(".svg").is_file(), figure
@@ -52,11 +53,11 @@ def test_report_shows_every_figure_inline_and_names_no_path_of_this_machine(repr
         assert machine_path not in report
     assert "rerun on the model `models/capaman.xml`" in report and data["settings"]["model"] == "models/capaman.xml"
     # every measured time is next to what it depends on: the machine's CPUs, model and load
-    timings = report[report.index("## Timings"):]
+    timings = report[report.index("## Timings") :]
     machine = data["machine"]
     assert f"{machine['logical_cpus']} logical CPUs" in timings and machine["cpu_model"] in timings
     assert "load average" in timings and "Whole run:" in timings
-    assert "Wall times (s) measured on" in report[:report.index("## Cross-validation")]
+    assert "Wall times (s) measured on" in report[: report.index("## Cross-validation")]
 
 
 def test_every_optimum_passes_every_figure_at_the_models_timestep(reproduced):
@@ -157,13 +158,21 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
             assert document["objective"] == row["methods"][method]["f"]
             assert document["settings"]["limits"]["mode"] == "none"  # the calibrated table: the paper's problem
     report = (out / "report.md").read_text()
-    section = report[report.index("## The paper's table on a model calibrated"):report.index("## Cross-validation")]
-    for words in ("A/G", "floor", "jointly **", "unit factor", "The unit hypothesis", "excluded",
-                  "implied by its own A and G", "did not reach plain time scaling", "case3_fitted", "Pinocchio"):
+    section = report[report.index("## The paper's table on a model calibrated") : report.index("## Cross-validation")]
+    for words in (
+        "A/G",
+        "floor",
+        "jointly **",
+        "unit factor",
+        "The unit hypothesis",
+        "excluded",
+        "implied by its own A and G",
+        "did not reach plain time scaling",
+        "case3_fitted",
+        "Pinocchio",
+    ):
         assert words in section, words
     assert f"{table['calibration']['gravity']:.5f} m/s^2" in section
-
-
 
 
 def test_a_run_on_the_worker_pool_is_the_run_in_process(params, cases):
@@ -189,7 +198,7 @@ def test_the_report_opens_with_one_summary_screen(reproduced):
     the links to its log, video and result; the viewer screenshot's place is named."""
     out, data = reproduced
     report = (out / "report.md").read_text()
-    summary = report[report.index("## Summary"):report.index("## Optimisation")]
+    summary = report[report.index("## Summary") : report.index("## Optimisation")]
     assert report.index("## Summary") < report.index("```")  # the first screen, before any table
     paper = data["paper_calibration"]["cases"]
     for key, case in data["cases"].items():

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from capaman_sim.errors import TrajectoryError
-from capaman_sim.trajectory import (CubicBSplineTrajectory, basis_matrix, check_bounds, load_trajectory,
-                                    rest_accel_control_points, rest_to_rest_points)
+from capaman_sim.trajectory import (
+    CubicBSplineTrajectory,
+    basis_matrix,
+    check_bounds,
+    load_trajectory,
+    rest_accel_control_points,
+    rest_to_rest_points,
+)
 
 
 @pytest.mark.parametrize("n_points", [4, 7, 80])
@@ -96,7 +102,10 @@ def test_bounds_violation_names_leg_time_and_angle():
     points = rest_to_rest_points(np.radians([50, 50, 50]), np.radians([130, 130, 130]), 10)
     points[1, 5] = np.radians(140)
     trajectory = CubicBSplineTrajectory.from_points(points, 1.0)
-    with pytest.raises(TrajectoryError, match=r"alpha_2 = 1[34]\d\.\d{3} deg at t = 0\.\d{4} s leaves its range \[50\.000, 130\.000\] deg"):
+    with pytest.raises(
+        TrajectoryError,
+        match=r"alpha_2 = 1[34]\d\.\d{3} deg at t = 0\.\d{4} s leaves its range \[50\.000, 130\.000\] deg",
+    ):
         check_bounds(trajectory, np.radians([50] * 3), np.radians([130] * 3), 500)
 
 
@@ -105,10 +114,13 @@ def test_trajectory_files(tmp_path):
     path.write_text(json.dumps({"control_points": np.ones((3, 10)).tolist(), "T": 0.5, "case": 1}))
     trajectory, document = load_trajectory(path)
     assert trajectory.n_points == 8 and document["case"] == 1
-    for text, message in [("{", "not valid JSON"), ('{"T": 1}', "needs the keys"),
-                          ('{"T": 1, "control_points": [[1, 2]]}', "shape"),
-                          ('{"T": "x", "control_points": [[1]]}', "'T' must be a number of seconds, got 'x'"),
-                          ('{"T": 1, "control_points": [[1, "2"]]}', "must be 3 lists of numbers")]:
+    for text, message in [
+        ("{", "not valid JSON"),
+        ('{"T": 1}', "needs the keys"),
+        ('{"T": 1, "control_points": [[1, 2]]}', "shape"),
+        ('{"T": "x", "control_points": [[1]]}', "'T' must be a number of seconds, got 'x'"),
+        ('{"T": 1, "control_points": [[1, "2"]]}', "must be 3 lists of numbers"),
+    ]:
         path.write_text(text)
         with pytest.raises(TrajectoryError, match=message):
             load_trajectory(path)
@@ -125,7 +137,9 @@ def test_rest_accel_splines_start_and_stop_with_zero_rate_and_acceleration(n_poi
     for derivative in (1, 2):
         np.testing.assert_allclose(trajectory(ends, derivative), 0.0, rtol=0, atol=1e-9)
     # and the acceleration is continuous there (it is a cubic spline): small just inside
-    assert np.max(np.abs(trajectory(np.array([1e-6, 0.4 - 1e-6]), 2))) < 1e-3 * np.max(np.abs(trajectory.sample(401).alpha_ddot))
+    assert np.max(np.abs(trajectory(np.array([1e-6, 0.4 - 1e-6]), 2))) < 1e-3 * np.max(
+        np.abs(trajectory.sample(401).alpha_ddot)
+    )
     # monotone from start to end, never beyond them
     alpha = trajectory.sample(401).alpha
     assert np.all(np.diff(alpha, axis=0) * np.sign(end - start) >= -1e-15)

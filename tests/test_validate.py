@@ -7,9 +7,9 @@ import re
 import pytest
 
 from capaman.cli import main
-from test_verdict import assert_tables_are_whole
 from capaman_sim.errors import CapamanError
 from capaman_sim.model import DEFAULT_MODEL_PATH
+from test_verdict import assert_tables_are_whole
 from validate.convergence import convergence_study, observed_orders
 from validate.report import run_validation
 
@@ -19,8 +19,9 @@ def test_the_numerical_error_shrinks_with_the_timestep_at_rk4s_order(model, para
     # order 4.2: RK4 is fourth order), then the soft loops' own lag takes over; the feedback
     # servo is refused at 1 ms (|lambda| h = 1.55), and the study says so instead of a verdict
     base = float(model.eq_solref[0, 0])
-    rows = convergence_study(model, params, cases[0].initial_trajectory(), timesteps=(0.001, 0.0005),
-                             timeconsts=(base,))
+    rows = convergence_study(
+        model, params, cases[0].initial_trajectory(), timesteps=(0.001, 0.0005), timeconsts=(base,)
+    )
     (order,) = observed_orders(rows).values()
     assert order[0] > 3.0
     refused = [r for r in rows if "refused" in r]
@@ -46,10 +47,14 @@ def test_validate_command_exit_status(capsys, tmp_path, monkeypatch):
     # case 1, the shortest motion (0.3 s: 601 steps a run, against case 4's 2001)
     assert main(["validate", "--cases", "1", "--no-convergence", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out  # a summary and where the report is, not the report
-    assert re.search(r"^case 1: all \d+ held figures within tolerance$", out, re.M) and f"report: {tmp_path / 'report.md'}" in out
+    assert (
+        re.search(r"^case 1: all \d+ held figures within tolerance$", out, re.M)
+        and f"report: {tmp_path / 'report.md'}" in out
+    )
     assert "| figure |" not in out
     # a tolerance nobody can meet makes the command fail
     from validate import verdict
+
     monkeypatch.setitem(verdict.TOLERANCES, "inverse_max_rel", 0.0)
     assert main(["validate", "--cases", "1", "--no-convergence", "--out", str(tmp_path)]) == 1
     out = capsys.readouterr().out
@@ -65,7 +70,9 @@ def test_a_failing_figure_makes_replay_and_validate_exit_1_naming_it(capsys, tmp
     out, err = capsys.readouterr()
     assert "SOME FIGURES EXCEED THEIR TOLERANCE" in out
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and "figure 'feedback_loop_violation'" in lines[0] and "exceeds its tolerance 1e-06" in lines[0]
+    assert (
+        len(lines) == 1 and "figure 'feedback_loop_violation'" in lines[0] and "exceeds its tolerance 1e-06" in lines[0]
+    )
     assert "stiffer loop constraints" in lines[0]
     assert main(["--model", str(soft), "validate", "--cases", "1", "--no-convergence", "--out", str(tmp_path)]) == 1
     out, err = capsys.readouterr()
@@ -77,8 +84,11 @@ def test_two_trajectories_of_one_name_are_refused_before_anything_runs(model, pa
     # the later entry would replace the earlier one in the document, so a failing trajectory
     # could vanish from the verdict behind a passing one of the same name
     trajectory = cases[0].initial_trajectory()
-    entries = [("x", "s1/x.json", trajectory), ("y", "y.json", trajectory),
-               ("x", "s2/x.json", trajectory.with_duration(0.6))]
+    entries = [
+        ("x", "s1/x.json", trajectory),
+        ("y", "y.json", trajectory),
+        ("x", "s2/x.json", trajectory.with_duration(0.6)),
+    ]
     with pytest.raises(CapamanError, match=r"share the name 'x'"):
         run_validation(model, params, entries, tmp_path, convergence=False)
     with pytest.raises(CapamanError, match=r"share the name 'case1'"):

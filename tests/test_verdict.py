@@ -7,8 +7,7 @@ import pytest
 
 from capaman_sim.errors import CapamanError
 from validate.report import figure_table, markdown_report
-from validate.verdict import (FIGURE_LABELS, TOLERANCE_REASONS, TOLERANCES, Verdict, failure_lines,
-                              format_verdict)
+from validate.verdict import FIGURE_LABELS, TOLERANCE_REASONS, TOLERANCES, Verdict, failure_lines, format_verdict
 
 ENERGY = {"signed": 0.0, "absolute": 1.0, "positive": 0.5, "copper": 0.2}
 
@@ -17,8 +16,9 @@ def made_up_verdict(**held) -> Verdict:
     """Every labelled figure at half its tolerance (or 1e-3 where it has none), the figures the
     tables read beside them, and ``held`` as {key: (value, tolerance)}."""
     figures = {key: 0.5 * TOLERANCES.get(key, 2e-3) for key, _, _ in FIGURE_LABELS}
-    figures.update(energy_analytic=ENERGY, energy_feedback=ENERGY, start_window=0.0125, timestep=5e-4,
-                   servo_lambda_h=0.77)
+    figures.update(
+        energy_analytic=ENERGY, energy_feedback=ENERGY, start_window=0.0125, timestep=5e-4, servo_lambda_h=0.77
+    )
     verdict = Verdict(figures=figures, tolerances={k: v for k, v in TOLERANCES.items()})
     for key, (value, tolerance) in held.items():
         verdict = verdict.with_figure(key, value, tolerance)
@@ -50,7 +50,9 @@ def test_a_held_figure_without_a_label_fails_and_is_shown_everywhere():
 def test_a_passing_unlabelled_figure_is_shown_and_passes():
     verdict = made_up_verdict(not_labelled=(0.5, 1.0))
     assert verdict.all_passed and verdict.failed == []
-    assert any(line.split()[-1] == "yes" for line in format_verdict("t", verdict).splitlines() if "not_labelled" in line)
+    assert any(
+        line.split()[-1] == "yes" for line in format_verdict("t", verdict).splitlines() if "not_labelled" in line
+    )
 
 
 def test_every_row_of_every_report_table_has_the_headers_column_count(params, cases):
@@ -63,14 +65,23 @@ def test_every_row_of_every_report_table_has_the_headers_column_count(params, ca
         check_timestep(params, cases[0].initial_trajectory(), DEFAULT_GAINS["feedback"], 0.001, "feedback servo")
     assert "|lambda| h" in str(refusal.value)
     row = {"loop_timeconst": 0.002, "effective_timeconst": 0.002, "mode": "feedforward"}
-    rows = [{**row, "timestep": 5e-4, "rms_rel": 2e-5, "loop_violation": 2e-8, "passes": {"feedforward_rms_rel": True}},
-            {**row, "timestep": 1e-3, "mode": "feedback", "refused": str(refusal.value)},
-            {**row, "timestep": 2e-3, "diverged": "simulation diverged at step 3 (t = 0.0015 s): a loop | opened"}]
+    rows = [
+        {**row, "timestep": 5e-4, "rms_rel": 2e-5, "loop_violation": 2e-8, "passes": {"feedforward_rms_rel": True}},
+        {**row, "timestep": 1e-3, "mode": "feedback", "refused": str(refusal.value)},
+        {**row, "timestep": 2e-3, "diverged": "simulation diverged at step 3 (t = 0.0015 s): a loop | opened"},
+    ]
     verdicts = {"a": made_up_verdict(), "b": made_up_verdict(not_labelled=(2.0, 1.0))}
-    study = {"rows": rows, "observed_order_feedforward": {"0.002": [4.2]},
-             "largest_passing_timestep": {"feedforward_rms_rel": 5e-4, "feedback_rms_rel": None}}
-    document = {"cases": {k: {**v.to_json(), "figure": f"{k}.png", "title": k} for k, v in verdicts.items()},
-                "all_passed": False, "convergence": {"a": study}, "calibration": None}
+    study = {
+        "rows": rows,
+        "observed_order_feedforward": {"0.002": [4.2]},
+        "largest_passing_timestep": {"feedforward_rms_rel": 5e-4, "feedback_rms_rel": None},
+    }
+    document = {
+        "cases": {k: {**v.to_json(), "figure": f"{k}.png", "title": k} for k, v in verdicts.items()},
+        "all_passed": False,
+        "convergence": {"a": study},
+        "calibration": None,
+    }
     assert assert_tables_are_whole(markdown_report(document, verdicts, {"a": "a", "b": "b"})) == 2
 
 
@@ -117,8 +128,9 @@ def test_a_plan_without_a_start_step_is_not_told_to_use_rest_accel():
 
 def test_a_figure_that_fails_because_a_limit_acted_names_the_limit_not_the_servo():
     acted = "motor_1 saturated at the torque limit [-0.5, 0.5] N m (first at t = 0.0005 s, in 600 of 601 steps)"
-    verdict = made_up_verdict(feedback_rms_rel=(0.5, 1e-2), feedforward_rms_rel=(0.9, 1e-3),
-                              inverse_max_rel=(1.0, 1e-12)).with_figure("limits_acted", {"feedback": acted})
+    verdict = made_up_verdict(
+        feedback_rms_rel=(0.5, 1e-2), feedforward_rms_rel=(0.9, 1e-3), inverse_max_rel=(1.0, 1e-12)
+    ).with_figure("limits_acted", {"feedback": acted})
     lines = dict(zip(verdict.failed, failure_lines(verdict)))
     assert acted in lines["feedback_rms_rel"] and "--rest accel" not in lines["feedback_rms_rel"]
     # the feed-forward run saw no limit, and the inverse replay simulates nothing: their own hints

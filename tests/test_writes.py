@@ -3,8 +3,8 @@ Ctrl-C, full disks and unwritable folders in one line, outputs that would overwr
 
 import json
 import os
-import stat
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -24,8 +24,14 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 
 def capaman(*argv, **kwargs):
-    return subprocess.Popen([sys.executable, "-m", "capaman", *map(str, argv)], env=ENV, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+    return subprocess.Popen(
+        [sys.executable, "-m", "capaman", *map(str, argv)],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
 
 
 def leftovers(folder: Path) -> list:
@@ -87,8 +93,12 @@ def test_killing_a_run_while_it_writes_leaves_the_previous_result_intact(tmp_pat
     target, ready = tmp_path / "case1.json", tmp_path / "ready"
     assert main(["evaluate", "--case", "1", "--samples", "101", "--json", str(target)]) == 0
     previous = target.read_bytes()
-    process = subprocess.Popen([sys.executable, "-c", KILL_DURING_JSON, str(target), str(ready)], env=ENV,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        [sys.executable, "-c", KILL_DURING_JSON, str(target), str(ready)],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         for _ in range(600):
             if ready.exists() or process.poll() is not None:
@@ -113,8 +123,9 @@ def limited_file_size(limit: int):
 def test_a_full_disk_is_one_line_and_the_previous_file_stays(tmp_path):
     target = tmp_path / "case1.json"
     target.write_text('{"previous": true}')
-    process = capaman("evaluate", "--case", "1", "--samples", "20001", "--json", target,
-                      preexec_fn=limited_file_size(1 << 20))
+    process = capaman(
+        "evaluate", "--case", "1", "--samples", "20001", "--json", target, preexec_fn=limited_file_size(1 << 20)
+    )
     _, err = process.communicate(timeout=300)
     assert process.returncode == 2 and err == f"capaman: error: cannot write {target}: File too large\n"
     assert target.read_text() == '{"previous": true}' and leftovers(tmp_path) == []
@@ -198,7 +209,10 @@ def test_sigkill_during_a_log_leaves_the_previous_log_and_two_runs_leave_one_val
     assert log.read_bytes() == previous and len(leftovers(tmp_path)) == 1
     for temp in tmp_path.glob(".run.*"):
         temp.unlink()
-    first, second = capaman("replay", "3", "--T", "0.2", "--log", log), capaman("replay", "3", "--T", "0.25", "--log", log)
+    first, second = (
+        capaman("replay", "3", "--T", "0.2", "--log", log),
+        capaman("replay", "3", "--T", "0.25", "--log", log),
+    )
     for process in (first, second):
         out, err = process.communicate(timeout=300)
         assert process.returncode == 0, err
@@ -304,7 +318,10 @@ def test_a_link_is_replaced_not_followed_and_a_device_or_fifo_is_never_replaced(
 def test_a_file_output_needs_its_folder_and_an_output_folder_is_made(tmp_path, capsys):
     missing = tmp_path / "no" / "such" / "x.json"
     assert main(["evaluate", "--case", "1", "--samples", "11", "--json", str(missing)]) == 2
-    assert capsys.readouterr().err == f"capaman: error: cannot write {missing}: the folder {missing.parent} does not exist\n"
+    assert (
+        capsys.readouterr().err
+        == f"capaman: error: cannot write {missing}: the folder {missing.parent} does not exist\n"
+    )
     assert not (tmp_path / "no").exists()
     # a folder of results, or the folder of a numbered series of frames, is made
     assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(tmp_path / "a" / "b")]) == 0
@@ -325,17 +342,21 @@ def test_a_document_with_a_number_json_does_not_have_is_refused_and_nothing_is_w
     assert json.loads(target.read_text()) == {"fine": [1.0, 2]}
 
 
-@pytest.mark.parametrize("argv,label", [
-    (["evaluate", "--case", "1", "--json", "{model}"], "--json and --model"),  # the default model, never named
-    (["evaluate", "--case", "1", "--json", "{case1}"], "--json and the case file of case 1"),
-    (["evaluate", "--case", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
-    (["replay", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
-    (["replay", "1", "--log", "{case1}"], "--log and the case file of case 1"),
-    (["render", "{custom}", "--video", "{png}"], "--video and the case file of custom"),
-    (["calibrate", "--json", "{model}"], "--json and --model"),
-])
-def test_no_output_overwrites_an_input_the_default_model_and_case_files_included(tmp_path, capsys, monkeypatch,
-                                                                                  argv, label):
+@pytest.mark.parametrize(
+    "argv,label",
+    [
+        (["evaluate", "--case", "1", "--json", "{model}"], "--json and --model"),  # the default model, never named
+        (["evaluate", "--case", "1", "--json", "{case1}"], "--json and the case file of case 1"),
+        (["evaluate", "--case", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
+        (["replay", "{custom}", "--json", "{custom}"], "--json and the case file of custom"),
+        (["replay", "1", "--log", "{case1}"], "--log and the case file of case 1"),
+        (["render", "{custom}", "--video", "{png}"], "--video and the case file of custom"),
+        (["calibrate", "--json", "{model}"], "--json and --model"),
+    ],
+)
+def test_no_output_overwrites_an_input_the_default_model_and_case_files_included(
+    tmp_path, capsys, monkeypatch, argv, label
+):
     import shutil
 
     from capaman_sim import cases
@@ -363,10 +384,13 @@ def test_a_file_output_named_as_a_folder_is_refused(tmp_path, capsys, monkeypatc
     monkeypatch.chdir(tmp_path)
     (tmp_path / "min.json").write_text("keep")
     for option, path in (("--json", "missing/"), ("--json", "min.json/"), ("--log", "missing/")):
-        command = ["replay", "1", "--T", "0.05"] if option == "--log" else ["evaluate", "--case", "1", "--samples", "11"]
+        command = (
+            ["replay", "1", "--T", "0.05"] if option == "--log" else ["evaluate", "--case", "1", "--samples", "11"]
+        )
         assert main([*command, option, path]) == 2
-        assert capsys.readouterr().err.endswith(f"'{path}' names a folder (it ends in '/'), not a file (see 'capaman "
-                                                f"{command[0]} --help')\n")
+        assert capsys.readouterr().err.endswith(
+            f"'{path}' names a folder (it ends in '/'), not a file (see 'capaman {command[0]} --help')\n"
+        )
     assert (tmp_path / "min.json").read_text() == "keep" and not (tmp_path / "missing").exists()
 
 
@@ -379,6 +403,7 @@ def test_a_signal_in_the_middle_of_a_step_waits_for_the_block(tmp_path):
 
     class SignalOnRead(dict):
         """An energy block that sends this process SIGTERM when step 3's first value is read."""
+
         def __getitem__(self, name):
             column = dict.__getitem__(self, name)
             return SignalingColumn(column)

@@ -17,12 +17,13 @@ import numpy as np
 from capaman_sim.errors import CapamanError
 from capaman_sim.simulation.replay import SimulationDiverged, dynamic_replay, plan_simulation
 
-from .verdict import (ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, after_window, derived_window, power_balance, rms,
-                      rms_rel)
+from .verdict import ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, after_window, derived_window, power_balance, rms, rms_rel
 
 TIMESTEPS = (0.001, 0.0005, 0.00025)
-FIGURES = {"feedforward": ("feedforward_rms_rel",),
-           "feedback": ("feedback_rms_rel", "feedback_power_balance_rel", "feedback_loop_violation")}
+FIGURES = {
+    "feedforward": ("feedforward_rms_rel",),
+    "feedback": ("feedback_rms_rel", "feedback_power_balance_rel", "feedback_loop_violation"),
+}
 
 
 def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts=None) -> list[dict]:
@@ -39,8 +40,9 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                 row = {"loop_timeconst": tc, "effective_timeconst": max(tc, 2 * dt), "timestep": dt, "mode": mode}
                 try:
                     plan = plans.get(dt) or plans.setdefault(dt, plan_simulation(params, trajectory, dt))
-                    run = dynamic_replay(model, params, trajectory, mode=mode, timestep=dt, loop_timeconst=tc,
-                                         plan=plan)
+                    run = dynamic_replay(
+                        model, params, trajectory, mode=mode, timestep=dt, loop_timeconst=tc, plan=plan
+                    )
                 except SimulationDiverged as exc:
                     rows.append({**row, "diverged": str(exc)})
                     continue
@@ -53,12 +55,18 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                 else:
                     window = derived_window(params, trajectory, rms(plan.tau), run.gains)
                     after = after_window(plan.t, window, float(trajectory.duration))
-                    figures = {"feedback_rms_rel": rms_rel(run.tau, plan.tau, after, torque_floor),
-                               "feedback_power_balance_rel": power_balance(run, energy_floor),
-                               "feedback_loop_violation": loop}
-                row.update(figures, rms_rel=figures[FIGURES[mode][0]], loop_violation=loop,
-                           tracking=float(np.max(np.abs(run.alpha - plan.alpha))),
-                           passes={key: bool(figures[key] <= TOLERANCES[key]) for key in FIGURES[mode]})
+                    figures = {
+                        "feedback_rms_rel": rms_rel(run.tau, plan.tau, after, torque_floor),
+                        "feedback_power_balance_rel": power_balance(run, energy_floor),
+                        "feedback_loop_violation": loop,
+                    }
+                row.update(
+                    figures,
+                    rms_rel=figures[FIGURES[mode][0]],
+                    loop_violation=loop,
+                    tracking=float(np.max(np.abs(run.alpha - plan.alpha))),
+                    passes={key: bool(figures[key] <= TOLERANCES[key]) for key in FIGURES[mode]},
+                )
                 rows.append(row)
     return rows
 
@@ -67,8 +75,9 @@ def observed_orders(rows, mode="feedforward", key="rms_rel") -> dict:
     """log2 of the error ratio between successive halvings of the timestep, per time constant."""
     orders = {}
     for tc in sorted({r["loop_timeconst"] for r in rows}):
-        series = sorted((r["timestep"], r[key]) for r in rows
-                        if r["loop_timeconst"] == tc and r["mode"] == mode and key in r)
+        series = sorted(
+            (r["timestep"], r[key]) for r in rows if r["loop_timeconst"] == tc and r["mode"] == mode and key in r
+        )
         orders[tc] = [float(np.log2(b[1] / a[1])) for a, b in zip(series, series[1:])]
     return orders
 

@@ -32,8 +32,15 @@ from capaman_sim.kinematics import forward_kinematics
 DPI = 200
 COINCIDENT = 1e-2  # of the data's range, about a line's width: closer, one curve would hide another
 ROUND_OFF = 1e-9  # of the data's range: a coordinate varying less is constant, curves closer are identical
-RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 9, "xtick.labelsize": 9,
-      "ytick.labelsize": 9, "svg.fonttype": "none"}
+RC = {
+    "font.size": 10,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "svg.fonttype": "none",
+}
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 DASHES = ((0, (5, 4)), (4, (2, 4)), (0, (1, 2)))
 
@@ -116,8 +123,9 @@ def path_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(max(_to_polyline(a, b).max(), _to_polyline(b, a).max()))
 
 
-def curve_styles(labels, data, distance=_pointwise, word="identical to", names=None,
-                 per_column: bool = True) -> list[tuple[dict, str]]:
+def curve_styles(
+    labels, data, distance=_pointwise, word="identical to", names=None, per_column: bool = True
+) -> list[tuple[dict, str]]:
     """(line style, legend label) per curve of ``data`` (arrays (n, d)). A curve that lies within
     :data:`COINCIDENT` (about a line's width) of an earlier one is drawn on top of it with a
     dash pattern (another for each further one) and labelled '<label>; <word> <earlier name>'
@@ -139,8 +147,11 @@ def curve_styles(labels, data, distance=_pointwise, word="identical to", names=N
             n = repeats.get(owner, 0)
             repeats[owner] = n + 1
             style["ls"] = DASHES[n % len(DASHES)]
-            label = (f"{label}; {word} {names[owner]}" if gap[owner] <= ROUND_OFF
-                     else f"{label}; indistinguishable from {names[owner]} (within 1 %)")
+            label = (
+                f"{label}; {word} {names[owner]}"
+                if gap[owner] <= ROUND_OFF
+                else f"{label}; indistinguishable from {names[owner]} (within 1 %)"
+            )
         out.append((style, label))
     return out
 
@@ -164,12 +175,14 @@ def equal_axes_3d(ax, points: np.ndarray, pad: float = 0.08) -> np.ndarray:
     lo, hi = points.min(axis=0), points.max(axis=0)
     spans = np.maximum(hi - lo, max(0.25 * float(np.max(hi - lo)), 5.0)) * (1 + 2 * pad)
     centre = 0.5 * (lo + hi)
-    for axis, setter, c, span in zip((ax.xaxis, ax.yaxis, ax.zaxis), (ax.set_xlim, ax.set_ylim, ax.set_zlim),
-                                     centre, spans):
+    for axis, setter, c, span in zip(
+        (ax.xaxis, ax.yaxis, ax.zaxis), (ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, spans
+    ):
         setter(c - span / 2, c + span / 2)
         # a short axis gets fewer ticks, so its labels do not run into each other
-        axis.set_major_locator(MaxNLocator(nbins=max(2, min(5, int(round(5 * span / spans.max())))),
-                                           steps=[1, 2, 5, 10]))
+        axis.set_major_locator(
+            MaxNLocator(nbins=max(2, min(5, int(round(5 * span / spans.max())))), steps=[1, 2, 5, 10])
+        )
         axis.get_major_formatter().set_useOffset(False)
     ax.set_box_aspect(tuple(spans))
     return spans
@@ -215,16 +228,26 @@ def platform_path_figure(params, case, trajectories: dict, samples: int = 301):
     """The platform centre P in 3D (mm) along each labelled trajectory, equal scales on the
     three axes; a path that another one follows is marked as such in the legend."""
     labels = list(trajectories)
-    paths = [without_round_off(1e3 * forward_kinematics(params, t.sample(samples).alpha).position)
-             for t in trajectories.values()]
+    paths = [
+        without_round_off(1e3 * forward_kinematics(params, t.sample(samples).alpha).position)
+        for t in trajectories.values()
+    ]
     fig = new_figure(figsize=(6.4, 6.2))  # manual margins: constrained layout clips 3D labels
     ax = fig.add_axes((0.0, 0.13, 0.9, 0.8), projection="3d")
     for (style, label), P in zip(curve_styles(labels, paths, path_distance, "same path as", per_column=False), paths):
         ax.plot(P[:, 0], P[:, 1], P[:, 2], label=label, **style)
     start, end = paths[0][0], paths[0][-1]
     ends_meet = np.linalg.norm(end - start) < COINCIDENT * max(float(np.max(np.ptp(paths[0], axis=0))), 1e-9)
-    ax.scatter(*start, marker="o", facecolors="none", edgecolors="k", s=80, lw=1.5, depthshade=False,
-               label="start and end" if ends_meet else "start")
+    ax.scatter(
+        *start,
+        marker="o",
+        facecolors="none",
+        edgecolors="k",
+        s=80,
+        lw=1.5,
+        depthshade=False,
+        label="start and end" if ends_meet else "start",
+    )
     if not ends_meet:
         ax.scatter(*end, marker="s", color="k", s=24, depthshade=False, label="end")
     equal_axes_3d(ax, np.vstack(paths))
@@ -250,8 +273,11 @@ def torques_figure(name, replays, transient: float = 0.0):
     t = plan.t
     fig = new_figure(figsize=(12, 6.4), layout="constrained")
     axes = fig.subplots(2, 3, sharex=True)
-    curves = [("analytic (Newton-Euler)", plan.tau), ("MuJoCo inverse replay", replays.inverse.tau),
-              ("MuJoCo feedback alone", replays.feedback.tau)]
+    curves = [
+        ("analytic (Newton-Euler)", plan.tau),
+        ("MuJoCo inverse replay", replays.inverse.tau),
+        ("MuJoCo feedback alone", replays.feedback.tau),
+    ]
     styles = curve_styles([c[0] for c in curves], [c[1] for c in curves])
     # the three agree closely by design: the widest line first, so that each shows around the next
     looks = ({"color": "k", "lw": 3.2}, {"color": "tab:cyan", "lw": 1.3}, {"color": "tab:red", "lw": 1.3})
@@ -267,8 +293,9 @@ def torques_figure(name, replays, transient: float = 0.0):
         diff = axes[1, k]
         diff.axvspan(0, transient, color="0.9", label="start window (left out of the feedback figures)")
         diff.plot(t, replays.feedback.tau[:, k] - plan.tau[:, k], color="tab:red", lw=1, label="feedback - analytic")
-        diff.plot(t, replays.feedforward.tau[:, k] - plan.tau[:, k], color="tab:blue", lw=1,
-                  label="feed-forward - analytic")
+        diff.plot(
+            t, replays.feedforward.tau[:, k] - plan.tau[:, k], color="tab:blue", lw=1, label="feed-forward - analytic"
+        )
         after = t >= transient
         limit = 5 * np.std(replays.feedback.tau[after, k] - plan.tau[after, k]) + 1e-6
         diff.set_ylim(-limit, limit)
@@ -287,8 +314,9 @@ def reference_slope(ax, x, y, order: int = 1, label: str | None = None) -> None:
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     i = int(np.argmin(x))
     ends = np.array([x.min(), x.max()])
-    ax.plot(ends, y[i] * (ends / x[i]) ** order, color="0.4", ls="--", lw=1.2,
-            label=label or f"order {order} reference")
+    ax.plot(
+        ends, y[i] * (ends / x[i]) ** order, color="0.4", ls="--", lw=1.2, label=label or f"order {order} reference"
+    )
 
 
 def plot_convergence(path, rows) -> list[Path]:
@@ -318,15 +346,20 @@ def convergence_figure(rows):
             if diverged:
                 label += f" (diverged at {', '.join(f'{d:g}' for d in diverged)} ms)"
             # feedback points larger and hollow: visible where they fall on the feed-forward ones
-            style = ({"marker": "o", "ls": "-", "color": colour, "ms": 6} if mode == "feedforward" else
-                     {"marker": "s", "ls": ":", "color": colour, "ms": 10, "mfc": "none", "mew": 1.5})
+            style = (
+                {"marker": "o", "ls": "-", "color": colour, "ms": 6}
+                if mode == "feedforward"
+                else {"marker": "s", "ls": ":", "color": colour, "ms": 10, "mfc": "none", "mew": 1.5}
+            )
             axes[0].loglog(1e3 * dt, error, label=label, **style)
             axes[1].loglog(1e3 * dt, loop, label=label, **style)
             if mode == "feedforward" and tc == constants[0]:
                 for ax, y in ((axes[0], error), (axes[1], loop)):
                     reference_slope(ax, 1e3 * dt, y, 1, "first order (proportional to the timestep)")
-    for ax, title, ylabel in ((axes[0], "feed-forward torque error", "RMS torque difference / RMS torque"),
-                              (axes[1], "loop closure", "max loop violation (m)")):
+    for ax, title, ylabel in (
+        (axes[0], "feed-forward torque error", "RMS torque difference / RMS torque"),
+        (axes[1], "loop closure", "max loop violation (m)"),
+    ):
         ax.xaxis.set_major_locator(FixedLocator([1e3 * dt for dt in timesteps]))
         ax.xaxis.set_major_formatter(FuncFormatter(plain))
         ax.xaxis.set_minor_locator(NullLocator())

@@ -116,18 +116,28 @@ def pinocchio_torques(model_path, params, trajectory, t) -> np.ndarray:
     p, d = layout.platform_qpos, layout.platform_dof
     zero = np.zeros_like(alpha)
     # N: MuJoCo joint velocities per unit crank rate, one column per crank
-    columns = [mjcf_state(params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), platform_motion(
-        params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), zero))[1] for k in range(3)]
+    columns = [
+        mjcf_state(
+            params,
+            alpha,
+            np.broadcast_to(np.eye(3)[k], alpha.shape),
+            platform_motion(params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), zero),
+        )[1]
+        for k in range(3)
+    ]
     null = np.stack(columns, axis=-1)  # (S, nv, 3)
     # to Pinocchio's free flyer, batched: (x, y, z, w) quaternion, body-frame linear velocity
     q = qpos.copy()
-    q[:, p + 3:p + 6], q[:, p + 6] = qpos[:, p + 4:p + 7], qpos[:, p + 3]
+    q[:, p + 3 : p + 6], q[:, p + 6] = qpos[:, p + 4 : p + 7], qpos[:, p + 3]
     R = motion.pose.rotation  # (S, 3, 3)
     to_body = lambda x: np.einsum("sji,sj...->si...", R, x)  # noqa: E731  R^T x: world to the body frame
     v, a, null_pin = qvel.copy(), qacc.copy(), null.copy()
-    v[:, d:d + 3], a[:, d:d + 3], null_pin[:, d:d + 3] = to_body(qvel[:, d:d + 3]), to_body(qacc[:, d:d + 3]), \
-        to_body(null[:, d:d + 3])
-    a[:, d:d + 3] -= np.cross(v[:, d + 3:d + 6], v[:, d:d + 3])  # d/dt (R^T p_dot) = R^T p_ddot - w_b x v_b
+    v[:, d : d + 3], a[:, d : d + 3], null_pin[:, d : d + 3] = (
+        to_body(qvel[:, d : d + 3]),
+        to_body(qacc[:, d : d + 3]),
+        to_body(null[:, d : d + 3]),
+    )
+    a[:, d : d + 3] -= np.cross(v[:, d + 3 : d + 6], v[:, d : d + 3])  # d/dt (R^T p_dot) = R^T p_ddot - w_b x v_b
     f = np.empty_like(v)
     for i in range(len(t)):  # Pinocchio's call only, per sample
         f[i] = pin.rnea(model, data, q[i], v[i], a[i])

@@ -12,7 +12,6 @@ Writes into the output folder:
 
 from __future__ import annotations
 
-
 from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import atomic_write, check_writable_dir, write_json
 from capaman_sim.simulation.replay import replay_trajectory
@@ -22,8 +21,9 @@ from .figures import plot_convergence, plot_torques
 from .verdict import TOLERANCES, Verdict, check_outlasts_window, judge, shown_figures, shown_value
 
 
-def run_validation(model, params, entries, out_dir, convergence=True, progress=None, model_path=None,
-                   calibration=None) -> dict:
+def run_validation(
+    model, params, entries, out_dir, convergence=True, progress=None, model_path=None, calibration=None
+) -> dict:
     """Replay ``entries`` -- cases (their initial trajectories) or ``(key, title, trajectory)``
     triples, e.g. optimisation results -- write the report into ``out_dir`` and return the whole
     document (``all_passed`` inside: every verdict at the replay's timestep; the convergence
@@ -32,19 +32,26 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
     runs, and so is a motion that ends before its start window (:func:`~.verdict.after_window`). ``progress(done, total, text)``, if given, is
     called as each step (a replay, a convergence study) starts. ``calibration``, the
     :class:`~capaman_sim.calibration.Calibration` that made ``model``, is recorded."""
-    entries = [entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory())
-               for entry in entries]
+    entries = [
+        entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory()) for entry in entries
+    ]
     keys = [key for key, _, _ in entries]
     repeated = sorted({key for key in keys if keys.count(key) > 1})
     if repeated:  # one would replace the other in the document, the report and the figure files
-        raise CapamanError(f"two trajectories to validate share the name '{repeated[0]}' (a case and a file, or two "
-                           "files of one stem in different folders): each needs its own name in the report; "
-                           "rename or copy one of them")
+        raise CapamanError(
+            f"two trajectories to validate share the name '{repeated[0]}' (a case and a file, or two "
+            "files of one stem in different folders): each needs its own name in the report; "
+            "rename or copy one of them"
+        )
     for _, _, trajectory in entries:  # a motion shorter than its start window, before anything runs
         check_outlasts_window(model, params, trajectory)
     out = check_writable_dir(out_dir)
-    document = {"cases": {}, "tolerances": dict(TOLERANCES), "convergence": {},
-                "calibration": calibration.to_json() if calibration is not None else None}
+    document = {
+        "cases": {},
+        "tolerances": dict(TOLERANCES),
+        "convergence": {},
+        "calibration": calibration.to_json() if calibration is not None else None,
+    }
     verdicts, titles = {}, {}
     plotted_convergence = False
     steps = len(entries) * (2 if convergence else 1)
@@ -55,19 +62,25 @@ def run_validation(model, params, entries, out_dir, convergence=True, progress=N
         verdict = judge(replays, model_path)
         figure_path = out / f"{key}_torque.png"
         plot_torques(figure_path, title, replays, verdict.figures["start_window"])
-        entry_document = {**verdict.to_json(), "figure": figure_path.name, "title": title,
-                          "T": float(trajectory.duration),
-                          "settings": {"feedback": replays.feedback.settings,
-                                       "feedforward": replays.feedforward.settings}}
+        entry_document = {
+            **verdict.to_json(),
+            "figure": figure_path.name,
+            "title": title,
+            "T": float(trajectory.duration),
+            "settings": {"feedback": replays.feedback.settings, "feedforward": replays.feedforward.settings},
+        }
         if convergence:
             report(number * steps // len(entries) + 1, steps, f"{title}: convergence study")
             rows = convergence_study(model, params, trajectory)
             base = float(model.eq_solref[0, 0])
             document["convergence"][key] = {
-                "rows": rows, "observed_order_feedforward": {str(k): v for k, v in observed_orders(rows).items()},
-                "largest_passing_timestep": {figure: largest_passing_timestep(rows, figure, base)
-                                             for figure in ("feedforward_rms_rel", "feedback_rms_rel",
-                                                            "feedback_power_balance_rel")}}
+                "rows": rows,
+                "observed_order_feedforward": {str(k): v for k, v in observed_orders(rows).items()},
+                "largest_passing_timestep": {
+                    figure: largest_passing_timestep(rows, figure, base)
+                    for figure in ("feedforward_rms_rel", "feedback_rms_rel", "feedback_power_balance_rel")
+                },
+            }
             if not plotted_convergence:
                 plot_convergence(out / "convergence.png", rows)
                 plotted_convergence = True
@@ -91,7 +104,8 @@ def validation_summary(document: dict) -> list[str]:
             text = f"all {len(held)} held figures within tolerance"
         else:
             text = "OVER TOLERANCE: " + ", ".join(
-                f"{k} {entry['figures'][k]:.2e} > {entry['tolerances'][k]:.0e}" for k in failed)
+                f"{k} {entry['figures'][k]:.2e} > {entry['tolerances'][k]:.0e}" for k in failed
+            )
         lines.append(f"{entry.get('title', key)}: {text}")
     lines.append("all figures within tolerance" if document["all_passed"] else "SOME FIGURES EXCEED THEIR TOLERANCE")
     return lines
@@ -122,61 +136,103 @@ def figure_table(verdicts: dict, titles: dict) -> list[str]:
         limit = f"{tolerances[key]:.0e}" if key in tolerances else ""
         name = f"{run}: {label}" if run else label
         lines.append(f"| {cell_text(name)} | {limit} | " + " | ".join(_cell(verdicts[k], key) for k in keys) + " |")
-    lines.append("| feedback alone: start window left out (ms) | | "
-                 + " | ".join(f"{1e3 * verdicts[k].figures['start_window']:.1f}" for k in keys) + " |")
-    lines.append("| timestep (ms), servo max abs(lambda) h | | "
-                 + " | ".join(f"{1e3 * verdicts[k].figures['timestep']:g}, {verdicts[k].figures['servo_lambda_h']:.2f}"
-                              for k in keys) + " |")
+    lines.append(
+        "| feedback alone: start window left out (ms) | | "
+        + " | ".join(f"{1e3 * verdicts[k].figures['start_window']:.1f}" for k in keys)
+        + " |"
+    )
+    lines.append(
+        "| timestep (ms), servo max abs(lambda) h | | "
+        + " | ".join(
+            f"{1e3 * verdicts[k].figures['timestep']:g}, {verdicts[k].figures['servo_lambda_h']:.2f}" for k in keys
+        )
+        + " |"
+    )
     return lines
 
 
 def markdown_report(document: dict, verdicts: dict, titles: dict) -> str:
     """The Markdown summary of a validation document and its verdicts (``{key: Verdict}``)."""
-    lines = ["# capaman-sim: analytic torques against MuJoCo", "",
-             "Each case's trajectory is replayed in the closed-chain MJCF model: inverse replay (MuJoCo's",
-             "inverse dynamics at the assembled states), feedback alone (a PD servo on the plan, no analytic",
-             "input), feed-forward plus a soft PD, and open loop. Tolerances and their reasons are in",
-             "`validate/verdict.py`.", ""]
+    lines = [
+        "# capaman-sim: analytic torques against MuJoCo",
+        "",
+        "Each case's trajectory is replayed in the closed-chain MJCF model: inverse replay (MuJoCo's",
+        "inverse dynamics at the assembled states), feedback alone (a PD servo on the plan, no analytic",
+        "input), feed-forward plus a soft PD, and open loop. Tolerances and their reasons are in",
+        "`validate/verdict.py`.",
+        "",
+    ]
     calibration = document.get("calibration")
     if calibration:
-        lines += [f"Model calibration: **{calibration['name']}**, gravity {calibration['gravity']:.6g} m/s^2"
-                  + (" (fitted to the paper's own E0 pairs, `capaman calibrate`)." if calibration["name"] != "nominal"
-                     else " (the model file's own)."), ""]
+        lines += [
+            f"Model calibration: **{calibration['name']}**, gravity {calibration['gravity']:.6g} m/s^2"
+            + (
+                " (fitted to the paper's own E0 pairs, `capaman calibrate`)."
+                if calibration["name"] != "nominal"
+                else " (the model file's own)."
+            ),
+            "",
+        ]
     numbers = list(document["cases"])
     lines += figure_table(verdicts, titles)
-    energy = " | ".join(f"{document['cases'][n]['figures']['energy_analytic']['absolute']:.4g} / "
-                        f"{document['cases'][n]['figures']['energy_feedback']['absolute']:.4g}" for n in numbers)
+    energy = " | ".join(
+        f"{document['cases'][n]['figures']['energy_analytic']['absolute']:.4g} / "
+        f"{document['cases'][n]['figures']['energy_feedback']['absolute']:.4g}"
+        for n in numbers
+    )
     lines.append(f"| absolute energy, analytic / simulated (J) | | {energy} |")
-    lines += ["", "Figures: " + ", ".join(f"[{document['cases'][n].get('title', n)}]({document['cases'][n]['figure']})"
-                                          for n in numbers), ""]
+    lines += [
+        "",
+        "Figures: "
+        + ", ".join(f"[{document['cases'][n].get('title', n)}]({document['cases'][n]['figure']})" for n in numbers),
+        "",
+    ]
     if document["convergence"]:
-        lines += ["## Convergence study (never part of the verdict)", "",
-                  "Each trajectory again at other timesteps and at twice the loop time constant, with the",
-                  "verdict's figures (✓ where a figure is within its tolerance). Feed-forward runs isolate the",
-                  "numerical error; the feedback-alone figure adds the servo's own lag. MuJoCo clamps a loop time",
-                  "constant below twice the timestep to twice the timestep (column 'effective'); a timestep too",
-                  "large for a servo is refused (`capaman_sim/simulation/servo.py`).", "",
-                  "| case | loop time constant (ms) | effective (ms) | timestep (ms) | mode | RMS d tau / RMS tau | power balance | loop violation (m) |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "## Convergence study (never part of the verdict)",
+            "",
+            "Each trajectory again at other timesteps and at twice the loop time constant, with the",
+            "verdict's figures (✓ where a figure is within its tolerance). Feed-forward runs isolate the",
+            "numerical error; the feedback-alone figure adds the servo's own lag. MuJoCo clamps a loop time",
+            "constant below twice the timestep to twice the timestep (column 'effective'); a timestep too",
+            "large for a servo is refused (`capaman_sim/simulation/servo.py`).",
+            "",
+            "| case | loop time constant (ms) | effective (ms) | timestep (ms) | mode | RMS d tau / RMS tau | power balance | loop violation (m) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for n, study in document["convergence"].items():
             for r in study["rows"]:
                 if "diverged" in r or "refused" in r:
-                    result = (f"{'diverged' if 'diverged' in r else 'refused'}: "
-                              f"{cell_text(r.get('diverged') or r['refused'])} | | |")
+                    result = (
+                        f"{'diverged' if 'diverged' in r else 'refused'}: "
+                        f"{cell_text(r.get('diverged') or r['refused'])} | | |"
+                    )
                 else:
                     mark = lambda key: (" ✓" if r["passes"][key] else " ✗") if key in r["passes"] else ""  # noqa: E731
                     figure = "feedforward_rms_rel" if r["mode"] == "feedforward" else "feedback_rms_rel"
-                    balance = (f"{r['feedback_power_balance_rel']:.2e}{mark('feedback_power_balance_rel')}"
-                               if "feedback_power_balance_rel" in r else "")
+                    balance = (
+                        f"{r['feedback_power_balance_rel']:.2e}{mark('feedback_power_balance_rel')}"
+                        if "feedback_power_balance_rel" in r
+                        else ""
+                    )
                     result = f"{r['rms_rel']:.2e}{mark(figure)} | {balance} | {r['loop_violation']:.2e} |"
-                lines.append(f"| {n} | {1e3 * r['loop_timeconst']:g} | {1e3 * r['effective_timeconst']:g} | "
-                             f"{1e3 * r['timestep']:g} | {r['mode']} | {result}")
-            orders = "; ".join(f"{1e3 * float(tc):g} ms: " + ", ".join(f"{o:.2f}" for o in v)
-                               for tc, v in study["observed_order_feedforward"].items())
-            passing = ", ".join(f"{k} {'-' if v is None else f'{1e3 * v:g} ms'}"
-                                for k, v in study["largest_passing_timestep"].items())
-            lines.append(f"| {n} | observed order of the feed-forward error per halving: {orders}; largest timestep "
-                         f"within tolerance: {passing} | | | | | | |")
+                lines.append(
+                    f"| {n} | {1e3 * r['loop_timeconst']:g} | {1e3 * r['effective_timeconst']:g} | "
+                    f"{1e3 * r['timestep']:g} | {r['mode']} | {result}"
+                )
+            orders = "; ".join(
+                f"{1e3 * float(tc):g} ms: " + ", ".join(f"{o:.2f}" for o in v)
+                for tc, v in study["observed_order_feedforward"].items()
+            )
+            passing = ", ".join(
+                f"{k} {'-' if v is None else f'{1e3 * v:g} ms'}" for k, v in study["largest_passing_timestep"].items()
+            )
+            lines.append(
+                f"| {n} | observed order of the feed-forward error per halving: {orders}; largest timestep "
+                f"within tolerance: {passing} | | | | | | |"
+            )
         lines += ["", "![convergence](convergence.png)", ""]
-    lines.append("**All figures within tolerance.**" if document["all_passed"] else "**Some figures exceed their tolerance.**")
+    lines.append(
+        "**All figures within tolerance.**" if document["all_passed"] else "**Some figures exceed their tolerance.**"
+    )
     return "\n".join(lines) + "\n"

@@ -54,8 +54,7 @@ import numpy as np
 
 from capaman_sim.energy import energies
 from capaman_sim.errors import CapamanError
-from capaman_sim.simulation.replay import (DynamicReplay, ReplaySet, ReplaySettings, plan_motion,
-                                          simulation_times)
+from capaman_sim.simulation.replay import DynamicReplay, ReplaySet, ReplaySettings, plan_motion, simulation_times
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
 
 TOLERANCES = {
@@ -73,36 +72,36 @@ TOLERANCE_REASONS = {  # measured with every figure of judge() (module docstring
     # "the five optima": the validated optima of `capaman reproduce` (SLSQP, N_p = 80, under the
     # robot's limits); "every optimum": the sixteen it replays (those, rest accel, calibrated table)
     "inverse_max_rel": "the same physics evaluated twice (MuJoCo's inverse dynamics at the assembled states, split "
-                       "by the loop Jacobian): round-off only; measured 6.3e-16 to 9.1e-16 on the cases, 1.4e-15 "
-                       "to 2.1e-15 on the five optima, at most 2.3e-15 on every optimum and 1.1e-15 on the tests' "
-                       "model variants (the loop forces from the passive rows by batched normal equations; a "
-                       "null-space basis by SVD per sample left 4.1e-15 to 8.5e-15): about 40 times that",
+    "by the loop Jacobian): round-off only; measured 6.3e-16 to 9.1e-16 on the cases, 1.4e-15 "
+    "to 2.1e-15 on the five optima, at most 2.3e-15 on every optimum and 1.1e-15 on the tests' "
+    "model variants (the loop forces from the passive rows by batched normal equations; a "
+    "null-space basis by SVD per sample left 4.1e-15 to 8.5e-15): about 40 times that",
     "pinocchio_max_rel": "the same inertial parameters through an independent recursion (Pinocchio's RNEA of the "
-                         "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
-                         "6.8e-16 on the cases, 1.4e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
-                         "optimum and 7.9e-16 on the tests' model variants: about 60 times that",
+    "open tree, loop forces removed by virtual power): round-off only; measured 3.4e-16 to "
+    "6.8e-16 on the cases, 1.4e-15 to 1.6e-15 on the five optima, at most 1.6e-15 on every "
+    "optimum and 7.9e-16 on the tests' model variants: about 60 times that",
     "feedback_rms_rel": "a PD servo makes these torques from the planned angles alone, and 1 % bounds its lag: "
-                        "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 3.5e-3 to 7.6e-3 on the "
-                        "five optima, at most 8.0e-3 on every optimum (the optimisers' servo bound holds a plan to "
-                        "what this servo follows; without it, --limits none, SLSQP's optima reach 1.2e-2 to "
-                        "1.6e-2 and fail it)",
+    "measured after the start window 9.8e-5 to 1.2e-3 on the cases, 3.5e-3 to 7.6e-3 on the "
+    "five optima, at most 8.0e-3 on every optimum (the optimisers' servo bound holds a plan to "
+    "what this servo follows; without it, --limits none, SLSQP's optima reach 1.2e-2 to "
+    "1.6e-2 and fail it)",
     "feedback_energy_rel": "the servo's torques do the plan's absolute work but for its lag, 1 %: measured 1.3e-5 "
-                           "to 1.0e-3 on the cases, 1.3e-5 to 1.9e-3 on the five optima, at most 1.9e-3 on every "
-                           "optimum",
+    "to 1.0e-3 on the cases, 1.3e-5 to 1.9e-3 on the five optima, at most 1.9e-3 on every "
+    "optimum",
     "feedback_tracking": "the servo's lag, tau / kp (rad): measured after the start window 4.3e-5 to 8.7e-5 on the "
-                         "cases, 2.4e-4 to 2.9e-4 on the five optima, at most 2.9e-4 on every optimum",
+    "cases, 2.4e-4 to 2.9e-4 on the five optima, at most 2.9e-4 on every optimum",
     "feedback_loop_violation": "the soft loops' lag at the model's 2 ms time constant (m): measured 1.4e-8 to 2.2e-8 "
-                               "on the cases, 4.5e-8 to 5.4e-8 on the five optima (20 times that), at most 5.4e-8 "
-                               "on every optimum",
+    "on the cases, 4.5e-8 to 5.4e-8 on the five optima (20 times that), at most 5.4e-8 "
+    "on every optimum",
     "feedback_power_balance_rel": "energy conservation of the simulation, 1 % as the replay is required to hold it: "
-                                  "measured 1.4e-5 to 2.3e-4 on the cases, 7.2e-5 to 4.1e-4 on the five optima, at "
-                                  "most 4.5e-4 on every optimum",
+    "measured 1.4e-5 to 2.3e-4 on the cases, 7.2e-5 to 4.1e-4 on the five optima, at "
+    "most 4.5e-4 on every optimum",
     "feedforward_rms_rel": "with the analytic torque fed forward the PD corrects only the integration error: measured "
-                           "3.0e-6 to 2.3e-5 on the cases, 3.9e-5 to 5.3e-5 on the five optima (20 times that), at "
-                           "most 5.3e-5 on every optimum",
+    "3.0e-6 to 2.3e-5 on the cases, 3.9e-5 to 5.3e-5 on the five optima (20 times that), at "
+    "most 5.3e-5 on every optimum",
     "feedforward_energy_rel": "the same integration error in the absolute work: measured 2.4e-6 to 3.1e-5 on the "
-                              "cases, 1.3e-5 to 3.6e-5 on the five optima (30 times that), at most 4.2e-5 on every "
-                              "optimum",
+    "cases, 1.3e-5 to 3.6e-5 on the five optima (30 times that), at most 4.2e-5 on every "
+    "optimum",
 }
 TORQUE_FLOOR = 0.01  # of tau_ref: the smallest RMS torque a relative torque figure divides by
 ENERGY_FLOOR = 0.01  # of tau_ref x 1 rad: the smallest work an energy figure divides by
@@ -137,7 +136,7 @@ class Verdict:
         passed = self.passed
         return [key for key in _in_label_order(self.tolerances) if not passed[key]]
 
-    def with_figure(self, key: str, value: float, tolerance: float | None = None) -> "Verdict":
+    def with_figure(self, key: str, value: float, tolerance: float | None = None) -> Verdict:
         """This verdict with one more figure (held to ``tolerance`` if given)."""
         tolerances = dict(self.tolerances)
         if tolerance is not None:
@@ -145,8 +144,12 @@ class Verdict:
         return replace(self, figures={**self.figures, key: value}, tolerances=tolerances)
 
     def to_json(self) -> dict:
-        return {"figures": dict(self.figures), "tolerances": dict(self.tolerances), "passed": self.passed,
-                "all_passed": self.all_passed}
+        return {
+            "figures": dict(self.figures),
+            "tolerances": dict(self.tolerances),
+            "passed": self.passed,
+            "all_passed": self.all_passed,
+        }
 
 
 def rms(x) -> float:
@@ -174,9 +177,11 @@ def torque_figures(tau, tau_sim, tau_inverse, after, tau_ref: float) -> dict:
     None when it selects none) and ``feedback_rms_rel_whole_motion``. :func:`summarise` and the
     playback of a log (:func:`recorded_torque_agreement`) both take them from here."""
     floor = TORQUE_FLOOR * tau_ref
-    return {"inverse_max_rel": max_rel(tau_inverse, tau, tau_ref),
-            "feedback_rms_rel": rms_rel(tau_sim, tau, after, floor) if np.any(after) else None,
-            "feedback_rms_rel_whole_motion": rms_rel(tau_sim, tau, floor=floor)}
+    return {
+        "inverse_max_rel": max_rel(tau_inverse, tau, tau_ref),
+        "feedback_rms_rel": rms_rel(tau_sim, tau, after, floor) if np.any(after) else None,
+        "feedback_rms_rel_whole_motion": rms_rel(tau_sim, tau, floor=floor),
+    }
 
 
 def power_balance(run: DynamicReplay, floor: float = 0.0) -> float:
@@ -216,12 +221,17 @@ def after_window(t, window: float, duration: float, imposed: bool = False) -> np
     replay settings, not derived."""
     after = np.asarray(t) >= window
     if not np.any(after):
-        what = ("the start window of {:.1f} ms the replay settings impose" if imposed else
-                "the feedback servo's start window of {:.1f} ms (the time its answer to the step in planned "
-                "acceleration at the start takes to decay)").format(1e3 * window)
-        raise CapamanError(f"the motion (T = {1e3 * duration:g} ms) ends before {what}, so the feedback-alone "
-                           "figures after that window are undefined: use a longer T, or --rest accel (zero end "
-                           "accelerations: no start window)")
+        what = (
+            "the start window of {:.1f} ms the replay settings impose"
+            if imposed
+            else "the feedback servo's start window of {:.1f} ms (the time its answer to the step in planned "
+            "acceleration at the start takes to decay)"
+        ).format(1e3 * window)
+        raise CapamanError(
+            f"the motion (T = {1e3 * duration:g} ms) ends before {what}, so the feedback-alone "
+            "figures after that window are undefined: use a longer T, or --rest accel (zero end "
+            "accelerations: no start window)"
+        )
     return after
 
 
@@ -273,8 +283,11 @@ def summarise(replays: ReplaySet) -> Verdict:
         "servo_lambda_h": fastest * fb.timestep,
         "servo_slowest_decay": slowest,
         # what limit of the model acted in each run, in words (the cause failure_lines names)
-        "limits_acted": {run.mode: acted for run in (fb, ff, replays.open_loop) if run is not None
-                         and (acted := run.limits_acted(params)) is not None},
+        "limits_acted": {
+            run.mode: acted
+            for run in (fb, ff, replays.open_loop)
+            if run is not None and (acted := run.limits_acted(params)) is not None
+        },
     }
     if replays.open_loop is not None:
         drift = np.abs(replays.open_loop.alpha - plan.alpha[: len(replays.open_loop.t)])
@@ -294,8 +307,9 @@ def add_pinocchio_figure(verdict: Verdict, model_path, replays: ReplaySet) -> Ve
         return verdict
     plan = replays.plan
     tau = pinocchio_torques(model_path, replays.params, plan.trajectory, plan.t)
-    return verdict.with_figure("pinocchio_max_rel", max_rel(tau, plan.tau, replays.params.torque_scale),
-                               PINOCCHIO_TOLERANCE)
+    return verdict.with_figure(
+        "pinocchio_max_rel", max_rel(tau, plan.tau, replays.params.torque_scale), PINOCCHIO_TOLERANCE
+    )
 
 
 def judge(replays: ReplaySet, model_path=None) -> Verdict:
@@ -323,20 +337,20 @@ FIGURE_LABELS = [
 
 FAILURE_HINTS = {
     "inverse_max_rel": "the analytic model and MuJoCo disagree on this model: something in it that the model "
-                       "reader let through is not described by the analytic dynamics (please report it)",
+    "reader let through is not described by the analytic dynamics (please report it)",
     "pinocchio_max_rel": "Pinocchio and the analytic model disagree on this model (please report it)",
     "feedback_rms_rel": "the servo cannot follow the plan closely enough: plan with zero end accelerations "
-                        "(--rest accel) or a smoother, slower trajectory",
+    "(--rest accel) or a smoother, slower trajectory",
     "feedback_energy_rel": "the servo's torques do other work than the plan's: plan with --rest accel or a "
-                           "smoother, slower trajectory",
+    "smoother, slower trajectory",
     "feedback_tracking": "the servo lags the plan: a smoother or slower trajectory, or --rest accel",
     "feedback_loop_violation": "the loops open under this motion: stiffer loop constraints (a smaller solref "
-                               "time constant in the model) or a smaller --dt",
+    "time constant in the model) or a smaller --dt",
     "feedback_power_balance_rel": "the simulation does not conserve energy at this timestep: a smaller --dt, "
-                                  "or the model's RK4 integrator if it was changed",
+    "or the model's RK4 integrator if it was changed",
     "feedforward_rms_rel": "numerical error of the simulation at this timestep: a smaller --dt, or the "
-                           "model's RK4 integrator if it was changed (capaman validate's convergence table "
-                           "shows where the figure would pass)",
+    "model's RK4 integrator if it was changed (capaman validate's convergence table "
+    "shows where the figure would pass)",
     "feedforward_energy_rel": "numerical error of the simulation at this timestep: a smaller --dt",
 }
 
@@ -354,19 +368,25 @@ def shown_figures(verdicts) -> list[tuple[str, str, str]]:
     labels = {key: (run, label) for key, run, label in FIGURE_LABELS}
     present = {key for verdict in verdicts for key in verdict.figures if key in labels}
     held = {key: None for verdict in verdicts for key in verdict.tolerances}
-    return ([(key, run, label) for key, run, label in FIGURE_LABELS if key in present]
-            + [(key, "", key) for key in held if key not in labels])
+    return [(key, run, label) for key, run, label in FIGURE_LABELS if key in present] + [
+        (key, "", key) for key in held if key not in labels
+    ]
 
 
 # for a plan that already starts without a step in acceleration (no start window, e.g. --rest accel)
-AT_REST_HINTS = {key: "the servo cannot follow the plan closely enough, although it starts and stops without a step "
-                      "in acceleration: a smoother, slower trajectory (optimised under the robot's servo bound, "
-                      "capaman optimize without --limits none, or with a smaller --max-accel or --servo-error)" for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")}
+AT_REST_HINTS = {
+    key: "the servo cannot follow the plan closely enough, although it starts and stops without a step "
+    "in acceleration: a smoother, slower trajectory (optimised under the robot's servo bound, "
+    "capaman optimize without --limits none, or with a smaller --max-accel or --servo-error)"
+    for key in ("feedback_rms_rel", "feedback_energy_rel", "feedback_tracking")
+}
 
 
 # a run in which a motor saturated or a joint limit engaged: the figure fails because of the limit
-LIMIT_HINT = ("a limit of the model acted in the {run} run: {acted}; the plan asks for more than the robot as "
-              "written allows (capaman evaluate shows the plan against every limit)")
+LIMIT_HINT = (
+    "a limit of the model acted in the {run} run: {acted}; the plan asks for more than the robot as "
+    "written allows (capaman evaluate shows the plan against every limit)"
+)
 
 
 def shown_value(value: float, limit: float | None = None, passed: bool | None = None) -> str:
@@ -384,11 +404,18 @@ def failure_lines(verdict: Verdict) -> list[str]:
     labels = {key: f" ({run}: {label})" for key, run, label in FIGURE_LABELS}
     hints = {**FAILURE_HINTS, **(AT_REST_HINTS if verdict.figures.get("start_window", 1.0) == 0 else {})}
     for mode, acted in (verdict.figures.get("limits_acted") or {}).items():  # a limit acted: that is the cause
-        hints.update({key: LIMIT_HINT.format(run=mode.replace("_", " "), acted=acted)
-                      for key in hints if key.startswith(mode + "_")})
-    return [f"figure '{key}'{labels.get(key, '')} = {shown_value(verdict.figures[key], verdict.tolerances[key], False)}"
-            f" exceeds its tolerance {verdict.tolerances[key]:.0e}: {hints.get(key, 'see validate/verdict.py')}"
-            for key in verdict.failed]
+        hints.update(
+            {
+                key: LIMIT_HINT.format(run=mode.replace("_", " "), acted=acted)
+                for key in hints
+                if key.startswith(mode + "_")
+            }
+        )
+    return [
+        f"figure '{key}'{labels.get(key, '')} = {shown_value(verdict.figures[key], verdict.tolerances[key], False)}"
+        f" exceeds its tolerance {verdict.tolerances[key]:.0e}: {hints.get(key, 'see validate/verdict.py')}"
+        for key in verdict.failed
+    ]
 
 
 def format_verdict(title: str, verdict: Verdict) -> str:
@@ -401,8 +428,10 @@ def format_verdict(title: str, verdict: Verdict) -> str:
         value = shown_value(figures[key], tolerances.get(key), passed.get(key))
         lines.append(f"  {run:<15}{label:<48}{value:>10}  {limit:>9}  {ok}")
     e_an, e_fb = figures["energy_analytic"], figures["energy_feedback"]
-    lines.append(f"  absolute energy: analytic {e_an['absolute']:.6g} J, simulated {e_fb['absolute']:.6g} J; "
-                 f"signed: {e_an['signed']:.4g} J vs {e_fb['signed']:.4g} J")
+    lines.append(
+        f"  absolute energy: analytic {e_an['absolute']:.6g} J, simulated {e_fb['absolute']:.6g} J; "
+        f"signed: {e_an['signed']:.4g} J vs {e_fb['signed']:.4g} J"
+    )
     lines.append("  all figures within tolerance" if verdict.all_passed else "  SOME FIGURES EXCEED THEIR TOLERANCE")
     return "\n".join(lines)
 
@@ -410,21 +439,41 @@ def format_verdict(title: str, verdict: Verdict) -> str:
 def replay_document(replays: ReplaySet, verdict: Verdict) -> dict:
     """The document ``capaman replay --json`` writes (per-sample records and the verdict)."""
     plan, fb, ff = replays.plan, replays.feedback, replays.feedforward
-    rows = [{"t": float(plan.t[i]), "tau_analytic": plan.tau[i].tolist(), "tau_inverse": replays.inverse.tau[i].tolist(),
-             "tau_sim": fb.tau[i].tolist(), "tau_sim_ff": ff.tau[i].tolist(),
-             "alpha_plan": plan.alpha[i].tolist(), "alpha_sim": fb.alpha[i].tolist(),
-             "alpha_sim_ff": ff.alpha[i].tolist(), "energy_sim": float(fb.energy[i]),
-             "loop_violation": float(fb.loop_violation[i])} for i in range(len(plan.t))]
+    rows = [
+        {
+            "t": float(plan.t[i]),
+            "tau_analytic": plan.tau[i].tolist(),
+            "tau_inverse": replays.inverse.tau[i].tolist(),
+            "tau_sim": fb.tau[i].tolist(),
+            "tau_sim_ff": ff.tau[i].tolist(),
+            "alpha_plan": plan.alpha[i].tolist(),
+            "alpha_sim": fb.alpha[i].tolist(),
+            "alpha_sim_ff": ff.alpha[i].tolist(),
+            "energy_sim": float(fb.energy[i]),
+            "loop_violation": float(fb.loop_violation[i]),
+        }
+        for i in range(len(plan.t))
+    ]
     settings = {"feedback": fb.settings, "feedforward": ff.settings, "start_window": verdict.figures["start_window"]}
     return {"summary": verdict.to_json(), "settings": settings, "samples": rows}
 
 
 def partial_document(replay: DynamicReplay, message: str) -> dict:
     """What a diverged run recorded up to its failure."""
-    return {"error": message, "mode": replay.mode, "settings": replay.settings,
-            "samples": [{"t": float(replay.t[i]), "alpha_sim": replay.alpha[i].tolist(),
-                         "tau_sim": replay.tau[i].tolist(), "loop_violation": float(replay.loop_violation[i])}
-                        for i in range(len(replay.t))]}
+    return {
+        "error": message,
+        "mode": replay.mode,
+        "settings": replay.settings,
+        "samples": [
+            {
+                "t": float(replay.t[i]),
+                "alpha_sim": replay.alpha[i].tolist(),
+                "tau_sim": replay.tau[i].tolist(),
+                "loop_violation": float(replay.loop_violation[i]),
+            }
+            for i in range(len(replay.t))
+        ],
+    }
 
 
 def log_start_window(log) -> float:
@@ -462,10 +511,13 @@ def recorded_torque_agreement(log, transient: float) -> dict | None:
     if not joints:
         return None
     t = log.times("/capaman/joints")  # simulation time; log times are wall-clock
-    tau_sim, tau, tau_inverse = (np.array([m[name] for m in joints])
-                                 for name in ("tau_sim", "tau_analytic", "tau_inverse"))
+    tau_sim, tau, tau_inverse = (
+        np.array([m[name] for m in joints]) for name in ("tau_sim", "tau_analytic", "tau_inverse")
+    )
     figures = torque_figures(tau, tau_sim, tau_inverse, t >= transient, _log_parameters(log).torque_scale)
-    return {"rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
-            "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
-            "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
-            "max_loop_violation": float(max(m[LOOP_FIELD] for m in joints)) / NM_PER_M}
+    return {
+        "rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],
+        "rms_rel_sim_vs_analytic_whole": figures["feedback_rms_rel_whole_motion"],
+        "max_rel_inverse_vs_analytic": figures["inverse_max_rel"],
+        "max_loop_violation": float(max(m[LOOP_FIELD] for m in joints)) / NM_PER_M,
+    }

@@ -61,9 +61,17 @@ import mujoco
 import numpy as np
 
 from ..errors import TrajectoryError
-from ..fileio import Terminated, WriteError, commit_temporary, json_text, remove_temporary, replaced_file, temporary_name
-from .mcap_reader import LogCorrupt, LogError, LogTooLarge, read_mcap  # noqa: F401 (the readers' errors)
+from ..fileio import (
+    Terminated,
+    WriteError,
+    commit_temporary,
+    json_text,
+    remove_temporary,
+    replaced_file,
+    temporary_name,
+)
 from ..limits import limit_high
+from .mcap_reader import LogCorrupt, LogError, LogTooLarge, read_mcap  # noqa: F401 (the readers' errors)
 from .portable_model import ASSET_PREFIX
 from .scene import TF_RATE, body_name, frame_transforms, scene_update, tf_stride
 
@@ -81,8 +89,10 @@ def _signals_held():
         yield
         return
     caught = []
-    previous = {number: signal.signal(number, lambda signum, frame: caught.append(signum))
-                for number in (signal.SIGINT, signal.SIGTERM)}
+    previous = {
+        number: signal.signal(number, lambda signum, frame: caught.append(signum))
+        for number in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         yield
     finally:
@@ -93,8 +103,16 @@ def _signals_held():
 
 
 STATUS_NAME = "capaman_status"  # the last metadata record: complete, stopped_by, steps
-JOINT_FIELDS = ("alpha_plan", "alpha_dot_plan", "alpha_ddot_plan", "alpha_sim", "alpha_dot_sim",
-                "tau_analytic", "tau_inverse", "tau_sim")
+JOINT_FIELDS = (
+    "alpha_plan",
+    "alpha_dot_plan",
+    "alpha_ddot_plan",
+    "alpha_sim",
+    "alpha_dot_sim",
+    "tau_analytic",
+    "tau_inverse",
+    "tau_sim",
+)
 ENERGY_FIELDS = ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")
 TOPICS = ("/tf", "/scene", "/capaman/joints", "/capaman/energy", "/capaman/state")
 STEP_TOPICS = ("/capaman/joints", "/capaman/energy", "/capaman/state")  # one message per recorded step
@@ -109,7 +127,8 @@ def _vector_schema(description: str) -> dict:
 _TIME = {"type": "number", "description": "simulation time from the start of the motion (s)"}
 SCHEMAS = {
     "capaman.Joints": {
-        "title": "capaman.Joints", "type": "object",
+        "title": "capaman.Joints",
+        "type": "object",
         "properties": {
             "t": _TIME,
             "alpha_plan": _vector_schema("planned crank angles (rad)"),
@@ -124,21 +143,29 @@ SCHEMAS = {
         },
     },
     "capaman.Energy": {
-        "title": "capaman.Energy", "type": "object",
-        "properties": {name: {"type": "number", "description": text} for name, text in (
-            ("t", _TIME["description"]),
-            ("mechanical_plan", "kinetic + potential energy of the planned state, MuJoCo (J)"),
-            ("mechanical_sim", "kinetic + potential energy of the simulated state, MuJoCo (J)"),
-            ("power_analytic", "sum of tau_analytic alpha_dot_plan (W)"),
-            ("power_sim", "sum of tau_sim alpha_dot_sim (W)"),
-            ("work_analytic", "running integral of power_analytic (J)"),
-            ("work_sim", "running integral of power_sim (J)"))},
+        "title": "capaman.Energy",
+        "type": "object",
+        "properties": {
+            name: {"type": "number", "description": text}
+            for name, text in (
+                ("t", _TIME["description"]),
+                ("mechanical_plan", "kinetic + potential energy of the planned state, MuJoCo (J)"),
+                ("mechanical_sim", "kinetic + potential energy of the simulated state, MuJoCo (J)"),
+                ("power_analytic", "sum of tau_analytic alpha_dot_plan (W)"),
+                ("power_sim", "sum of tau_sim alpha_dot_sim (W)"),
+                ("work_analytic", "running integral of power_analytic (J)"),
+                ("work_sim", "running integral of power_sim (J)"),
+            )
+        },
     },
     "capaman.State": {
-        "title": "capaman.State", "type": "object",
-        "properties": {"t": _TIME,
-                       "qpos": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qpos"},
-                       "qvel": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qvel"}},
+        "title": "capaman.State",
+        "type": "object",
+        "properties": {
+            "t": _TIME,
+            "qpos": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qpos"},
+            "qvel": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qvel"},
+        },
     },
 }
 
@@ -193,8 +220,16 @@ class ReplayLog:
     when the log is opened.
     """
 
-    def __init__(self, path, model: mujoco.MjModel, model_xml: str, trajectory: dict, metadata: dict,
-                 start_time_ns: int | None = None, assets: dict | None = None):
+    def __init__(
+        self,
+        path,
+        model: mujoco.MjModel,
+        model_xml: str,
+        trajectory: dict,
+        metadata: dict,
+        start_time_ns: int | None = None,
+        assets: dict | None = None,
+    ):
         self.path, self.model = Path(path), model
         self.model_xml, self.trajectory, self.metadata = model_xml, trajectory, metadata
         self.start_time_ns = start_time_ns
@@ -206,12 +241,14 @@ class ReplayLog:
         self.tf_rate = 1.0 / (self.tf_stride * timestep)  # Hz
         self.steps = 0
         self._writer: Any = None  # the SDK's MCAPWriter while the log is open
-        self._last: tuple[int, np.ndarray] | None = None  # (log time ns, qpos) of the last step if its /tf is not written yet
+        self._last: tuple[int, np.ndarray] | None = (
+            None  # (log time ns, qpos) of the last step if its /tf is not written yet
+        )
         self._temp: Path | None = None
         self._target: Path | None = None  # the file the log replaces: path with its links followed
         self._sdk_errors: _SdkErrors | None = None
 
-    def __enter__(self) -> "ReplayLog":
+    def __enter__(self) -> ReplayLog:
         """Open the log under a temporary name beside :attr:`path` (renamed onto it in
         :meth:`__exit__`; beside the file a link names, and a device or FIFO is refused), with the
         model, its assets, the trajectory and the metadata written first."""
@@ -229,19 +266,41 @@ class ReplayLog:
             self._target.parent.mkdir(parents=True, exist_ok=True)
             self.context = foxglove.Context()
             options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=256 * 1024)
-            self._writer = foxglove.open_mcap(self._temp, allow_overwrite=False, context=self.context,
-                                              writer_options=options)
-            self._writer.attach(log_time=start, create_time=start, name=MODEL_ATTACHMENT,
-                                media_type="application/xml", data=self.model_xml.encode())
+            self._writer = foxglove.open_mcap(
+                self._temp, allow_overwrite=False, context=self.context, writer_options=options
+            )
+            self._writer.attach(
+                log_time=start,
+                create_time=start,
+                name=MODEL_ATTACHMENT,
+                media_type="application/xml",
+                data=self.model_xml.encode(),
+            )
             for name, data in self.assets.items():
-                self._writer.attach(log_time=start, create_time=start, name=ASSET_PREFIX + name,
-                                    media_type="application/octet-stream", data=data)
-            self._writer.attach(log_time=start, create_time=start, name=TRAJECTORY_ATTACHMENT,
-                                media_type="application/json", data=json_text(self.trajectory, None).encode())
+                self._writer.attach(
+                    log_time=start,
+                    create_time=start,
+                    name=ASSET_PREFIX + name,
+                    media_type="application/octet-stream",
+                    data=data,
+                )
+            self._writer.attach(
+                log_time=start,
+                create_time=start,
+                name=TRAJECTORY_ATTACHMENT,
+                media_type="application/json",
+                data=json_text(self.trajectory, None).encode(),
+            )
             started = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(start // 10**9)) + f".{start % 10**9:09d}Z"
-            self._writer.write_metadata(METADATA_NAME, {
-                **{k: str(v) for k, v in self.metadata.items()}, "log_start_time_ns": str(start),
-                "log_start_time_utc": started, "tf_rate_hz": f"{self.tf_rate:g}"})
+            self._writer.write_metadata(
+                METADATA_NAME,
+                {
+                    **{k: str(v) for k, v in self.metadata.items()},
+                    "log_start_time_ns": str(start),
+                    "log_start_time_utc": started,
+                    "tf_rate_hz": f"{self.tf_rate:g}",
+                },
+            )
         except (OSError, RuntimeError) as exc:  # RuntimeError: the SDK's FoxgloveError
             self._abandon()
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else self._sdk_errors.reason(exc)
@@ -253,11 +312,18 @@ class ReplayLog:
         self.scene.log(scene_update(self.model, start), log_time=start)
         self._scene_ns = start
         self.json_channels = {
-            topic: foxglove.Channel(topic, message_encoding="json", context=self.context,
-                                    schema=foxglove.Schema(name=name, encoding="jsonschema",
-                                                           data=json.dumps(SCHEMAS[name]).encode()))
-            for topic, name in (("/capaman/joints", "capaman.Joints"), ("/capaman/energy", "capaman.Energy"),
-                                ("/capaman/state", "capaman.State"))}
+            topic: foxglove.Channel(
+                topic,
+                message_encoding="json",
+                context=self.context,
+                schema=foxglove.Schema(name=name, encoding="jsonschema", data=json.dumps(SCHEMAS[name]).encode()),
+            )
+            for topic, name in (
+                ("/capaman/joints", "capaman.Joints"),
+                ("/capaman/energy", "capaman.Energy"),
+                ("/capaman/state", "capaman.State"),
+            )
+        }
         return self
 
     def log_time(self, t: float) -> int:
@@ -296,10 +362,12 @@ class ReplayLog:
             message = {"t": ti, **{name: [float(v) for v in joints[name][i]] for name in JOINT_FIELDS}}
             message[LOOP_FIELD] = float(loop_violation[i]) * NM_PER_M
             self.json_channels["/capaman/joints"].log(message, log_time=ns)
-            self.json_channels["/capaman/energy"].log({"t": ti, **{name: float(energy[name][i]) for name in ENERGY_FIELDS}},
-                                                      log_time=ns)
-            self.json_channels["/capaman/state"].log({"t": ti, "qpos": qpos[i].tolist(),
-                                                      "qvel": qvel[i].tolist()}, log_time=ns)
+            self.json_channels["/capaman/energy"].log(
+                {"t": ti, **{name: float(energy[name][i]) for name in ENERGY_FIELDS}}, log_time=ns
+            )
+            self.json_channels["/capaman/state"].log(
+                {"t": ti, "qpos": qpos[i].tolist(), "qvel": qvel[i].tolist()}, log_time=ns
+            )
             self.steps += 1
 
     def _raise_if_failed(self) -> None:
@@ -315,14 +383,22 @@ class ReplayLog:
         if self._writer is None:
             return False
         assert self._temp is not None and self._target is not None and self._sdk_errors is not None  # set on entry
-        stopped = ("" if kind is None else "SIGTERM" if issubclass(kind, Terminated)
-                   else "SIGINT" if issubclass(kind, KeyboardInterrupt) else kind.__name__)
+        stopped = (
+            ""
+            if kind is None
+            else "SIGTERM"
+            if issubclass(kind, Terminated)
+            else "SIGINT"
+            if issubclass(kind, KeyboardInterrupt)
+            else kind.__name__
+        )
         try:
             if self._last is not None:  # the last recorded pose, whatever ended the run
                 self._write_tf(*self._last)
                 self._last = None
-            self._writer.write_metadata(STATUS_NAME, {"complete": str(kind is None).lower(), "stopped_by": stopped,
-                                                      "steps": str(self.steps)})
+            self._writer.write_metadata(
+                STATUS_NAME, {"complete": str(kind is None).lower(), "stopped_by": stopped, "steps": str(self.steps)}
+            )
             self._writer.close()
             self._writer = None
             self._raise_if_failed()
@@ -388,12 +464,24 @@ class ReplayLog:
             powers = np.concatenate([[power[0] if state["power"] is None else state["power"]], power])
             work = state["work"] + cumulative_trapezoid(powers, times)
             state.update(work=float(work[-1]), power=float(power[-1]), t=float(tb[-1]))
-            joints = {"alpha_plan": plan.alpha[rows], "alpha_dot_plan": plan.alpha_dot[rows],
-                      "alpha_ddot_plan": plan.alpha_ddot[rows], "alpha_sim": alpha, "alpha_dot_sim": alpha_dot,
-                      "tau_analytic": plan.tau[rows], "tau_inverse": tau_inverse[rows], "tau_sim": tau_b}
-            energy = {"mechanical_plan": mechanical_plan[rows], "mechanical_sim": energy_b,
-                      "power_analytic": power_plan[rows], "power_sim": power, "work_analytic": work_plan[rows],
-                      "work_sim": work}
+            joints = {
+                "alpha_plan": plan.alpha[rows],
+                "alpha_dot_plan": plan.alpha_dot[rows],
+                "alpha_ddot_plan": plan.alpha_ddot[rows],
+                "alpha_sim": alpha,
+                "alpha_dot_sim": alpha_dot,
+                "tau_analytic": plan.tau[rows],
+                "tau_inverse": tau_inverse[rows],
+                "tau_sim": tau_b,
+            }
+            energy = {
+                "mechanical_plan": mechanical_plan[rows],
+                "mechanical_sim": energy_b,
+                "power_analytic": power_plan[rows],
+                "power_sim": power,
+                "work_analytic": work_plan[rows],
+                "work_sim": work,
+            }
             self.write_steps(tb, qpos_b, qvel_b, joints, energy, violation_b)
 
         return write
@@ -442,8 +530,10 @@ def _count_values(log: RecordedLog, data: bytes, where: str) -> None:
     lists and objects in one message, ``log_values`` values (commas, lists and objects) in all."""
     containers = data.count(b"[") + data.count(b"{")
     if containers > limit_high("log_message_containers"):
-        raise LogTooLarge(f"{where} holds {containers:,} JSON lists and objects, more than the limit of "
-                          f"{limit_high('log_message_containers')}")
+        raise LogTooLarge(
+            f"{where} holds {containers:,} JSON lists and objects, more than the limit of "
+            f"{limit_high('log_message_containers')}"
+        )
     log.__dict__["_values"] = log.__dict__.get("_values", 0) + containers + data.count(b",")
     if log.__dict__["_values"] > limit_high("log_values"):
         raise LogTooLarge(f"{log.path}: more than {limit_high('log_values'):,} JSON values in its messages")
@@ -495,9 +585,18 @@ def require_replay_log(log: RecordedLog) -> None:
         raise LogError(f"{log.path} has no /capaman/state messages{detail}")
 
 
-def replay_log(path, model: mujoco.MjModel, model_xml: str, trajectory, settings, case_key=None,
-               method: str = "initial", source: str = "", assets: dict | None = None,
-               calibration=None) -> ReplayLog:
+def replay_log(
+    path,
+    model: mujoco.MjModel,
+    model_xml: str,
+    trajectory,
+    settings,
+    case_key=None,
+    method: str = "initial",
+    source: str = "",
+    assets: dict | None = None,
+    calibration=None,
+) -> ReplayLog:
     """The :class:`ReplayLog` of the feedback-alone run of ``trajectory`` that ``settings`` (the
     run's :class:`~capaman_sim.simulation.replay.ReplaySettings`) describe: the trajectory
     document, and as metadata every setting of that run, the case, method, the model's
@@ -507,12 +606,20 @@ def replay_log(path, model: mujoco.MjModel, model_xml: str, trajectory, settings
     calibration), so that the log plays anywhere on the model that ran."""
     from ..versions import versions
 
-    metadata = {"case": case_key if case_key is not None else "", "method": method,
-                **settings.describe(model, "feedback"), "source": source}
+    metadata = {
+        "case": case_key if case_key is not None else "",
+        "method": method,
+        **settings.describe(model, "feedback"),
+        "source": source,
+    }
     if calibration is not None:
-        metadata.update({"calibration": calibration.name, "calibration_gravity": repr(calibration.gravity),
-                         "calibration_unit_factor": "" if calibration.unit_factor is None
-                         else repr(calibration.unit_factor)})
+        metadata.update(
+            {
+                "calibration": calibration.name,
+                "calibration_gravity": repr(calibration.gravity),
+                "calibration_unit_factor": "" if calibration.unit_factor is None else repr(calibration.unit_factor),
+            }
+        )
     metadata.update({f"version_{k}": v for k, v in versions().items()})
     document = {"case": case_key, "method": method, **trajectory.to_dict()}
     return ReplayLog(path, model, model_xml, document, metadata, assets=assets)

@@ -118,11 +118,16 @@ class _Walk:
 
     def truncated(self, what: str, ends_complete: bool, offset: int) -> McapContents:
         if ends_complete:  # the file has its footer: a length must have lied
-            raise LogCorrupt(f"{self.path} is corrupt: the record at byte {offset} runs past the end of the file, "
-                             "yet the file ends with its footer")
+            raise LogCorrupt(
+                f"{self.path} is corrupt: the record at byte {offset} runs past the end of the file, "
+                "yet the file ends with its footer"
+            )
         self.contents.truncated = True
-        where = ("no message" if self.last_time is None else
-                 f"messages complete up to t = {(self.last_time - self.first_time) / 1e9:.4f} s after the first")
+        where = (
+            "no message"
+            if self.last_time is None
+            else f"messages complete up to t = {(self.last_time - self.first_time) / 1e9:.4f} s after the first"
+        )
         self.contents.end = f"the file ends early at byte {self.size:,}, {what}; {where}"
         return self.contents
 
@@ -130,8 +135,10 @@ class _Walk:
         from mcap.records import Message
 
         if length - 22 > limit_high("log_message_bytes"):
-            raise LogTooLarge(f"{self.path}: a message of {length - 22:,} bytes {where}, more than the limit of "
-                              f"{limit_high('log_message_bytes'):,}")
+            raise LogTooLarge(
+                f"{self.path}: a message of {length - 22:,} bytes {where}, more than the limit of "
+                f"{limit_high('log_message_bytes'):,}"
+            )
         if self.contents.messages >= limit_high("log_messages"):
             raise LogTooLarge(f"{self.path}: more than {limit_high('log_messages'):,} messages")
         message = _parse(Message, body, length)
@@ -155,7 +162,7 @@ class _Walk:
             opcode, length = struct.unpack_from("<BQ", data, pos)
             if length > end - pos - 9:
                 raise LogCorrupt(f"{self.path} is corrupt: a record in the chunk at byte {offset} overruns the chunk")
-            body = data[pos + 9:pos + 9 + length]
+            body = data[pos + 9 : pos + 9 + length]
             if opcode == Opcode.MESSAGE:
                 self.message(body, length, f"in the chunk at byte {offset}")
             elif opcode == Opcode.CHANNEL:
@@ -186,8 +193,13 @@ class _Walk:
             head = stream.read(9)
             if len(head) < 9:
                 section = "data section" if in_data else "summary"
-                return self.truncated(f"inside the record header at byte {offset:,}" if head else
-                                      f"at a record boundary, before the end of the {section}", ends_complete, offset)
+                return self.truncated(
+                    f"inside the record header at byte {offset:,}"
+                    if head
+                    else f"at a record boundary, before the end of the {section}",
+                    ends_complete,
+                    offset,
+                )
             opcode, length = struct.unpack("<BQ", head)
             try:
                 name = Opcode(opcode).name
@@ -197,8 +209,10 @@ class _Walk:
                 unfinished = "unfinished " if length == _UNFINISHED else ""
                 return self.truncated(f"inside the {unfinished}{name} record at byte {offset:,}", ends_complete, offset)
             if length > limit_high("log_record_bytes"):
-                raise LogTooLarge(f"{path}: the {name} record at byte {offset:,} has {length:,} bytes, more than the "
-                                  f"limit of {limit_high('log_record_bytes'):,}")
+                raise LogTooLarge(
+                    f"{path}: the {name} record at byte {offset:,} has {length:,} bytes, more than the "
+                    f"limit of {limit_high('log_record_bytes'):,}"
+                )
             body = stream.read(length)
             if len(body) < length:  # the file shrank while being read
                 return self.truncated(f"inside the {name} record at byte {offset:,}", ends_complete, offset)
@@ -234,24 +248,34 @@ class _Walk:
                     return self.closing()
                 elif opcode == Opcode.MESSAGE:  # foxglove chunks its messages; accept loose ones all the same
                     self.message(body, length, f"at byte {offset:,}")
-                elif opcode in (Opcode.MESSAGE_INDEX, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
-                                Opcode.METADATA_INDEX, Opcode.STATISTICS, Opcode.SUMMARY_OFFSET):
+                elif opcode in (
+                    Opcode.MESSAGE_INDEX,
+                    Opcode.CHUNK_INDEX,
+                    Opcode.ATTACHMENT_INDEX,
+                    Opcode.METADATA_INDEX,
+                    Opcode.STATISTICS,
+                    Opcode.SUMMARY_OFFSET,
+                ):
                     pass  # indexes: this reader does not seek
                 elif opcode < 0x80:  # 0x80-0xff are the spec's user-defined records: skipped
                     raise LogCorrupt(f"{path} is corrupt: unknown record type 0x{opcode:02x} at byte {offset:,}")
             except (struct.error, McapError, UnicodeDecodeError) as exc:
-                raise LogCorrupt(f"{path} is corrupt: the {name} record at byte {offset:,} does not decode "
-                                 f"({type(exc).__name__})") from None
+                raise LogCorrupt(
+                    f"{path} is corrupt: the {name} record at byte {offset:,} does not decode ({type(exc).__name__})"
+                ) from None
             offset += 9 + length
 
     def attachment(self, attachment, body: bytes, offset: int) -> None:
         stored = struct.unpack_from("<I", body, len(body) - 4)[0]
         if stored and zlib.crc32(body[:-4]) != stored:
-            raise LogCorrupt(f"{self.path} is corrupt: the attachment {attachment.name[:60]!r} at byte {offset:,} "
-                             "fails its CRC")
+            raise LogCorrupt(
+                f"{self.path} is corrupt: the attachment {attachment.name[:60]!r} at byte {offset:,} fails its CRC"
+            )
         if len(attachment.data) > limit_high("log_attachment_bytes"):
-            raise LogTooLarge(f"{self.path}: the attachment {attachment.name[:60]!r} has {len(attachment.data):,} bytes, "
-                              f"more than the limit of {limit_high('log_attachment_bytes'):,}")
+            raise LogTooLarge(
+                f"{self.path}: the attachment {attachment.name[:60]!r} has {len(attachment.data):,} bytes, "
+                f"more than the limit of {limit_high('log_attachment_bytes'):,}"
+            )
         if attachment.name in self.contents.attachments:
             raise LogCorrupt(f"{self.path} is corrupt: two attachments are named {attachment.name[:60]!r}")
         self.contents.attachments[attachment.name] = attachment.data
@@ -259,8 +283,10 @@ class _Walk:
     def chunk(self, chunk, offset: int) -> None:
         where = f"{self.path} is corrupt: the chunk at byte {offset:,}"
         if chunk.uncompressed_size > limit_high("log_chunk_bytes"):
-            raise LogTooLarge(f"{self.path}: the chunk at byte {offset:,} declares {chunk.uncompressed_size:,} bytes "
-                              f"uncompressed, more than the limit of {limit_high('log_chunk_bytes'):,}")
+            raise LogTooLarge(
+                f"{self.path}: the chunk at byte {offset:,} declares {chunk.uncompressed_size:,} bytes "
+                f"uncompressed, more than the limit of {limit_high('log_chunk_bytes'):,}"
+            )
         if self.contents.decompressed_bytes + chunk.uncompressed_size > limit_high("log_total_bytes"):
             raise LogTooLarge(f"{self.path}: more than {limit_high('log_total_bytes'):,} bytes of messages")
         records = _decompress(chunk, chunk.uncompressed_size, where)

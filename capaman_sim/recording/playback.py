@@ -26,8 +26,17 @@ from ..limits import check_limit, check_steps, is_finite_number
 from ..model import RobotParameters
 from ..simulation.replay import MODES, ServoGains, dynamic_replay
 from ..trajectory import CubicBSplineTrajectory, parse_json
-from .logs import (ENERGY_FIELDS, JOINT_FIELDS, LOOP_FIELD, METADATA_NAME, MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT, LogError,
-                   read_log, require_replay_log)
+from .logs import (
+    ENERGY_FIELDS,
+    JOINT_FIELDS,
+    LOOP_FIELD,
+    METADATA_NAME,
+    MODEL_ATTACHMENT,
+    TRAJECTORY_ATTACHMENT,
+    LogError,
+    read_log,
+    require_replay_log,
+)
 from .portable_model import attached_assets, load_attached_model
 
 METADATA_CHARS = 64  # a metadata number is read from at most this many characters
@@ -40,8 +49,9 @@ def model_from_log(log) -> mujoco.MjModel:
     compiles reads nothing but the log, so the result cannot change)."""
     model = log.__dict__.get("_compiled_model")
     if model is None:
-        model = load_attached_model(log.attachments[MODEL_ATTACHMENT], attached_assets(log.attachments),
-                                    f"the model attached to {log.path}")
+        model = load_attached_model(
+            log.attachments[MODEL_ATTACHMENT], attached_assets(log.attachments), f"the model attached to {log.path}"
+        )
         log.__dict__["_compiled_model"] = model
     return model
 
@@ -55,8 +65,12 @@ def trajectory_from_log(log) -> CubicBSplineTrajectory:
         if not isinstance(document, dict):
             raise TrajectoryError(f"{where} is not a JSON object")
         points, duration = document.get("control_points"), document.get("T")
-        if (not isinstance(points, list) or len(points) != 3 or not all(isinstance(row, list) for row in points)
-                or len({len(row) for row in points}) != 1):
+        if (
+            not isinstance(points, list)
+            or len(points) != 3
+            or not all(isinstance(row, list) for row in points)
+            or len({len(row) for row in points}) != 1
+        ):
             raise TrajectoryError(f"{where}: 'control_points' must be 3 lists of N_p + 2 numbers (rad)")
         check_limit("points", len(points[0]) - 2, f"{where}: N_p")
         if not all(is_finite_number(x) for row in points for x in row):
@@ -101,10 +115,14 @@ def log_settings(log) -> dict:
     mode = meta.get("mode", "feedback")
     if mode not in MODES:
         raise LogError(f"{where}: metadata 'mode' = {str(mode)[:40]!r} is not one of {', '.join(MODES)}")
-    settings = {"mode": mode, "timestep": _metadata_number(meta, "timestep", "dt", where),
-                "kp": _metadata_number(meta, "kp", "kp", where), "kv": _metadata_number(meta, "kv", "kv", where),
-                "settle": _metadata_number(meta, "settle", "settle", where),
-                "transient": recorded_transient(log)}
+    settings = {
+        "mode": mode,
+        "timestep": _metadata_number(meta, "timestep", "dt", where),
+        "kp": _metadata_number(meta, "kp", "kp", where),
+        "kv": _metadata_number(meta, "kv", "kv", where),
+        "settle": _metadata_number(meta, "settle", "settle", where),
+        "transient": recorded_transient(log),
+    }
     if mode != "open_loop" and settings["kp"] <= 0:
         raise LogError(f"{where}: metadata 'kp' must be positive for the {mode} mode")
     return settings
@@ -142,8 +160,11 @@ def _check_messages(log, topic: str, fields: dict) -> None:
     for index, (_, message) in enumerate(log.messages.get(topic, [])):
         for name, length in {**fields, **({"t": 0} if "t" in message else {})}.items():
             value = message.get(name)
-            problem = (None if is_finite_number(value) else f"got {type(value).__name__}") if length == 0 \
+            problem = (
+                (None if is_finite_number(value) else f"got {type(value).__name__}")
+                if length == 0
                 else _vector_problem(value, length)
+            )
             if problem is not None:
                 what = "a finite number" if length == 0 else f"{length} finite numbers"
                 raise LogError(f"{log.path}: {topic} message {index}: '{name}' must be {what}, {problem}")
@@ -164,6 +185,7 @@ def recorded_states(log, model: mujoco.MjModel | None = None):
     messages = [m for _, m in log.messages.get("/capaman/state", [])]
     if not messages:
         raise LogError(f"{log.path} has no /capaman/state messages")
+
     def first_length(name):
         value = messages[0].get(name)
         return len(value) if isinstance(value, list) else None
@@ -183,20 +205,32 @@ def recorded_states(log, model: mujoco.MjModel | None = None):
             if problem is not None:
                 of = f" (the attached model's {size})" if model is not None else ""
                 count = "a list of" if length is None else str(length)
-                raise LogError(f"{log.path}: /capaman/state message {index}: '{name}' must be {count} finite "
-                               f"numbers{of}, {problem}")
-    return (np.array([m["t"] for m in messages], dtype=float), np.array([m["qpos"] for m in messages], dtype=float),
-            np.array([m["qvel"] for m in messages], dtype=float))
+                raise LogError(
+                    f"{log.path}: /capaman/state message {index}: '{name}' must be {count} finite "
+                    f"numbers{of}, {problem}"
+                )
+    return (
+        np.array([m["t"] for m in messages], dtype=float),
+        np.array([m["qpos"] for m in messages], dtype=float),
+        np.array([m["qvel"] for m in messages], dtype=float),
+    )
 
 
 def log_summary(log) -> dict:
     """Duration, topics with message counts and schemas, attachments and the run's metadata
     (values shown as printable text of at most 60 characters: a log may come from anyone)."""
     meta = {str(k)[:60]: _printable(v) for k, v in log.metadata.get(METADATA_NAME, {}).items()}
-    return {"path": str(log.path), "duration": log.duration, "truncated": log.truncated,
-            "topics": {_printable(topic): {"messages": count, "schema": _printable(log.schemas.get(topic, ""))}
-                       for topic, count in sorted(log.counts.items())},
-            "attachments": sorted(_printable(name) for name in log.attachments), "metadata": meta}
+    return {
+        "path": str(log.path),
+        "duration": log.duration,
+        "truncated": log.truncated,
+        "topics": {
+            _printable(topic): {"messages": count, "schema": _printable(log.schemas.get(topic, ""))}
+            for topic, count in sorted(log.counts.items())
+        },
+        "attachments": sorted(_printable(name) for name in log.attachments),
+        "metadata": meta,
+    }
 
 
 def _printable(value, limit: int = 60) -> str:
@@ -226,12 +260,23 @@ def resimulate(log) -> dict:
     params = RobotParameters.from_model(model)
     t, qpos, qvel = recorded_states(log, model)
     # the run as it was logged: the servo check of a new replay is not held against a recording
-    run = dynamic_replay(model, params, trajectory, mode=settings["mode"], timestep=settings["timestep"],
-                         gains=ServoGains(settings["kp"], settings["kv"]), settle=settings["settle"], servo_check=False)
+    run = dynamic_replay(
+        model,
+        params,
+        trajectory,
+        mode=settings["mode"],
+        timestep=settings["timestep"],
+        gains=ServoGains(settings["kp"], settings["kv"]),
+        settle=settings["settle"],
+        servo_check=False,
+    )
     n = min(len(t), len(run.t))
-    return {"steps_compared": int(n), "max_abs_qpos_difference": float(np.max(np.abs(run.qpos[:n] - qpos[:n]))),
-            "max_abs_qvel_difference": float(np.max(np.abs(run.qvel[:n] - qvel[:n]))),
-            "max_abs_time_difference": float(np.max(np.abs(run.t[:n] - t[:n])))}
+    return {
+        "steps_compared": int(n),
+        "max_abs_qpos_difference": float(np.max(np.abs(run.qpos[:n] - qpos[:n]))),
+        "max_abs_qvel_difference": float(np.max(np.abs(run.qvel[:n] - qvel[:n]))),
+        "max_abs_time_difference": float(np.max(np.abs(run.t[:n] - t[:n]))),
+    }
 
 
 def open_replay_log(path):

@@ -70,16 +70,23 @@ def _reject_declarations(text: str) -> None:
     (ElementTree would expand an internal entity holding ``<include file=...>`` into an element)."""
     parser = expat.ParserCreate()
     parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
-    for handler in ("StartDoctypeDeclHandler", "EntityDeclHandler", "UnparsedEntityDeclHandler",
-                    "NotationDeclHandler", "ExternalEntityRefHandler"):
+    for handler in (
+        "StartDoctypeDeclHandler",
+        "EntityDeclHandler",
+        "UnparsedEntityDeclHandler",
+        "NotationDeclHandler",
+        "ExternalEntityRefHandler",
+    ):
         setattr(parser, handler, _refuse_declaration)
     try:
         parser.Parse(text, True)
     except _Declaration:
         raise AttachedModelError("the model has a DOCTYPE or ENTITY declaration (refused)") from None
     except expat.ExpatError as exc:
-        raise AttachedModelError(f"the model is not well-formed XML ({expat.errors.messages[exc.code]}, "
-                                 f"line {exc.lineno}, column {exc.offset})") from None
+        raise AttachedModelError(
+            f"the model is not well-formed XML ({expat.errors.messages[exc.code]}, "
+            f"line {exc.lineno}, column {exc.offset})"
+        ) from None
 
 
 def _integer(element, name: str, default: int = 0) -> int:
@@ -94,8 +101,16 @@ def _integer(element, name: str, default: int = 0) -> int:
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 TEXTURE_FILE_ATTRIBUTES = ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
-USER_SIZES = ("nuser_body", "nuser_jnt", "nuser_geom", "nuser_site", "nuser_cam", "nuser_tendon",
-              "nuser_actuator", "nuser_sensor")
+USER_SIZES = (
+    "nuser_body",
+    "nuser_jnt",
+    "nuser_geom",
+    "nuser_site",
+    "nuser_cam",
+    "nuser_tendon",
+    "nuser_actuator",
+    "nuser_sensor",
+)
 QUALITY_SIZES = ("numslices", "numstacks", "numquads", "offsamples")
 
 
@@ -103,8 +118,10 @@ def _check_limit(element, name: str, limit: str, default: int = 0) -> int:
     """The integer attribute ``name`` of ``element``, refused outside limit ``limit``."""
     value = _integer(element, name, default)
     if not LIMITS[limit].low <= value <= LIMITS[limit].high:
-        raise AttachedModelError(f"<{element.tag}> {name}={_quote(element.get(name))} is outside the limit "
-                                 f"{limit_text(limit)} ({LIMITS[limit].reason})")
+        raise AttachedModelError(
+            f"<{element.tag}> {name}={_quote(element.get(name))} is outside the limit "
+            f"{limit_text(limit)} ({LIMITS[limit].reason})"
+        )
     return value
 
 
@@ -112,8 +129,10 @@ def png_size(data: bytes, name: str) -> tuple[int, int]:
     """(width, height) from a PNG's header (its IHDR chunk), read before anything decodes it;
     any other image format is refused: only a PNG says its decoded size in a fixed place."""
     if len(data) < 24 or not data.startswith(PNG_SIGNATURE) or data[12:16] != b"IHDR":
-        raise AttachedModelError(f"the texture image {_quote(name)} is not a PNG (refused: a log's model carries "
-                                 "its images as PNG, whose header gives the decoded size)")
+        raise AttachedModelError(
+            f"the texture image {_quote(name)} is not a PNG (refused: a log's model carries "
+            "its images as PNG, whose header gives the decoded size)"
+        )
     return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
 
 
@@ -140,8 +159,9 @@ def _check_sizes(element, tag: str, assets: Mapping[str, bytes]) -> int:
     if tag == "texture":
         pixels = _texture_pixels(element, assets)
         if pixels > limit_high("texture_pixels"):
-            raise AttachedModelError(f"a texture of {pixels:,} pixels exceeds the limit of "
-                                     f"{limit_high('texture_pixels'):,} pixels")
+            raise AttachedModelError(
+                f"a texture of {pixels:,} pixels exceeds the limit of {limit_high('texture_pixels'):,} pixels"
+            )
         return pixels
     if tag == "global":
         for name in ("offwidth", "offheight"):
@@ -174,14 +194,22 @@ def _check_sizes(element, tag: str, assets: Mapping[str, bytes]) -> int:
             if name.endswith("iterations") or name == "sdf_initpoints":
                 _check_limit(element, name, "mjcf_iterations")
     elif tag == "mesh" and element.get("builtin") is not None:
-        raise AttachedModelError(f"the model has a builtin mesh (<mesh builtin={_quote(element.get('builtin'))}>), "
-                                 "whose parameters size unbounded work and which a CaPaMan does not use (refused)")
+        raise AttachedModelError(
+            f"the model has a builtin mesh (<mesh builtin={_quote(element.get('builtin'))}>), "
+            "whose parameters size unbounded work and which a CaPaMan does not use (refused)"
+        )
     return 0
 
 
 def _bare_name(value) -> bool:
-    return (isinstance(value, str) and 0 < len(value) <= MAX_NAME_CHARS and value.strip() == value
-            and value not in (".", "..") and not any(c in value for c in "/\\:\0") and value.isprintable())
+    return (
+        isinstance(value, str)
+        and 0 < len(value) <= MAX_NAME_CHARS
+        and value.strip() == value
+        and value not in (".", "..")
+        and not any(c in value for c in "/\\:\0")
+        and value.isprintable()
+    )
 
 
 def _check_assets(assets: Mapping[str, bytes]) -> None:
@@ -190,12 +218,14 @@ def _check_assets(assets: Mapping[str, bytes]) -> None:
         if not _bare_name(name):
             raise AttachedModelError(f"asset name {_quote(name)} is not a bare file name")
         if not isinstance(data, (bytes, bytearray)) or len(data) > limit_high("log_attachment_bytes"):
-            raise AttachedModelError(f"asset {_quote(name)} is not bytes of at most "
-                                     f"{limit_high('log_attachment_bytes') >> 20} MiB")
+            raise AttachedModelError(
+                f"asset {_quote(name)} is not bytes of at most {limit_high('log_attachment_bytes') >> 20} MiB"
+            )
         total += len(data)
     if total > limit_high("mjcf_assets_bytes"):
-        raise AttachedModelError(f"the model's assets total {total:,} bytes, more than the limit of "
-                                 f"{limit_high('mjcf_assets_bytes'):,}")
+        raise AttachedModelError(
+            f"the model's assets total {total:,} bytes, more than the limit of {limit_high('mjcf_assets_bytes'):,}"
+        )
 
 
 def _check_element(element, assets: Mapping[str, bytes]) -> int:
@@ -204,8 +234,10 @@ def _check_element(element, assets: Mapping[str, bytes]) -> int:
         raise AttachedModelError("the model uses XML namespaces (refused)")
     tag = element.tag.lower()
     if tag in FILE_ELEMENTS:
-        raise AttachedModelError(f"the model has an <{element.tag}> element, which would read other files "
-                                 "(refused: a log's model must be self-contained)")
+        raise AttachedModelError(
+            f"the model has an <{element.tag}> element, which would read other files "
+            "(refused: a log's model must be self-contained)"
+        )
     if tag in UNBOUNDED_ELEMENTS:
         raise AttachedModelError(f"the model has a <{element.tag}> element (not used by a CaPaMan; refused)")
     for name, value in element.attrib.items():
@@ -216,11 +248,15 @@ def _check_element(element, assets: Mapping[str, bytes]) -> int:
             raise AttachedModelError(f"<{element.tag}> has the attribute '{name}', which directs file access (refused)")
         if lower.startswith("file"):
             if not _bare_name(value):
-                raise AttachedModelError(f"<{element.tag}> {name}={_quote(value)} is a path, not the name of an asset "
-                                         "carried with the model (refused)")
+                raise AttachedModelError(
+                    f"<{element.tag}> {name}={_quote(value)} is a path, not the name of an asset "
+                    "carried with the model (refused)"
+                )
             if value not in assets:
-                raise AttachedModelError(f"<{element.tag}> {name}={_quote(value)} names an asset that does not "
-                                         "travel with the model (refused)")
+                raise AttachedModelError(
+                    f"<{element.tag}> {name}={_quote(value)} names an asset that does not "
+                    "travel with the model (refused)"
+                )
     return _check_sizes(element, tag, assets)
 
 
@@ -231,8 +267,9 @@ def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> 
     if not isinstance(xml, str):
         raise AttachedModelError("the model text must be a string")
     if len(xml) > limit_high("mjcf_chars"):
-        raise AttachedModelError(f"the model has {len(xml):,} characters, more than the limit of "
-                                 f"{limit_high('mjcf_chars'):,}")
+        raise AttachedModelError(
+            f"the model has {len(xml):,} characters, more than the limit of {limit_high('mjcf_chars'):,}"
+        )
     _check_assets(assets)
     _reject_declarations(xml)
     try:
@@ -246,23 +283,30 @@ def check_attached_mjcf(xml: str, assets: Mapping[str, bytes] | None = None) -> 
         element, depth = stack.pop()
         count += 1
         if count > limit_high("mjcf_elements") or depth > limit_high("mjcf_depth"):
-            raise AttachedModelError(f"the model has more than {limit_high('mjcf_elements'):,} elements or nests deeper "
-                                     f"than {limit_high('mjcf_depth')}")
+            raise AttachedModelError(
+                f"the model has more than {limit_high('mjcf_elements'):,} elements or nests deeper "
+                f"than {limit_high('mjcf_depth')}"
+            )
         pixels += _check_element(element, assets)
         if element.tag == "numeric":
             custom += max(_integer(element, "size"), len((element.get("data") or "").split()))
         stack.extend((child, depth + 1) for child in element)
     if pixels > limit_high("texture_pixels_total"):
-        raise AttachedModelError(f"the model's textures decode to {pixels:,} pixels (every use of an image "
-                                 f"counted), more than the limit of {limit_high('texture_pixels_total'):,}")
+        raise AttachedModelError(
+            f"the model's textures decode to {pixels:,} pixels (every use of an image "
+            f"counted), more than the limit of {limit_high('texture_pixels_total'):,}"
+        )
     if custom > limit_high("mjcf_custom_values"):
-        raise AttachedModelError(f"the model's <custom><numeric> sizes total {custom:,} values, more than the limit "
-                                 f"of {limit_high('mjcf_custom_values'):,}")
+        raise AttachedModelError(
+            f"the model's <custom><numeric> sizes total {custom:,} values, more than the limit "
+            f"of {limit_high('mjcf_custom_values'):,}"
+        )
     return ET.tostring(root, encoding="unicode")
 
 
-def load_attached_model(xml, assets: Mapping[str, bytes] | None = None, where: str = "the attached model"
-                        ) -> mujoco.MjModel:
+def load_attached_model(
+    xml, assets: Mapping[str, bytes] | None = None, where: str = "the attached model"
+) -> mujoco.MjModel:
     """Compile MJCF text (or UTF-8 bytes) from elsewhere from memory only: checked by
     :func:`check_attached_mjcf`, compiled from ``assets`` alone, and refused if a compiled texture
     has no data. ``where`` starts the error line. Raises :class:`AttachedModelError`."""
@@ -291,8 +335,15 @@ def model_differences(a: mujoco.MjModel, b: mujoco.MjModel) -> list[str]:
     """Names of the compiled arrays and option, visual and statistic fields in which two models
     differ (bit for bit; NaN equals NaN); file paths, which a portable model renames, are not
     compared."""
-    ignore = {"paths", "npaths", "tex_pathadr", "mesh_pathadr", "hfield_pathadr", "skin_pathadr",
-              "nbuffer"}  # the buffer holds the paths too
+    ignore = {
+        "paths",
+        "npaths",
+        "tex_pathadr",
+        "mesh_pathadr",
+        "hfield_pathadr",
+        "skin_pathadr",
+        "nbuffer",
+    }  # the buffer holds the paths too
     differences = []
     for name in dir(a):
         if name.startswith("_") or name in ignore:
@@ -344,8 +395,11 @@ def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
     by_source: dict[Path, str] = {}
 
     def take(file: str, directory: str) -> str:
-        source = Path(file) if Path(file).is_absolute() else (
-            Path(directory) / file if Path(directory).is_absolute() else base / directory / file)
+        source = (
+            Path(file)
+            if Path(file).is_absolute()
+            else (Path(directory) / file if Path(directory).is_absolute() else base / directory / file)
+        )
         source = source.resolve()
         if source not in by_source:
             try:
@@ -359,8 +413,12 @@ def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
             by_source[source] = name
         return by_source[source]
 
-    for elements, directory in ((spec.meshes, spec.meshdir), (spec.hfields, spec.meshdir),
-                                (spec.skins, spec.meshdir), (spec.textures, spec.texturedir)):
+    for elements, directory in (
+        (spec.meshes, spec.meshdir),
+        (spec.hfields, spec.meshdir),
+        (spec.skins, spec.meshdir),
+        (spec.textures, spec.texturedir),
+    ):
         for element in elements:
             if element.file:
                 element.file = take(element.file, directory)
@@ -376,8 +434,9 @@ def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
     spec.compiler.savecompiled = False  # full-precision numbers (the default writes 6 digits)
     try:
         xml = spec.to_xml()
-        reference = mujoco.MjModel.from_xml_path(str(path)) if calibration is None \
-            else calibrated_model(path, calibration)[0]
+        reference = (
+            mujoco.MjModel.from_xml_path(str(path)) if calibration is None else calibrated_model(path, calibration)[0]
+        )
     except ValueError as exc:
         raise ModelError(f"model {path} does not compile: {one_line(exc)}") from None
     try:
@@ -386,11 +445,13 @@ def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
         raise ModelError(f"{exc} (so it cannot travel in a log)") from None
     differences = model_differences(reference, portable)
     if differences:
-        raise ModelError(f"model {path}: its self-contained form compiles differently "
-                         f"({', '.join(differences[:5])}), so it cannot travel in a log")
+        raise ModelError(
+            f"model {path}: its self-contained form compiles differently "
+            f"({', '.join(differences[:5])}), so it cannot travel in a log"
+        )
     return xml, assets
 
 
 def attached_assets(attachments: Mapping[str, bytes]) -> dict[str, bytes]:
     """The model's assets among a log's attachments: ``assets/<name>`` -> {name: bytes}."""
-    return {name[len(ASSET_PREFIX):]: data for name, data in attachments.items() if name.startswith(ASSET_PREFIX)}
+    return {name[len(ASSET_PREFIX) :]: data for name, data in attachments.items() if name.startswith(ASSET_PREFIX)}

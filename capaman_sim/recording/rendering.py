@@ -83,8 +83,11 @@ def frame_indices(times, rate: float) -> np.ndarray:
     times = np.asarray(times, dtype=float)
     if len(times) == 0:
         return np.zeros(0, dtype=int)
-    count = check_limit("frames", int(math.floor((times[-1] - times[0]) * rate + 1e-9)) + 1,
-                        f"a video of {times[-1] - times[0]:.4g} s at {rate:g} frames per simulated second: its frame count")
+    count = check_limit(
+        "frames",
+        int(math.floor((times[-1] - times[0]) * rate + 1e-9)) + 1,
+        f"a video of {times[-1] - times[0]:.4g} s at {rate:g} frames per simulated second: its frame count",
+    )
     wanted = times[0] + np.arange(count) / rate
     after = np.clip(np.searchsorted(times, wanted), 0, len(times) - 1)
     before = np.clip(after - 1, 0, len(times) - 1)
@@ -96,8 +99,11 @@ def frame_indices(times, rate: float) -> np.ndarray:
 
 def robot_geoms(model: mujoco.MjModel) -> list[int]:
     """Every geom but planes and height fields (the floor): what the camera frames."""
-    return [g for g in range(model.ngeom)
-            if int(model.geom_type[g]) not in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)]
+    return [
+        g
+        for g in range(model.ngeom)
+        if int(model.geom_type[g]) not in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
+    ]
 
 
 def _sphere_points(n: int = 32) -> np.ndarray:
@@ -128,7 +134,7 @@ def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
     if kind == G.mjGEOM_MESH:
         mesh = int(model.geom_dataid[g])
         start = int(model.mesh_vertadr[mesh])
-        return model.mesh_vert[start:start + int(model.mesh_vertnum[mesh])].astype(float)
+        return model.mesh_vert[start : start + int(model.mesh_vertnum[mesh])].astype(float)
     return model.geom_aabb[g, :3] + corners * model.geom_aabb[g, 3:]
 
 
@@ -211,8 +217,9 @@ def _font(pixels: int):
     return ImageFont.load_default(size=pixels)  # Pillow's bundled scalable font
 
 
-def overlay(frame: np.ndarray, top_left: str = "", top_right: str = "", bottom_left: str = "",
-            bottom_right: str = "") -> np.ndarray:
+def overlay(
+    frame: np.ndarray, top_left: str = "", top_right: str = "", bottom_left: str = "", bottom_right: str = ""
+) -> np.ndarray:
     """``frame`` (h, w, 3) uint8 with white text on translucent dark boxes in its corners; the
     font (Pillow's bundled scalable one) is 4.2 % of the frame height."""
     from PIL import Image, ImageDraw
@@ -223,15 +230,20 @@ def overlay(frame: np.ndarray, top_left: str = "", top_right: str = "", bottom_l
     width, height = image.size
     font = _font(max(10, round(0.042 * height)))
     pad = max(3, round(0.012 * height))
-    for text, (vertical, horizontal) in ((top_left, "tl"), (top_right, "tr"), (bottom_left, "bl"),
-                                         (bottom_right, "br")):
+    for text, (vertical, horizontal) in (
+        (top_left, "tl"),
+        (top_right, "tr"),
+        (bottom_left, "bl"),
+        (bottom_right, "br"),
+    ):
         if not text:
             continue
         x0, y0, x1, y1 = draw.multiline_textbbox((0, 0), text, font=font)
         x = pad if horizontal == "l" else width - (x1 - x0) - 3 * pad
         y = pad if vertical == "t" else height - (y1 - y0) - 3 * pad
-        draw.rounded_rectangle([x, y, x + (x1 - x0) + 2 * pad, y + (y1 - y0) + 2 * pad], radius=pad,
-                               fill=(0, 0, 0, 140))
+        draw.rounded_rectangle(
+            [x, y, x + (x1 - x0) + 2 * pad, y + (y1 - y0) + 2 * pad], radius=pad, fill=(0, 0, 0, 140)
+        )
         draw.multiline_text((x + pad - x0, y + pad - y0), text, font=font, fill=(255, 255, 255, 255))
     return np.asarray(Image.alpha_composite(image, layer).convert("RGB"))
 
@@ -253,9 +265,11 @@ class FrameRenderer:
         try:
             self.renderer = mujoco.Renderer(model, height, width)
         except gl_errors() as exc:  # EGL and OSMesa failures surface as several exception types
-            raise RenderingUnavailable(f"offscreen rendering is unavailable: {' '.join(str(exc).split())} (set "
-                                       "MUJOCO_GL=egl or osmesa before mujoco is imported, or call "
-                                       "capaman_sim.recording.gl.select_backend() first)") from None
+            raise RenderingUnavailable(
+                f"offscreen rendering is unavailable: {' '.join(str(exc).split())} (set "
+                "MUJOCO_GL=egl or osmesa before mujoco is imported, or call "
+                "capaman_sim.recording.gl.select_backend() first)"
+            ) from None
         self.data = mujoco.MjData(model)
         self.camera = camera or framed_camera(model, model.qpos0, (width, height))
         self.platform = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "platform")
@@ -271,7 +285,9 @@ class FrameRenderer:
                 if scene.ngeom >= scene.maxgeom:
                     break
                 geom = scene.geoms[scene.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.zeros(9), TRACE_RGBA)
+                mujoco.mjv_initGeom(
+                    geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.zeros(9), TRACE_RGBA
+                )
                 mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.0015, a, b)
                 scene.ngeom += 1
 
@@ -308,8 +324,11 @@ def frame_fill(renderer: FrameRenderer, qpos) -> dict:
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
         return {"width": 0.0, "height": 0.0, "pixels": 0.0}
-    return {"width": (cols.max() - cols.min() + 1) / mask.shape[1], "height": (rows.max() - rows.min() + 1) / mask.shape[0],
-            "pixels": float(mask.mean())}
+    return {
+        "width": (cols.max() - cols.min() + 1) / mask.shape[1],
+        "height": (rows.max() - rows.min() + 1) / mask.shape[0],
+        "pixels": float(mask.mean()),
+    }
 
 
 def _numbered(path: Path) -> bool:
@@ -319,23 +338,37 @@ def _numbered(path: Path) -> bool:
     try:
         return path.name % 0 != path.name % 1
     except (TypeError, ValueError):
-        raise CapamanError(f"'{path.name}': a numbered PNG pattern takes one integer field, such as frame_%04d.png") from None
+        raise CapamanError(
+            f"'{path.name}': a numbered PNG pattern takes one integer field, such as frame_%04d.png"
+        ) from None
 
 
 def _fork_warning_ignored(function):
     """``function`` with the warning a process that loaded JAX gives at every ``os.fork`` ignored:
     the fork that starts ffmpeg execs at once, which is what the warning asks for."""
+
     @functools.wraps(function)
     def quiet(*args, **kwargs):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)
             return function(*args, **kwargs)
+
     return quiet
 
 
 @_fork_warning_ignored
-def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = None, size=DEFAULT_SIZE,
-                  trace: bool = True, progress=None, speed: float | None = None, label: str = "") -> dict:
+def render_states(
+    model: mujoco.MjModel,
+    times,
+    qpos,
+    path,
+    fps: float | None = None,
+    size=DEFAULT_SIZE,
+    trace: bool = True,
+    progress=None,
+    speed: float | None = None,
+    label: str = "",
+) -> dict:
     """Render the recorded states (times (n,) s, qpos (n, nq)) to ``path`` (``.mp4``, ``.gif``,
     ``.png`` or a numbered ``.png`` pattern, see the module docstring) at ``speed`` (a fraction of
     real time within the ``speed`` limit; default :func:`default_speed`), ``fps`` frames per second on screen (default 30,
@@ -378,9 +411,14 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
         centres = {int(i): renderer.platform_centre(qpos[i]) for i in motion}
         # an MP4 is encoded under a temporary name and moved into place once checked; a GIF and
         # PNG stills are encoded in memory and written atomically: no half-written video is left
-        with (atomic_path(path) if suffix == ".mp4" else contextlib.nullcontext()) as temp:
-            writer = (imageio.get_writer(temp, fps=fps, codec="libx264", quality=7, macro_block_size=1,
-                                         ffmpeg_log_level="quiet") if temp is not None else None)
+        with atomic_path(path) if suffix == ".mp4" else contextlib.nullcontext() as temp:
+            writer = (
+                imageio.get_writer(
+                    temp, fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="quiet"
+                )
+                if temp is not None
+                else None
+            )
             gif_frames: list[np.ndarray] = []
             previous: tuple[tuple[object, str] | None, Any] = (None, None)  # (state, phase) and its image
             try:
@@ -389,7 +427,9 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
                         shown = [centres[int(j)] for j in motion if j <= i] if trace else None
                         image = renderer.render(qpos[i], np.array(shown) if shown else None)
                         clock = f"t = {times[i] - times[0]:.3f} s / {duration:.3f} s"
-                        tag = {"start": "start (held)", "end": "end (held)", "still": "end pose, path traced"}.get(phase, "")
+                        tag = {"start": "start (held)", "end": "end (held)", "still": "end pose, path traced"}.get(
+                            phase, ""
+                        )
                         image = overlay(image, label, tag, clock, "" if phase == "still" else speed_label(speed))
                         previous = ((i, phase), image)
                     image = previous[1]
@@ -422,8 +462,15 @@ def render_states(model: mujoco.MjModel, times, qpos, path, fps: float | None = 
     finally:
         renderer.close()
     seconds = sum(delays) / 1000.0 if suffix == ".gif" else frames / fps
-    return {"path": str(path), "files": [str(f) for f in files], "frames": frames, "fps": fps, "speed": speed,
-            "seconds": seconds, "size": list(camera_size)}
+    return {
+        "path": str(path),
+        "files": [str(f) for f in files],
+        "frames": frames,
+        "fps": fps,
+        "speed": speed,
+        "seconds": seconds,
+        "size": list(camera_size),
+    }
 
 
 def _check_frames(path: Path, temp: Path, count: int) -> None:
@@ -456,8 +503,12 @@ def describe_written(info: dict) -> str:
     numbered series."""
     files = info["files"]
     if len(files) > 1:
-        return f"{files[0]} .. {files[-1]} ({len(files)} PNG frames at {info['fps']:g} frames/s, speed x{info['speed']:g})"
+        return (
+            f"{files[0]} .. {files[-1]} ({len(files)} PNG frames at {info['fps']:g} frames/s, speed x{info['speed']:g})"
+        )
     if Path(files[0]).suffix.lower() == ".png":
         return f"{files[0]} (a still: the end pose with the platform centre's path)"
-    return (f"{files[0]} ({info['frames']} frames, {info['seconds']:.1f} s on screen at {info['fps']:g} frames/s, "
-            f"speed x{info['speed']:g} of real time)")
+    return (
+        f"{files[0]} ({info['frames']} frames, {info['seconds']:.1f} s on screen at {info['fps']:g} frames/s, "
+        f"speed x{info['speed']:g} of real time)"
+    )

@@ -22,8 +22,11 @@ import numpy as np
 PLANE_THICKNESS = 0.001  # m: a plane becomes a slab this thick, its top face on the plane
 TF_RATE = 500.0  # Hz: /tf display rate (every 4th step at 0.5 ms); see ReplayLog
 DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)  # MuJoCo's default geom rgba
-GEOM_TYPE_NAMES = {int(t): t.name[len("mjGEOM_"):].lower() for t in mujoco.mjtGeom.__members__.values()
-                   if t.name.startswith("mjGEOM_")}
+GEOM_TYPE_NAMES = {
+    int(t): t.name[len("mjGEOM_") :].lower()
+    for t in mujoco.mjtGeom.__members__.values()
+    if t.name.startswith("mjGEOM_")
+}
 _G = mujoco.mjtGeom
 
 
@@ -73,8 +76,12 @@ def _in_geom_frame(pos, quat, local) -> np.ndarray:
 def _triangles(pose, points: np.ndarray, indices: np.ndarray, color):
     from foxglove.messages import Point3, TriangleListPrimitive
 
-    return TriangleListPrimitive(pose=pose, points=[Point3(x=x, y=y, z=z) for x, y, z in points.tolist()],
-                                 indices=[int(i) for i in indices], color=color)
+    return TriangleListPrimitive(
+        pose=pose,
+        points=[Point3(x=x, y=y, z=z) for x, y, z in points.tolist()],
+        indices=[int(i) for i in indices],
+        color=color,
+    )
 
 
 def hfield_grid(model: mujoco.MjModel, h: int) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +90,7 @@ def hfield_grid(model: mujoco.MjModel, h: int) -> tuple[np.ndarray, np.ndarray]:
     nrow, ncol = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
     rx, ry, top = (float(v) for v in model.hfield_size[h][:3])
     start = int(model.hfield_adr[h])
-    heights = model.hfield_data[start:start + nrow * ncol].reshape(nrow, ncol).astype(float)
+    heights = model.hfield_data[start : start + nrow * ncol].reshape(nrow, ncol).astype(float)
     x, y = np.meshgrid(np.linspace(-rx, rx, ncol), np.linspace(-ry, ry, nrow))
     points = np.column_stack([x.ravel(), y.ravel(), top * heights.ravel()])
     i, j = np.meshgrid(np.arange(nrow - 1), np.arange(ncol - 1), indexing="ij")
@@ -107,16 +114,37 @@ def geom_primitives(model: mujoco.MjModel, g: int) -> dict:
     if kind == _G.mjGEOM_PLANE:
         half = plane_half_extent(model)
         centre = _in_geom_frame(pos, quat, [0.0, 0.0, -PLANE_THICKNESS / 2])
-        return {"cubes": [CubePrimitive(pose=_pose(centre, quat), color=color,
-                                        size=_vector(2 * (size[0] or half), 2 * (size[1] or half), PLANE_THICKNESS))]}
+        return {
+            "cubes": [
+                CubePrimitive(
+                    pose=_pose(centre, quat),
+                    color=color,
+                    size=_vector(2 * (size[0] or half), 2 * (size[1] or half), PLANE_THICKNESS),
+                )
+            ]
+        }
     if kind in (_G.mjGEOM_CYLINDER, _G.mjGEOM_CAPSULE):
         radius, half_length = size[0], size[1]
-        out: dict[str, list] = {"cylinders": [CylinderPrimitive(
-            pose=pose, size=_vector(2 * radius, 2 * radius, 2 * half_length), bottom_scale=1.0, top_scale=1.0,
-            color=color)]}
+        out: dict[str, list] = {
+            "cylinders": [
+                CylinderPrimitive(
+                    pose=pose,
+                    size=_vector(2 * radius, 2 * radius, 2 * half_length),
+                    bottom_scale=1.0,
+                    top_scale=1.0,
+                    color=color,
+                )
+            ]
+        }
         if kind == _G.mjGEOM_CAPSULE:
-            out["spheres"] = [SpherePrimitive(pose=_pose(_in_geom_frame(pos, quat, [0, 0, end * half_length]), quat),
-                                              size=_vector(*[2 * radius] * 3), color=color) for end in (1, -1)]
+            out["spheres"] = [
+                SpherePrimitive(
+                    pose=_pose(_in_geom_frame(pos, quat, [0, 0, end * half_length]), quat),
+                    size=_vector(*[2 * radius] * 3),
+                    color=color,
+                )
+                for end in (1, -1)
+            ]
         return out
     if kind == _G.mjGEOM_SPHERE:
         return {"spheres": [SpherePrimitive(pose=pose, size=_vector(*[2 * size[0]] * 3), color=color)]}
@@ -126,8 +154,8 @@ def geom_primitives(model: mujoco.MjModel, g: int) -> dict:
         mesh = int(model.geom_dataid[g])
         v0, f0 = int(model.mesh_vertadr[mesh]), int(model.mesh_faceadr[mesh])
         # vertices as compiled: scaled, centred and aligned; the geom's pos/quat carry the offset
-        vertices = model.mesh_vert[v0:v0 + int(model.mesh_vertnum[mesh])].astype(float)
-        faces = model.mesh_face[f0:f0 + int(model.mesh_facenum[mesh])].ravel()
+        vertices = model.mesh_vert[v0 : v0 + int(model.mesh_vertnum[mesh])].astype(float)
+        faces = model.mesh_face[f0 : f0 + int(model.mesh_facenum[mesh])].ravel()
         return {"triangles": [_triangles(pose, vertices, faces, color)]}
     if kind == _G.mjGEOM_HFIELD:
         points, indices = hfield_grid(model, int(model.geom_dataid[g]))
@@ -146,11 +174,21 @@ def scene_update(model: mujoco.MjModel, log_time_ns: int):
         if not primitives:
             continue
         body = int(model.geom_bodyid[g])
-        metadata = [KeyValuePair(key="geom", value=geom_name(model, g)),
-                    KeyValuePair(key="type", value=GEOM_TYPE_NAMES[int(model.geom_type[g])]),
-                    KeyValuePair(key="body", value=body_name(model, body))]
-        entities.append(SceneEntity(timestamp=stamp, frame_id=body_name(model, body), id=geom_name(model, g),
-                                    frame_locked=True, metadata=metadata, **primitives))
+        metadata = [
+            KeyValuePair(key="geom", value=geom_name(model, g)),
+            KeyValuePair(key="type", value=GEOM_TYPE_NAMES[int(model.geom_type[g])]),
+            KeyValuePair(key="body", value=body_name(model, body)),
+        ]
+        entities.append(
+            SceneEntity(
+                timestamp=stamp,
+                frame_id=body_name(model, body),
+                id=geom_name(model, g),
+                frame_locked=True,
+                metadata=metadata,
+                **primitives,
+            )
+        )
     return SceneUpdate(entities=entities)
 
 
@@ -185,11 +223,18 @@ def frame_transforms(model: mujoco.MjModel, data: mujoco.MjData, log_time_ns: in
 
     names = names or [body_name(model, b) for b in range(model.nbody)]
     stamp = timestamp(log_time_ns)
-    return FrameTransforms(transforms=[
-        FrameTransform(timestamp=stamp, parent_frame_id=names[p], child_frame_id=names[b],
-                       translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
-                       rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))
-        for b, p, t, q in relative_poses(model, data)])
+    return FrameTransforms(
+        transforms=[
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=names[p],
+                child_frame_id=names[b],
+                translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+                rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])),
+            )
+            for b, p, t, q in relative_poses(model, data)
+        ]
+    )
 
 
 def tf_stride(timestep: float, rate: float = TF_RATE) -> int:

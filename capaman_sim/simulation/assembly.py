@@ -43,11 +43,11 @@ def mjcf_state(params: RobotParameters, alpha, alpha_dot, motion: PlatformMotion
     qvel[..., layout.slider_dof] = motion.slider_velocity
     p, d = layout.platform_qpos, layout.platform_dof
     R = motion.pose.rotation
-    qpos[..., p:p + 3] = motion.pose.position
-    qpos[..., p + 3:p + 7] = rotation_to_quaternion(R)
-    qvel[..., d:d + 3] = motion.velocity
+    qpos[..., p : p + 3] = motion.pose.position
+    qpos[..., p + 3 : p + 7] = rotation_to_quaternion(R)
+    qvel[..., d : d + 3] = motion.velocity
     # a free joint's angular velocity is expressed in the body frame
-    qvel[..., d + 3:d + 6] = np.einsum("...ji,...j->...i", R, motion.angular_velocity)
+    qvel[..., d + 3 : d + 6] = np.einsum("...ji,...j->...i", R, motion.angular_velocity)
     return qpos, qvel
 
 
@@ -62,9 +62,9 @@ def mjcf_acceleration(params: RobotParameters, alpha, alpha_ddot, motion: Platfo
     qacc[..., layout.slider_dof] = motion.slider_acceleration
     d = layout.platform_dof
     R = motion.pose.rotation
-    qacc[..., d:d + 3] = motion.acceleration
+    qacc[..., d : d + 3] = motion.acceleration
     # d/dt (R^T w) = R^T w_dot: the R_dot^T w term vanishes (R_dot^T w = -R^T (w x w))
-    qacc[..., d + 3:d + 6] = np.einsum("...ji,...j->...i", R, motion.angular_acceleration)
+    qacc[..., d + 3 : d + 6] = np.einsum("...ji,...j->...i", R, motion.angular_acceleration)
     return qacc
 
 
@@ -75,8 +75,9 @@ def _connect_sites(model: mujoco.MjModel):
             continue
         if model.eq_objtype[e] != mujoco.mjtObj.mjOBJ_SITE:
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e)
-            raise ModelError(f"connect '{name}' must be site-based (site1/site2): body connects hide "
-                             "a mis-assembled pose")
+            raise ModelError(
+                f"connect '{name}' must be site-based (site1/site2): body connects hide a mis-assembled pose"
+            )
         pairs.append((model.eq_obj1id[e], model.eq_obj2id[e]))
     return pairs
 
@@ -118,8 +119,14 @@ def home_qpos(model: mujoco.MjModel) -> np.ndarray:
     return model.key_qpos[key].copy() if key >= 0 else model.qpos0.copy()
 
 
-def close_loops(model: mujoco.MjModel, params: RobotParameters, alpha, tol: float = 1e-13,
-                max_step: float = np.radians(2.0), start_qpos=None) -> np.ndarray:
+def close_loops(
+    model: mujoco.MjModel,
+    params: RobotParameters,
+    alpha,
+    tol: float = 1e-13,
+    max_step: float = np.radians(2.0),
+    start_qpos=None,
+) -> np.ndarray:
     """qpos with the cranks at ``alpha`` (rad, (3,)) and every loop closed by MuJoCo itself.
 
     Starts from ``start_qpos`` (default: the home keyframe), moves the cranks towards ``alpha`` in
@@ -145,8 +152,10 @@ def close_loops(model: mujoco.MjModel, params: RobotParameters, alpha, tol: floa
             dq[passive] = -np.linalg.lstsq(jac[:, passive], residual, rcond=None)[0]
             mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
         else:
-            raise WorkspaceError(f"MuJoCo could not close the loops at alpha = "
-                                 f"{np.degrees(data.qpos[cranks])} deg (residual {np.max(np.abs(residual)):.2e} m)")
+            raise WorkspaceError(
+                f"MuJoCo could not close the loops at alpha = "
+                f"{np.degrees(data.qpos[cranks])} deg (residual {np.max(np.abs(residual)):.2e} m)"
+            )
     return data.qpos.copy()
 
 

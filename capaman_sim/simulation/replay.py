@@ -94,7 +94,7 @@ INVERSE_BLOCK = 1024  # samples the inverse replay batches at once (its arrays s
 class SimulationDiverged(CapamanError):
     """The simulation produced NaN or opened a loop; ``replay`` holds what was recorded before."""
 
-    def __init__(self, message: str, replay: "DynamicReplay"):
+    def __init__(self, message: str, replay: DynamicReplay):
         super().__init__(message)
         self.replay = replay
 
@@ -105,8 +105,11 @@ class ServoGains:
     kv: float  # N m s / rad
 
 
-DEFAULT_GAINS = {"feedback": ServoGains(10000.0, 9.5), "feedforward": ServoGains(500.0, 3.5),
-                 "open_loop": ServoGains(0.0, 0.0)}
+DEFAULT_GAINS = {
+    "feedback": ServoGains(10000.0, 9.5),
+    "feedforward": ServoGains(500.0, 3.5),
+    "open_loop": ServoGains(0.0, 0.0),
+}
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,7 @@ class ReplaySettings:
     divergence: float = DIVERGENCE_VIOLATION  # m
     gains: dict = field(default_factory=lambda: dict(DEFAULT_GAINS))
 
-    def resolved(self, model: mujoco.MjModel) -> "ReplaySettings":
+    def resolved(self, model: mujoco.MjModel) -> ReplaySettings:
         """These settings with the timestep filled in from ``model``, checked."""
         check_integrator(model)
         timestep = float(model.opt.timestep if self.timestep is None else self.timestep)
@@ -150,10 +153,17 @@ class ReplaySettings:
         if self.loop_timeconst is not None and solref:
             solref[0] = float(self.loop_timeconst)
         gains = self.gains[mode]
-        record = {"mode": mode, "timestep": resolved.timestep, "kp": gains.kp, "kv": gains.kv,
-                  "settle": self.settle, "integrator": mujoco.mjtIntegrator(model.opt.integrator).name,
-                  "control": "set at every integrator stage from the plan on the half-step grid",
-                  "loop_solref": solref, "loop_solimp": model.eq_solimp[0].tolist() if model.neq else []}
+        record = {
+            "mode": mode,
+            "timestep": resolved.timestep,
+            "kp": gains.kp,
+            "kv": gains.kv,
+            "settle": self.settle,
+            "integrator": mujoco.mjtIntegrator(model.opt.integrator).name,
+            "control": "set at every integrator stage from the plan on the half-step grid",
+            "loop_solref": solref,
+            "loop_solimp": model.eq_solimp[0].tolist() if model.neq else [],
+        }
         if self.transient is not None:
             record["transient"] = self.transient
         return record
@@ -192,7 +202,7 @@ class PlannedMotion:
     stage_alpha_dot: np.ndarray | None = None
     stage_tau: np.ndarray | None = None
 
-    def stage_controls(self, mode: str, gains: "ServoGains") -> np.ndarray:
+    def stage_controls(self, mode: str, gains: ServoGains) -> np.ndarray:
         """The ``mode`` run's controls (2 n + 1, 3) on the stage grid (:func:`_controls`)."""
         if self.stage_tau is None:
             raise CapamanError("the planned motion was sampled without its stage grid (use plan_simulation)")
@@ -208,8 +218,18 @@ def plan_motion(params: RobotParameters, trajectory: CubicBSplineTrajectory, t) 
     motion = dynamics.motion
     qpos, qvel = mjcf_state(params, alpha, alpha_dot, motion)
     qacc = mjcf_acceleration(params, alpha, alpha_ddot, motion)
-    return PlannedMotion(trajectory=trajectory, t=t, alpha=alpha, alpha_dot=alpha_dot, alpha_ddot=alpha_ddot,
-                         motion=motion, tau=dynamics.tau, qpos=qpos, qvel=qvel, qacc=qacc)
+    return PlannedMotion(
+        trajectory=trajectory,
+        t=t,
+        alpha=alpha,
+        alpha_dot=alpha_dot,
+        alpha_ddot=alpha_ddot,
+        motion=motion,
+        tau=dynamics.tau,
+        qpos=qpos,
+        qvel=qvel,
+        qacc=qacc,
+    )
 
 
 def plan_simulation(params: RobotParameters, trajectory: CubicBSplineTrajectory, timestep: float) -> PlannedMotion:
@@ -226,8 +246,9 @@ def plan_simulation(params: RobotParameters, trajectory: CubicBSplineTrajectory,
         grid = np.empty((2 * len(t) + 1, 3))
         grid[0:-1:2], grid[1::2], grid[-1] = on_steps, off_steps[:-1], off_steps[-1]
         stages.append(grid)
-    return replace(plan, timestep=float(timestep), stage_alpha=stages[0], stage_alpha_dot=stages[1],
-                   stage_tau=stages[2])
+    return replace(
+        plan, timestep=float(timestep), stage_alpha=stages[0], stage_alpha_dot=stages[1], stage_tau=stages[2]
+    )
 
 
 @dataclass
@@ -270,8 +291,15 @@ def inverse_replay(model: mujoco.MjModel, params: RobotParameters, plan: Planned
     subtree_com = np.empty((block, model.nbody, 3))
     site_xpos = np.empty((block, model.nsite, 3))
     tau, violation = np.empty((S, 3)), np.zeros(S)
-    q, v, a, f, axes, com, points = (data.qpos, data.qvel, data.qacc, data.qfrc_inverse, data.cdof, data.subtree_com,
-                                     data.site_xpos)  # views of data's buffers
+    q, v, a, f, axes, com, points = (
+        data.qpos,
+        data.qvel,
+        data.qacc,
+        data.qfrc_inverse,
+        data.cdof,
+        data.subtree_com,
+        data.site_xpos,
+    )  # views of data's buffers
     for start in range(0, S, block):  # blocks that stay in the cache
         stop = min(start + block, S)
         qpos, qvel, qacc = plan.qpos[start:stop], plan.qvel[start:stop], plan.qacc[start:stop]
@@ -345,7 +373,7 @@ def _cholesky_solve(gram, rhs):
         pivot = gram[j, j] - np.sum(L[j, :j] ** 2, axis=0)
         L[j, j] = np.sqrt(np.maximum(pivot, 0.0))
         safe = np.where(L[j, j] > 0, L[j, j], 1.0)
-        L[j + 1:, j] = (gram[j + 1:, j] - np.einsum("iks,ks->is", L[j + 1:, :j], L[j, :j])) / safe
+        L[j + 1 :, j] = (gram[j + 1 :, j] - np.einsum("iks,ks->is", L[j + 1 :, :j], L[j, :j])) / safe
     diagonal = np.abs(np.diagonal(L, axis1=0, axis2=1).T)  # (p, S)
     safe = np.where(diagonal > 0, diagonal, 1.0)
     y = np.empty_like(rhs)
@@ -353,7 +381,7 @@ def _cholesky_solve(gram, rhs):
         y[j] = (rhs[j] - np.einsum("ks,kcs->cs", L[j, :j], y[:j])) / safe[j]
     x = np.empty_like(rhs)
     for j in reversed(range(p)):  # L^T x = y
-        x[j] = (y[j] - np.einsum("ks,kcs->cs", L[j + 1:, j], x[j + 1:])) / safe[j]
+        x[j] = (y[j] - np.einsum("ks,kcs->cs", L[j + 1 :, j], x[j + 1 :])) / safe[j]
     return x, diagonal
 
 
@@ -378,8 +406,9 @@ def _split_forces(jac, B, force, crank_dof, t) -> np.ndarray:
     regular &= np.einsum("ics,ics->s", miss, miss) <= 1e-18 * np.einsum("ijs,ijs->s", jac, jac)
     if not np.all(regular):
         i = int(np.argmin(regular))
-        raise CapamanError(f"at t = {t[i]:.4f} s the loops do not leave the mechanism's 3 degrees of freedom "
-                           "(a singular pose)")
+        raise CapamanError(
+            f"at t = {t[i]:.4f} s the loops do not leave the mechanism's 3 degrees of freedom (a singular pose)"
+        )
     loop = np.einsum("ips,ps->is", J_p, solved[:, 3])  # lambda (m, S), least norm
     crank_force = f[crank] - np.einsum("ics,is->cs", J_c, loop)  # (3, S)
     return (np.linalg.inv(B[crank]) @ crank_force).T  # B_c: the gears, diagonal
@@ -414,21 +443,28 @@ class DynamicReplay:
         if self.saturated is not None and np.any(self.saturated):
             motors = np.flatnonzero(np.any(self.saturated, axis=0))
             first = int(np.argmax(np.any(self.saturated, axis=1)))
-            limits = "; ".join(dict.fromkeys(f"[{params.torque_limit[k, 0]:g}, {params.torque_limit[k, 1]:g}]"
-                                             for k in motors))
-            parts.append(f"{', '.join(params.motor_names[k] for k in motors)} saturated at the torque limit {limits} "
-                         f"N m (first at t = {self.t[first]:.4f} s, in {int(np.sum(np.any(self.saturated, axis=1)))} "
-                         f"of {steps} steps)")
+            limits = "; ".join(
+                dict.fromkeys(f"[{params.torque_limit[k, 0]:g}, {params.torque_limit[k, 1]:g}]" for k in motors)
+            )
+            parts.append(
+                f"{', '.join(params.motor_names[k] for k in motors)} saturated at the torque limit {limits} "
+                f"N m (first at t = {self.t[first]:.4f} s, in {int(np.sum(np.any(self.saturated, axis=1)))} "
+                f"of {steps} steps)"
+            )
         if self.limit_joint is not None and np.any(self.limit_joint >= 0):
             joints = list(dict.fromkeys(int(j) for j in self.limit_joint if j >= 0))
             first = int(np.argmax(self.limit_joint >= 0))
-            parts.append(f"the range limit of joint {', '.join(repr(self.limit_names[j]) for j in joints)} engaged "
-                         f"(first at t = {self.t[first]:.4f} s, in {int(np.sum(self.limit_joint >= 0))} of {steps} steps)")
+            parts.append(
+                f"the range limit of joint {', '.join(repr(self.limit_names[j]) for j in joints)} engaged "
+                f"(first at t = {self.t[first]:.4f} s, in {int(np.sum(self.limit_joint >= 0))} of {steps} steps)"
+            )
         return "; ".join(parts) or None
 
 
 UNSUPPORTED_INTEGRATORS = {
-    mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit", mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast"}
+    mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
+    mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
+}
 
 
 def check_integrator(model: mujoco.MjModel) -> None:
@@ -438,13 +474,21 @@ def check_integrator(model: mujoco.MjModel) -> None:
     within 13 steps on case 1). RK4 (the model's) and Euler are accepted."""
     name = UNSUPPORTED_INTEGRATORS.get(int(model.opt.integrator))
     if name is not None:
-        raise CapamanError(f"the model's integrator=\"{name}\" cannot replay this closed chain (it breaks the loop "
-                           "constraints under a stiff servo and diverges): use integrator=\"RK4\", as "
-                           "models/capaman.xml does, or Euler")
+        raise CapamanError(
+            f'the model\'s integrator="{name}" cannot replay this closed chain (it breaks the loop '
+            'constraints under a stiff servo and diverges): use integrator="RK4", as '
+            "models/capaman.xml does, or Euler"
+        )
 
 
-def servo_model(model: mujoco.MjModel, params: RobotParameters, mode: str, gains: ServoGains,
-                timestep: float, loop_timeconst: float | None) -> mujoco.MjModel:
+def servo_model(
+    model: mujoco.MjModel,
+    params: RobotParameters,
+    mode: str,
+    gains: ServoGains,
+    timestep: float,
+    loop_timeconst: float | None,
+) -> mujoco.MjModel:
     """A copy of ``model`` set up for a ``mode`` run: timestep, energy computation on, loop time
     constant overridden if given, and the crank motors turned into the mode's servos. The robot
     stays as written otherwise: each servo is the same physical motor, so its force is limited to
@@ -517,11 +561,21 @@ def _controls(mode: str, gains: ServoGains, alpha, alpha_dot, tau_ff):
     return alpha + gains.kv / gains.kp * alpha_dot + tau_ff / gains.kp
 
 
-def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: CubicBSplineTrajectory,
-                   mode: str = "feedback", timestep: float | None = None, gains: ServoGains | None = None,
-                   settle: float = DEFAULT_SETTLE, loop_timeconst: float | None = None,
-                   divergence: float = DIVERGENCE_VIOLATION, plan: PlannedMotion | None = None,
-                   progress=None, on_block=None, servo_check: bool = True) -> DynamicReplay:
+def dynamic_replay(
+    model: mujoco.MjModel,
+    params: RobotParameters,
+    trajectory: CubicBSplineTrajectory,
+    mode: str = "feedback",
+    timestep: float | None = None,
+    gains: ServoGains | None = None,
+    settle: float = DEFAULT_SETTLE,
+    loop_timeconst: float | None = None,
+    divergence: float = DIVERGENCE_VIOLATION,
+    plan: PlannedMotion | None = None,
+    progress=None,
+    on_block=None,
+    servo_check: bool = True,
+) -> DynamicReplay:
     """Simulate the closed chain following ``trajectory`` in ``mode`` (see module docstring).
 
     ``timestep`` (s) defaults to the model's; a timestep too large for the mode's servo is refused
@@ -599,8 +653,9 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
             data.ctrl[:] = hold
             mujoco.mj_step(sim, data)
             if warnings or _violation(data.efc_pos[:ne]) > divergence:
-                failure = _failure_text(warnings, float(_violation(data.efc_pos[:ne])), divergence,
-                                        "while settling before the motion")
+                failure = _failure_text(
+                    warnings, float(_violation(data.efc_pos[:ne])), divergence, "while settling before the motion"
+                )
                 break
         data.time = 0.0
         qpos, qvel = data.qpos, data.qvel
@@ -613,23 +668,36 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
                 if warnings or n % check_every == check_every - 1 or n == steps - 1:
                     block = slice(written, recorded)
                     # the actuator law at the recorded states and controls: what MuJoCo applied
-                    law = (gain * rows[2 * written:2 * recorded:2] + bias[:, 0]
-                           + bias[:, 1] * qpos_log[block][:, layout.crank_qpos]
-                           + bias[:, 2] * qvel_log[block][:, layout.crank_dof])
+                    law = (
+                        gain * rows[2 * written : 2 * recorded : 2]
+                        + bias[:, 0]
+                        + bias[:, 1] * qpos_log[block][:, layout.crank_qpos]
+                        + bias[:, 2] * qvel_log[block][:, layout.crank_dof]
+                    )
                     tau_log[block] = np.clip(law, force_low, force_high)  # the motor's limit, as MuJoCo clamps
                     saturated_log[block] = (law < force_low) | (law > force_high)
                     violation = _violation(loop_log[block])
                     bad = ~np.isfinite(violation) | (violation > divergence)
                     if warnings or np.any(bad):
                         first = written + (int(np.argmax(bad)) if np.any(bad) else len(violation) - 1)
-                        failure = _failure_text(warnings, float(violation[first - written]), divergence,
-                                                f"at step {first} (t = {t[first]:.4f} s)")
+                        failure = _failure_text(
+                            warnings,
+                            float(violation[first - written]),
+                            divergence,
+                            f"at step {first} (t = {t[first]:.4f} s)",
+                        )
                         recorded = first
                         block = slice(written, recorded)
-                        violation = violation[:recorded - written]
+                        violation = violation[: recorded - written]
                     if on_block is not None and recorded > written:
-                        on_block(t[block], qpos_log[block], qvel_log[block], tau_log[block],
-                                 energy_log[block].sum(axis=1), violation)
+                        on_block(
+                            t[block],
+                            qpos_log[block],
+                            qvel_log[block],
+                            tau_log[block],
+                            energy_log[block].sum(axis=1),
+                            violation,
+                        )
                     written = recorded
                     if failure:
                         break
@@ -637,17 +705,34 @@ def dynamic_replay(model: mujoco.MjModel, params: RobotParameters, trajectory: C
                         progress(n / steps)
     keep = slice(0, recorded)
     replay = DynamicReplay(
-        mode=mode, timestep=timestep, gains=gains, t=t[keep], alpha_plan=plan.alpha[keep],
-        alpha=qpos_log[keep][:, layout.crank_qpos], alpha_dot=qvel_log[keep][:, layout.crank_dof],
+        mode=mode,
+        timestep=timestep,
+        gains=gains,
+        t=t[keep],
+        alpha_plan=plan.alpha[keep],
+        alpha=qpos_log[keep][:, layout.crank_qpos],
+        alpha_dot=qvel_log[keep][:, layout.crank_dof],
         tau=tau_log[keep],
-        loop_violation=_violation(loop_log[keep]), energy=energy_log[keep].sum(axis=1),
-        qpos=qpos_log[keep], qvel=qvel_log[keep], complete=failure is None,
-        saturated=saturated_log[keep], limit_joint=limit_log[keep],
+        loop_violation=_violation(loop_log[keep]),
+        energy=energy_log[keep].sum(axis=1),
+        qpos=qpos_log[keep],
+        qvel=qvel_log[keep],
+        complete=failure is None,
+        saturated=saturated_log[keep],
+        limit_joint=limit_log[keep],
         limit_names=tuple(mujoco.mj_id2name(sim, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in range(sim.njnt)),
-        settings={"mode": mode, "timestep": timestep, "kp": gains.kp, "kv": gains.kv, "settle": settle,
-                  "integrator": mujoco.mjtIntegrator(sim.opt.integrator).name,
-                  "control": "set at every integrator stage from the plan on the half-step grid",
-                  "loop_solref": sim.eq_solref[0].tolist(), "loop_solimp": sim.eq_solimp[0].tolist()})
+        settings={
+            "mode": mode,
+            "timestep": timestep,
+            "kp": gains.kp,
+            "kv": gains.kv,
+            "settle": settle,
+            "integrator": mujoco.mjtIntegrator(sim.opt.integrator).name,
+            "control": "set at every integrator stage from the plan on the half-step grid",
+            "loop_solref": sim.eq_solref[0].tolist(),
+            "loop_solimp": sim.eq_solimp[0].tolist(),
+        },
+    )
     if failure is not None:
         acted = replay.limits_acted(params)
         raise SimulationDiverged(failure + (f"; a limit of the model acted: {acted}" if acted else ""), replay)
@@ -671,9 +756,15 @@ class ReplaySet:
     params: RobotParameters
 
 
-def replay_trajectory(model: mujoco.MjModel, params: RobotParameters, trajectory: CubicBSplineTrajectory,
-                      settings: ReplaySettings | None = None, open_loop: bool = True, progress=None,
-                      recorder=None) -> ReplaySet:
+def replay_trajectory(
+    model: mujoco.MjModel,
+    params: RobotParameters,
+    trajectory: CubicBSplineTrajectory,
+    settings: ReplaySettings | None = None,
+    open_loop: bool = True,
+    progress=None,
+    recorder=None,
+) -> ReplaySet:
     """Inverse replay, feedback, feed-forward and (optionally) open-loop runs of ``trajectory``.
 
     ``progress(mode, fraction)``, optional, follows the runs. ``recorder``, optional, records the
@@ -692,12 +783,30 @@ def replay_trajectory(model: mujoco.MjModel, params: RobotParameters, trajectory
     runs = {}
     for i, mode in enumerate(modes):
         report = None if progress is None else (lambda f, i=i, mode=mode: progress(mode, (i + f) / len(modes)))
-        recording = recorder(plan, inverse) if (mode == "feedback" and recorder is not None) \
-            else contextlib.nullcontext(None)
+        recording = (
+            recorder(plan, inverse) if (mode == "feedback" and recorder is not None) else contextlib.nullcontext(None)
+        )
         with recording as on_block:
-            runs[mode] = dynamic_replay(model, params, trajectory, mode=mode, timestep=settings.timestep,
-                                        gains=settings.gains[mode], settle=settings.settle,
-                                        loop_timeconst=settings.loop_timeconst, divergence=settings.divergence,
-                                        plan=plan, progress=report, on_block=on_block)
-    return ReplaySet(plan=plan, inverse=inverse, feedback=runs["feedback"], feedforward=runs["feedforward"],
-                     open_loop=runs.get("open_loop"), settings=settings, params=params)
+            runs[mode] = dynamic_replay(
+                model,
+                params,
+                trajectory,
+                mode=mode,
+                timestep=settings.timestep,
+                gains=settings.gains[mode],
+                settle=settings.settle,
+                loop_timeconst=settings.loop_timeconst,
+                divergence=settings.divergence,
+                plan=plan,
+                progress=report,
+                on_block=on_block,
+            )
+    return ReplaySet(
+        plan=plan,
+        inverse=inverse,
+        feedback=runs["feedback"],
+        feedforward=runs["feedforward"],
+        open_loop=runs.get("open_loop"),
+        settings=settings,
+        params=params,
+    )
