@@ -1,8 +1,9 @@
 """Trajectory evaluations per second, side by side: the absolute work of full trajectories (N_p = 80,
 three legs, 201 samples, a population around case 3's initial trajectory) by numpy (the one
 implementation, dense basis product or 4-tap gather), JAX (the same code, jit with the batch axes
-carried through, or lax.map one trajectory at a time), at batches of 1, 200 and 2000, on one core and on every core this process may use.
-Also the cost of one exact gradient against today's central differences.
+carried through, or lax.map one trajectory at a time), at batches of 1, 200 and 2000, on one core
+and on every core this process may use. Also the cost of one exact gradient against today's central
+differences.
 
     python3 benchmarks/energy_rate.py [--seconds 1.0] [--reps 3] [--batches 1,200,2000]
 

@@ -660,7 +660,7 @@ def cmd_validate(args) -> int:
         entries.append((Path(path).stem, Path(path).stem, trajectory))  # the report names it by its file's stem
         labels.append(f"the trajectory file {path}")
         read.append(case)
-    _refuse_same_keys([(entry[0], label) for entry, label in zip(entries, labels)])
+    _refuse_same_keys([(entry[0], label) for entry, label in zip(entries, labels, strict=True)])
     _check_outputs(
         {},
         _inputs(args, cases + read, {f"--trajectory {p}": p for p in args.trajectory or []}),
@@ -831,7 +831,7 @@ def cmd_pareto(args) -> int:
     )
     eps = study["epsilon_constraint"]
     print("  T (s)   min E (J)")
-    for T, E in zip(eps["T"], eps["E"]):
+    for T, E in zip(eps["T"], eps["E"], strict=True):
         print(f"  {T:6.3f}  {E:9.4f}")
     print(f"wrote {out / f'{stem}.png'}")
     return 0

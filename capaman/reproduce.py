@@ -9,11 +9,12 @@ log that replay to MCAP, render it to MP4, and plot the crank angles, the platfo
 torques; then optimise again with zero end accelerations as well (``rest="accel"``: SLSQP and
 CMA-ES) and cross-validate that optimum too, reported beside the paper-faithful one (f, T, peak
 torque and the feedback-alone figure over the whole motion, which needs no start window). Then
-trace the energy-time fronts of the three distinct motions (cases 1/4, 2/5, 3) and write ``report.md`` with the comparison with the paper's table, the validation figures,
-every case's angle, path and torque figures and the fronts inline, links to every log and
-video, each measured time beside the machine it was measured on, and the settings and versions
-used. The report names no path of the machine that ran it: the model by its path in the
-repository (or, outside it, relative to the report).
+trace the energy-time fronts of the three distinct motions (cases 1/4, 2/5, 3) and write
+``report.md`` with the comparison with the paper's table, the validation figures, every case's
+angle, path and torque figures and the fronts inline, links to every log and video, each measured
+time beside the machine it was measured on, and the settings and versions used. The report names no
+path of the machine that ran it: the model by its path in the repository (or, outside it, relative
+to the report).
 
 Then the paper's table again, on the model calibrated to the paper's own numbers
 (:mod:`capaman_sim.calibration`, ``paper``): time scaling, the faithful GA (seed 0, and over ten
@@ -461,7 +462,7 @@ def _reproduce(ahead, scope) -> dict:
     for case in cases:
         n, key = case.name, case.key
         runs, timings = {}, {}
-        for method, budget in settings["budgets"].items():
+        for method, _budget in settings["budgets"].items():
             step(f"{n} {method}")
             result = ahead.result((key, method))
             result.save(out / result_file(case, method))
@@ -753,7 +754,7 @@ def paper_table(
             )
             for seed in range(int(settings.get("ga_initial_seeds", 0)))
         ]
-        best = validated_optimum(runs, within=lambda r: within_limits(params, case, r))
+        best = validated_optimum(runs, within=lambda r, case=case: within_limits(params, case, r))
         # on a run that is on the paper calibration already, these are the optima replayed and judged above
         judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))
         step(f"{case.name} replay of the validated calibrated optimum, validation")
@@ -842,7 +843,7 @@ def paper_table_lines(table: dict) -> list[str]:
             + (" +- sd" if k > 1 else "")
             + ", min - max, largest control-point change; the paper's GA",
         ]
-        for row, g in zip(table["cases"].values(), initial):
+        for row, g in zip(table["cases"].values(), initial, strict=True):
             sd = f" +- {g['sd']:.4f}" if g["sd"] is not None else ""
             lines.append(
                 f"{row['name']:<{width}}{g['mean']:.4f}{sd}  {g['min']:.4f} - {g['max']:.4f}  "
@@ -894,7 +895,9 @@ def ga_paragraph(table: dict) -> list[str]:
             f"{'s 0-' + str(k - 1) if k > 1 else ' 0'}) its mean f is "
             + " / ".join(f"{g['mean']:.4f}" for g in initial)
             + ", the best seed of each case the time-scaled initial trajectory's f plus "
-            + " / ".join(f"{g['min'] - r['methods']['timescale']['f']:+.4f}" for g, r in zip(initial, rows.values()))
+            + " / ".join(
+                f"{g['min'] - r['methods']['timescale']['f']:+.4f}" for g, r in zip(initial, rows.values(), strict=True)
+            )
             + f", its optima within {change:.2g} deg of the initial trajectory's control points."
         ]
     if all(r["methods"]["ga"]["f"] > r["paper"]["f"] for r in rows.values()):
@@ -1022,7 +1025,8 @@ def paper_calibration_markdown(data: dict, verdicts: dict) -> list[str]:
     ]
     keys = [f"{k}_calpaper" for k in table["cases"]]
     lines += [
-        "Each case's validated calibrated optimum (the best of its methods within the model's limits), replayed in MuJoCo on the calibrated model:",
+        "Each case's validated calibrated optimum (the best of its methods within the model's limits), "
+        "replayed in MuJoCo on the calibrated model:",
         "",
     ]
     lines += figure_table(
@@ -1281,7 +1285,7 @@ def report_markdown(data: dict, verdicts: dict, out: Path | None = None) -> str:
         "| case | epsilon-constraint | NSGA-II | initial shape, time-scaled | figure |",
         "|---|---|---|---|---|",
     ]
-    for n, front in data["fronts"].items():
+    for _n, front in data["fronts"].items():
         hv = front["hypervolume"]
         lines.append(
             f"| {front['name']} | {hv['epsilon_constraint']:.4f} | {hv['nsga2']:.4f} | {hv['time_scaling']:.4f} | "
@@ -1295,7 +1299,8 @@ def report_markdown(data: dict, verdicts: dict, out: Path | None = None) -> str:
         "",
         f"Measured on {machine_line(data)}",
         "",
-        "| case | timescale (s) | GA (s) | SLSQP (s) | CMA-ES (s) | replay, validation, log (s) | video (s) | figures (s) |",
+        "| case | timescale (s) | GA (s) | SLSQP (s) | CMA-ES (s) "
+        "| replay, validation, log (s) | video (s) | figures (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for n in numbers:

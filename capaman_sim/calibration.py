@@ -159,7 +159,7 @@ def fit_gravity(params: RobotParameters, cases=None) -> dict:
     low, high = 1e-4 * g_model, 1e2 * g_model
     per_pair = {}
     for pair in PAIRS:
-        residual = lambda g: log_ratio(g, pair) - target[pair]  # noqa: E731 (decreases with g)
+        residual = lambda g, pair=pair: log_ratio(g, pair) - target[pair]  # noqa: E731 (decreases with g)
         if not residual(low) > 0 > residual(high):
             raise ModelError(
                 f"no gravity between {low:.3g} and {high:.3g} m/s^2 gives the paper's "

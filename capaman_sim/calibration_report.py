@@ -217,8 +217,8 @@ def case3_directions(calibrated: RobotParameters, factor: float, cases=None) -> 
     high = np.round(np.degrees(case3.upper), 9)
     rows = []
     for down in itertools.product((False, True), repeat=3):
-        start = [float(h if d else lo) for lo, h, d in zip(low, high, down)]
-        end = [float(lo if d else h) for lo, h, d in zip(low, high, down)]
+        start = [float(h if d else lo) for lo, h, d in zip(low, high, down, strict=True)]
+        end = [float(lo if d else h) for lo, h, d in zip(low, high, down, strict=True)]
         case = case_from_dict({"start_deg": start, "end_deg": end, "weights": list(case3.weights), "T0": case3.T0})
         E = initial_energy_at(calibrated, case)
         rows.append(

@@ -12,10 +12,11 @@ The prismatic joint is frictionless, so along the slider's axis u_k nothing reac
 the ball joint's u_k component only accelerates the slider against its weight,
 f_x,k = m_s,body (g . u_k) - (m_s,body + armature) s_ddot_k, and is known from the kinematics
 (gravity pulls on the slider's mass alone; a slide joint's armature adds inertia, not weight; the
-weight term vanishes only where g is perpendicular to every u_k, a level base). The remaining six components (f_y, f_z per leg, along v_k and Z) are the
-unknowns of the platform's six equations, which share the loop equations' block structure
-(kinematics module docstring). Nothing here is specific to the nominal dimensions or inertias:
-everything comes from :class:`~capaman_sim.model.RobotParameters`.
+weight term vanishes only where g is perpendicular to every u_k, a level base). The remaining six
+components (f_y, f_z per leg, along v_k and Z) are the unknowns of the platform's six equations,
+which share the loop equations' block structure (kinematics module docstring). Nothing here is
+specific to the nominal dimensions or inertias: everything comes from
+:class:`~capaman_sim.model.RobotParameters`.
 
 Shapes: crank arrays (..., 3); every result keeps the leading axes. Units: N, N m, SI.
 """

@@ -18,8 +18,8 @@ servo can follow (``docs/energy-and-optimisation.md``, "Limits"):
 A cubic B-spline's acceleration is piecewise linear and its jerk piecewise constant, so both
 peak at the knots (the acceleration at t = 0 is the start step of a rest-to-rest spline): the
 bounds are checked there, exactly, by :func:`knot_accelerations`, :func:`jerk_steps` and
-:func:`span_jerks`, linear in the control points. ``--limits none`` is the paper's problem: every limit off (the angle bounds of
-eq. 13 always hold).
+:func:`span_jerks`, linear in the control points. ``--limits none`` is the paper's problem: every
+limit off (the angle bounds of eq. 13 always hold).
 """
 
 from __future__ import annotations

@@ -431,8 +431,9 @@ RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes"
 
 def run_method(method: str, params, case, seed: int = 0, calibration=None, **kwargs):
     """Run one optimiser by name (``METHODS``); the same ``seed`` (0 .. 2^32 - 1) gives the same
-    result for every method (the deterministic ones ignore it). ``calibration``, the :class:`~capaman_sim.calibration.Calibration`
-    that made ``params``, is recorded in the result's ``settings["calibration"]``."""
+    result for every method (the deterministic ones ignore it). ``calibration``, the
+    :class:`~capaman_sim.calibration.Calibration` that made ``params``, is recorded in the result's
+    ``settings["calibration"]``."""
     if method not in RUNNERS:
         raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")
     result = RUNNERS[method](params, case, seed=check_seed(seed), **kwargs)

@@ -96,7 +96,7 @@ def epsilon_constraint(
     share = None if budget is None else _front_budget(problem, durations, budget) // len(durations)
     tracker = Tracker(problem, 10**9, f"pareto {case.name}")
     G, g = problem.linear_bound_constraints()
-    shape_bounds = list(zip(problem.xl[:-1], problem.xu[:-1]))
+    shape_bounds = list(zip(problem.xl[:-1], problem.xu[:-1], strict=True))
     start = time.perf_counter()
     shape = problem.initial_x()[:-1]
     energies, genes = [], []
@@ -108,7 +108,7 @@ def epsilon_constraint(
         ratio = T / problem.T0  # the duration gene, T / T0, held fixed
         spent, best = tracker.evaluations, {"f": np.inf, "shape": shape}
 
-        def energy_at_fixed_duration(shapes):
+        def energy_at_fixed_duration(shapes, spent=spent, best=best, ratio=ratio):
             if share is not None and tracker.evaluations + len(shapes) > spent + share:
                 raise _DurationSpent
             f = tracker.penalised_f(np.column_stack([shapes, np.full(len(shapes), ratio)]))
@@ -117,7 +117,11 @@ def epsilon_constraint(
                 best.update(f=f[i], shape=shapes[i].copy())
             return f
 
-        constraint = {"type": "ineq", "fun": lambda s: G[:, :-1] @ s + G[:, -1] * ratio + g, "jac": lambda s: G[:, :-1]}
+        constraint = {
+            "type": "ineq",
+            "fun": lambda s, ratio=ratio: G[:, :-1] @ s + G[:, -1] * ratio + g,
+            "jac": lambda s: G[:, :-1],
+        }
         try:
             found = minimize(
                 lambda s: finite_difference_gradient(energy_at_fixed_duration, s),

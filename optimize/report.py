@@ -61,7 +61,8 @@ def paper_lines(by_case: dict, cases) -> list[str]:
         paper_f = k1 * p["E_opt"] / p["E0"] + k2 * p["T_opt"] / case.T0
         E = best["energy"].get(best["energy_measure"], float("nan"))
         rows.append(
-            f"{case.number if case.number is not None else case.key:<5}{f'{k1:g}/{k2:g}':>8} | {p['E0']:9.2f}{p['T_opt']:7.3f}{p['E_opt']:8.2f}"
+            f"{case.number if case.number is not None else case.key:<5}{f'{k1:g}/{k2:g}':>8} | "
+            f"{p['E0']:9.2f}{p['T_opt']:7.3f}{p['E_opt']:8.2f}"
             f"{100 * (p['E_opt'] / p['E0'] - 1):+7.1f}%{paper_f:7.3f} | {best['E0']:7.3f}{best['T']:7.3f}"
             f"{E:8.3f}{100 * (E / best['E0'] - 1):+7.1f}%{best['objective']:8.4f}  {best['method']}"
         )

@@ -60,7 +60,8 @@ def test_unknown_case():
         ("start_deg = [1, 2, 3", "not valid TOML"),
         (
             "start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\nweigths = [0.2, 0.8]",
-            "unknown key 'weigths' (a case file holds number, title, start_deg, end_deg, equal_legs, weights, T0, paper, "
+            "unknown key 'weigths' (a case file holds number, title, start_deg, end_deg, "
+            "equal_legs, weights, T0, paper, "
             "limits, max_accel_deg, max_jerk_deg, torque_limit, servo_error)",
         ),
         ("start_deg = [1, 2, 3]\nend_deg = [1, 2, 3]\nT0 = 1\n[paper]\nE_0 = 5.0", "[paper] unknown key 'E_0'"),

@@ -49,11 +49,14 @@ def test_time_scaling_and_all_cases(capsys, tmp_path):
     assert run(capsys, "evaluate", "--case", "all", "--T", "0.6", "--samples", "51", "--json", str(scaled))[0] == 0
     assert run(capsys, "evaluate", "--case", "all", "--samples", "51", "--json", str(native))[0] == 0
     pairs = zip(
-        json.loads(scaled.read_text())["evaluations"], json.loads(native.read_text())["evaluations"], all_cases()
+        json.loads(scaled.read_text())["evaluations"],
+        json.loads(native.read_text())["evaluations"],
+        all_cases(),
+        strict=True,
     )
     for fast_or_slow, own, case in pairs:
         assert fast_or_slow["case"] == own["case"] == case.number and fast_or_slow["T"] == 0.6 and own["T"] == case.T0
-        for a, b in zip(fast_or_slow["samples"], own["samples"]):  # same normalised times s = t / T
+        for a, b in zip(fast_or_slow["samples"], own["samples"], strict=True):  # same normalised times s = t / T
             np.testing.assert_allclose(a["alpha"], b["alpha"], rtol=0, atol=1e-13)
             np.testing.assert_allclose(a["alpha_dot"], np.array(b["alpha_dot"]) * case.T0 / 0.6, rtol=0, atol=1e-11)
         assert fast_or_slow["energy"]["signed"] == pytest.approx(
@@ -332,7 +335,8 @@ def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsy
     for argv, match in [
         (
             ["--trajectory", trajectory, "--trajectory", tmp_path / "b" / "x.json"],
-            f"the trajectory file {trajectory} and the trajectory file {tmp_path / 'b' / 'x.json'} both have the key 'x'",
+            f"the trajectory file {trajectory} and the trajectory file {tmp_path / 'b' / 'x.json'} "
+            "both have the key 'x'",
         ),
         (["--cases", "1", "--trajectory", named], f"case 1 and the trajectory file {named} both have the key 'case1'"),
         (["--trajectory", trajectory, "--trajectory", trajectory], f"the trajectory file {trajectory} is given twice"),

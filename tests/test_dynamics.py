@@ -186,7 +186,8 @@ def test_a_batch_is_evaluated_as_its_members(params, cases, rng):
     batch = CubicBSplineTrajectory(control, durations)
     together = trajectory_energy(params, batch, 201, "absolute")
     alone = [
-        trajectory_energy(params, CubicBSplineTrajectory(c, T), 201, "absolute") for c, T in zip(control, durations)
+        trajectory_energy(params, CubicBSplineTrajectory(c, T), 201, "absolute")
+        for c, T in zip(control, durations, strict=True)
     ]
     np.testing.assert_allclose(together, alone, rtol=1e-13)
     # and the batch path gives what the single evaluation reports

@@ -265,7 +265,7 @@ def test_one_scene_entity_per_geom_matching_it_in_type_size_pose_and_frame(logge
             x_body, R_body = frames[entity.frame_id]
             x, R, s = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g].astype(float)
 
-            def check(primitive, centre, size):
+            def check(primitive, centre, size, x_body=x_body, R_body=R_body, R=R, entity=entity):
                 nonlocal worst
                 p, Rp = pose(primitive.pose)
                 worst = max(worst, np.max(np.abs(x_body + R_body @ p - centre)), np.max(np.abs(R_body @ Rp - R)))

@@ -216,11 +216,11 @@ def test_every_generation_the_best_before_selection_replaces_the_worst(monkeypat
     G = 25
     run(gaot.GaotGA(pop_size=8, n_gen=G), G, callback=counter)
     assert len(calls) == G - 1  # maxGenTerm: gen = 1 ... maxGen - 1
-    for (F_new, best_f, _), F_before in zip(calls, counter.F):
+    for (_F_new, best_f, _), F_before in zip(calls, counter.F, strict=False):
         assert best_f == F_before.min()  # the best of the population the generation started from
     # GAOT's copy is unconditional: it also happens when the new population holds as good a one
     assert any(F_new.min() <= best_f for F_new, best_f, _ in calls)
-    assert all(F.min() <= before.min() for F, before in zip(counter.F[1:], counter.F))
+    assert all(F.min() <= before.min() for F, before in zip(counter.F[1:], counter.F, strict=False))
 
 
 def test_the_run_keeps_true_fitnesses_and_counts_gaots_evaluations():

@@ -26,7 +26,9 @@ CASES = all_cases()
 
 def case_angles(case):
     """Crank angles drawn uniformly from a case's range, leg by leg."""
-    return st.tuples(*(st.floats(float(lo), float(hi)) for lo, hi in zip(case.lower, case.upper))).map(np.array)
+    return st.tuples(*(st.floats(float(lo), float(hi)) for lo, hi in zip(case.lower, case.upper, strict=True))).map(
+        np.array
+    )
 
 
 any_case_angles = st.sampled_from(CASES).flatmap(case_angles)
@@ -69,7 +71,7 @@ def literal_closed_form(alpha):
 def test_matches_the_printed_inverse_trigonometric_form(rng):
     alpha = rng.uniform(np.radians(50), np.radians(130), (200, 3))
     pose = forward_kinematics(PARAMS, alpha)
-    for a, p, R in zip(alpha, pose.position, pose.rotation):
+    for a, p, R in zip(alpha, pose.position, pose.rotation, strict=True):
         position, euler = literal_closed_form(a)
         np.testing.assert_allclose(p, position, atol=1e-12)
         np.testing.assert_allclose(R, euler_rotation(*euler), atol=1e-9)  # psi ill-conditioned near level
@@ -189,7 +191,7 @@ def test_quaternion_matches_mujoco(params, rng):
     alpha = rng.uniform(np.radians(50), np.radians(130), (100, 3))
     rotations = forward_kinematics(params, alpha).rotation
     ours = rotation_to_quaternion(rotations)
-    for R, q in zip(rotations, ours):
+    for R, q in zip(rotations, ours, strict=True):
         theirs = np.zeros(4)
         mujoco.mju_mat2Quat(theirs, R.ravel())
         theirs *= np.sign(theirs[0])

@@ -153,7 +153,8 @@ def test_check_limit_works_for_any_number():
         *[
             (
                 {"T": 0.5, "control_points": [[0.9] * 12] * 3, "settings": {"samples": bad}},
-                f"settings.samples (the grid its energies were computed on) must be an integer within 2..20,001 samples, "
+                "settings.samples (the grid its energies were computed on) "
+                "must be an integer within 2..20,001 samples, "
                 f"got {bad!r}",
             )
             for bad in ("abc", [3], 0, 2.7, True, 10**6)

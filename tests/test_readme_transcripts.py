@@ -25,7 +25,8 @@ PAGES = (README, ROOT / "docs" / "cli.md")  # every transcript a user reads: the
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 # lines that hold a wall time: "in 0.44 s", a table row under a "wall (s)" header, a compile time
 TIMED = re.compile(
-    r" in \d+(?:\.\d+)? s\b|\d s \(| s, [\d.]+ evaluations/s|^\S+\s+\S+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|no)$"
+    r" in \d+(?:\.\d+)? s\b|\d s \(| s, [\d.]+ evaluations/s"
+    r"|^\S+\s+\S+\s+[\d.]+\s+[\d.]+\s+[\d.]+\s+\d+\s+[\d.]+\s+(yes|no)$"
 )
 ANNOTATION = re.compile(r"\s+\(stderr\)$")
 

@@ -109,7 +109,7 @@ def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reprod
 
 def test_logs_have_every_topic_per_step_and_both_attachments(reproduced):
     out, data = reproduced
-    for n, case in data["cases"].items():
+    for _n, case in data["cases"].items():
         with (out / case["log"]).open("rb") as stream:
             reader = make_reader(stream, validate_crcs=True)
             summary = reader.get_summary()

@@ -131,7 +131,7 @@ def test_a_figure_that_fails_because_a_limit_acted_names_the_limit_not_the_servo
     verdict = made_up_verdict(
         feedback_rms_rel=(0.5, 1e-2), feedforward_rms_rel=(0.9, 1e-3), inverse_max_rel=(1.0, 1e-12)
     ).with_figure("limits_acted", {"feedback": acted})
-    lines = dict(zip(verdict.failed, failure_lines(verdict)))
+    lines = dict(zip(verdict.failed, failure_lines(verdict), strict=True))
     assert acted in lines["feedback_rms_rel"] and "--rest accel" not in lines["feedback_rms_rel"]
     # the feed-forward run saw no limit, and the inverse replay simulates nothing: their own hints
     assert acted not in lines["feedforward_rms_rel"] and "--dt" in lines["feedforward_rms_rel"]

@@ -58,7 +58,7 @@ def test_the_logs_of_cases_1_and_4_read_right_in_foxglove(viewer, logs):
     checks = viewer.run(logs, out)
     failures = [failure for check in checks for failure in check.failures]
     assert not failures, "\n".join(failures)
-    for check, log in zip(checks, logs):
+    for check, log in zip(checks, logs, strict=True):
         # opened, playing, played, four seeks: each screenshot written and checked
         assert [shot.name for shot in check.shots] == [f"{log.stem}_{step}.png" for step in viewer.STEPS]
         assert all(shot.stat().st_size > 0 for shot in check.shots)

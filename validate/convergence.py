@@ -78,7 +78,7 @@ def observed_orders(rows, mode="feedforward", key="rms_rel") -> dict:
         series = sorted(
             (r["timestep"], r[key]) for r in rows if r["loop_timeconst"] == tc and r["mode"] == mode and key in r
         )
-        orders[tc] = [float(np.log2(b[1] / a[1])) for a, b in zip(series, series[1:])]
+        orders[tc] = [float(np.log2(b[1] / a[1])) for a, b in zip(series, series[1:], strict=False)]
     return orders
 
 

@@ -138,7 +138,7 @@ def curve_styles(
     scale = np.where(ranges > 0, ranges, 1.0) if per_column else max(float(ranges.max()), 1e-300)
     scaled = [d / scale for d in data]
     owners, out, repeats = [], [], {}
-    for i, (label, curve) in enumerate(zip(labels, scaled)):
+    for i, (label, curve) in enumerate(zip(labels, scaled, strict=True)):
         gap = {j: distance(scaled[j], curve) for j in range(i) if owners[j] == j}
         owner = next((j for j, g in gap.items() if g <= COINCIDENT), i)
         owners.append(owner)
@@ -176,7 +176,7 @@ def equal_axes_3d(ax, points: np.ndarray, pad: float = 0.08) -> np.ndarray:
     spans = np.maximum(hi - lo, max(0.25 * float(np.max(hi - lo)), 5.0)) * (1 + 2 * pad)
     centre = 0.5 * (lo + hi)
     for axis, setter, c, span in zip(
-        (ax.xaxis, ax.yaxis, ax.zaxis), (ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, spans
+        (ax.xaxis, ax.yaxis, ax.zaxis), (ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, spans, strict=True
     ):
         setter(c - span / 2, c + span / 2)
         # a short axis gets fewer ticks, so its labels do not run into each other
@@ -205,7 +205,7 @@ def crank_angles_figure(case, trajectories: dict, samples: int = 301):
     fig = new_figure(figsize=(12, 4.0), layout="constrained")
     axes = fig.subplots(1, 3)
     for k, ax in enumerate(axes):
-        for (style, label), d in zip(styles, data):
+        for (style, label), d in zip(styles, data, strict=True):
             ax.plot(d[:, 0], d[:, 1 + k], label=label, **style)
         bound = {"color": "0.55", "lw": 0.9, "ls": (0, (1, 1.5))}
         ax.axhline(np.degrees(case.lower[k]), **bound, label="angle bounds of the case")
@@ -234,7 +234,9 @@ def platform_path_figure(params, case, trajectories: dict, samples: int = 301):
     ]
     fig = new_figure(figsize=(6.4, 6.2))  # manual margins: constrained layout clips 3D labels
     ax = fig.add_axes((0.0, 0.13, 0.9, 0.8), projection="3d")
-    for (style, label), P in zip(curve_styles(labels, paths, path_distance, "same path as", per_column=False), paths):
+    for (style, label), P in zip(
+        curve_styles(labels, paths, path_distance, "same path as", per_column=False), paths, strict=True
+    ):
         ax.plot(P[:, 0], P[:, 1], P[:, 2], label=label, **style)
     start, end = paths[0][0], paths[0][-1]
     ends_meet = np.linalg.norm(end - start) < COINCIDENT * max(float(np.max(np.ptp(paths[0], axis=0))), 1e-9)
@@ -334,14 +336,14 @@ def convergence_figure(rows):
     axes = fig.subplots(1, 2)
     timesteps = sorted({r["timestep"] for r in rows})
     constants = sorted({r["loop_timeconst"] for r in rows})
-    for tc, colour in zip(constants, COLORS):
+    for tc, colour in zip(constants, COLORS, strict=False):
         for mode in ("feedforward", "feedback"):
             chosen = [r for r in rows if r["loop_timeconst"] == tc and r["mode"] == mode]
             points = sorted((r["timestep"], r["rms_rel"], r["loop_violation"]) for r in chosen if "rms_rel" in r)
             diverged = sorted(1e3 * r["timestep"] for r in chosen if "diverged" in r)
             if not points:
                 continue
-            dt, error, loop = (np.array(v, dtype=float) for v in zip(*points))
+            dt, error, loop = (np.array(v, dtype=float) for v in zip(*points, strict=True))
             label = f"{mode}, loop time constant {1e3 * tc:g} ms"
             if diverged:
                 label += f" (diverged at {', '.join(f'{d:g}' for d in diverged)} ms)"

@@ -11,14 +11,15 @@ Three adaptations of the file, none touching the dynamics. Pinocchio does not de
 geoms and densities, nor apply MuJoCo's compiler options (``inertiafromgeom``, ``settotalmass``), so
 each body gets MuJoCo's compiled mass, centre of mass and principal inertia (``body_mass``,
 ``body_ipos``, ``body_iquat``, ``body_inertia`` of the compiled file) as an explicit ``<inertial>``
-under ``inertiafromgeom="false"`` (the recursion that turns them into torques is Pinocchio's); it refuses keyframes whose size it computes differently, so the keyframe
-is deleted; both through ``mujoco.MjSpec``, written with ``compiler.savecompiled = False`` (full
-precision: the file compiles to the very same arrays). And its MJCF reader parses only the first
-tree under the world, so the top-level bodies are wrapped in a massless root body: an edit of the
-written XML tree (``xml.etree``), because MuJoCo itself refuses a free joint below the top level
-and no spec can hold it. Pinocchio also ignores ``<option gravity>``: the model's gravity is set
-on Pinocchio's model. Its free flyer uses body-frame linear velocity and (x, y, z, w)
-quaternions; the conversion is below.
+under ``inertiafromgeom="false"`` (the recursion that turns them into torques is Pinocchio's); it
+refuses keyframes whose size it computes differently, so the keyframe is deleted; both through
+``mujoco.MjSpec``, written with ``compiler.savecompiled = False`` (full precision: the file compiles
+to the very same arrays). And its MJCF reader parses only the first tree under the world, so the
+top-level bodies are wrapped in a massless root body: an edit of the written XML tree
+(``xml.etree``), because MuJoCo itself refuses a free joint below the top level and no spec can hold
+it. Pinocchio also ignores ``<option gravity>``: the model's gravity is set on Pinocchio's model.
+Its free flyer uses body-frame linear velocity and (x, y, z, w) quaternions; the conversion is
+below.
 """
 
 from __future__ import annotations
@@ -48,8 +49,9 @@ def pinocchio_mjcf(model_path) -> str:
 
     The compiled numbers are taken from MuJoCo's own compilation of the file, whatever produced
     them (geoms and densities, an explicit ``<inertial>``, ``settotalmass``, ``boundmass``...), and
-    the compiler is then told to use exactly those (``inertiafromgeom`` auto, which takes an explicit inertial where there is one, and every body has one; no total-mass
-    rescaling, no bounds): Pinocchio reads the very inertias MuJoCo simulates."""
+    the compiler is then told to use exactly those (``inertiafromgeom`` auto, which takes an
+    explicit inertial where there is one, and every body has one; no total-mass rescaling, no
+    bounds): Pinocchio reads the very inertias MuJoCo simulates."""
     import mujoco
 
     spec = mujoco.MjSpec.from_file(str(model_path))

@@ -29,9 +29,10 @@ def run_validation(
     document (``all_passed`` inside: every verdict at the replay's timestep; the convergence
     study is reported apart and never enters it). Each entry needs its own key (its entry in the
     document and its figure's name): a key given twice is refused, naming it, before anything
-    runs, and so is a motion that ends before its start window (:func:`~.verdict.after_window`). ``progress(done, total, text)``, if given, is
-    called as each step (a replay, a convergence study) starts. ``calibration``, the
-    :class:`~capaman_sim.calibration.Calibration` that made ``model``, is recorded."""
+    runs, and so is a motion that ends before its start window (:func:`~.verdict.after_window`).
+    ``progress(done, total, text)``, if given, is called as each step (a replay, a convergence
+    study) starts. ``calibration``, the :class:`~capaman_sim.calibration.Calibration` that made
+    ``model``, is recorded."""
     entries = [
         entry if isinstance(entry, tuple) else (entry.key, entry.name, entry.initial_trajectory()) for entry in entries
     ]
@@ -197,7 +198,8 @@ def markdown_report(document: dict, verdicts: dict, titles: dict) -> str:
             "constant below twice the timestep to twice the timestep (column 'effective'); a timestep too",
             "large for a servo is refused (`capaman_sim/simulation/servo.py`).",
             "",
-            "| case | loop time constant (ms) | effective (ms) | timestep (ms) | mode | RMS d tau / RMS tau | power balance | loop violation (m) |",
+            "| case | loop time constant (ms) | effective (ms) | timestep (ms) | mode "
+            "| RMS d tau / RMS tau | power balance | loop violation (m) |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for n, study in document["convergence"].items():
@@ -208,7 +210,7 @@ def markdown_report(document: dict, verdicts: dict, titles: dict) -> str:
                         f"{cell_text(r.get('diverged') or r['refused'])} | | |"
                     )
                 else:
-                    mark = lambda key: (" ✓" if r["passes"][key] else " ✗") if key in r["passes"] else ""  # noqa: E731
+                    mark = lambda key, r=r: (" ✓" if r["passes"][key] else " ✗") if key in r["passes"] else ""  # noqa: E731
                     figure = "feedforward_rms_rel" if r["mode"] == "feedforward" else "feedback_rms_rel"
                     balance = (
                         f"{r['feedback_power_balance_rel']:.2e}{mark('feedback_power_balance_rel')}"

@@ -281,7 +281,7 @@ class FrameRenderer:
         scene = self.renderer.scene
         scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         if trace is not None and len(trace) > 1:
-            for a, b in zip(trace[:-1], trace[1:]):
+            for a, b in zip(trace[:-1], trace[1:], strict=True):
                 if scene.ngeom >= scene.maxgeom:
                     break
                 geom = scene.geoms[scene.ngeom]
@@ -371,10 +371,11 @@ def render_states(
 ) -> dict:
     """Render the recorded states (times (n,) s, qpos (n, nq)) to ``path`` (``.mp4``, ``.gif``,
     ``.png`` or a numbered ``.png`` pattern, see the module docstring) at ``speed`` (a fraction of
-    real time within the ``speed`` limit; default :func:`default_speed`), ``fps`` frames per second on screen (default 30,
-    25 for a GIF), with ``label`` (e.g. the case and method) in the overlay. ``progress(done,
-    total)`` follows the frames. Returns what was written: ``path``, ``files`` (every file),
-    ``frames`` (frames written), ``fps``, ``speed``, ``seconds`` on screen, ``size``."""
+    real time within the ``speed`` limit; default :func:`default_speed`), ``fps`` frames per second
+    on screen (default 30, 25 for a GIF), with ``label`` (e.g. the case and method) in the overlay.
+    ``progress(done, total)`` follows the frames. Returns what was written: ``path``, ``files``
+    (every file), ``frames`` (frames written), ``fps``, ``speed``, ``seconds`` on screen,
+    ``size``."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:

@@ -37,14 +37,14 @@ timestep h. A control written before ``mj_step`` would be held over the whole st
 moves on: under RK4 the held position reference lags by h/2 on average, kp alpha_dot h/2 up to
 19 N m on the optima (peak crank rates 5.6-7.4 rad/s). Instead the controls are set at each
 stage by a control callback (:mod:`capaman_sim.simulation.control`) from a table computed once
-on the stage grid j h/2, j = 0 .. 2 n: RK4's stages at t_n, t_n + h/2, t_n + h/2, t_n + h read rows 2n, 2n + 1, 2n + 1, 2n + 2
-(the row from the stage's offset in half steps from the step's start, so round-off in the
-simulation time never moves a row). Everything recorded for step n belongs to the state at t_n:
-qpos and qvel before the step, the energy and the loop residuals copied by the callback at the
-step's first stage (``mj_step`` starts with a forward pass at that state; after an RK4 step these
-fields hold stage-4 values), and the torque is the actuator's law at that state and control,
-gain ctrl + b0 + b1 q + b2 q_dot, exactly what MuJoCo applied at that stage. Under Euler the
-callback runs once per step, at t_n: a zero-order hold, as before.
+on the stage grid j h/2, j = 0 .. 2 n: RK4's stages at t_n, t_n + h/2, t_n + h/2, t_n + h read rows
+2n, 2n + 1, 2n + 1, 2n + 2 (the row from the stage's offset in half steps from the step's start, so
+round-off in the simulation time never moves a row). Everything recorded for step n belongs to the
+state at t_n: qpos and qvel before the step, the energy and the loop residuals copied by the
+callback at the step's first stage (``mj_step`` starts with a forward pass at that state; after an
+RK4 step these fields hold stage-4 values), and the torque is the actuator's law at that state and
+control, gain ctrl + b0 + b1 q + b2 q_dot, exactly what MuJoCo applied at that stage. Under Euler
+the callback runs once per step, at t_n: a zero-order hold, as before.
 
 Gains. The reduced crank inertia of this model lies between 0.0042 and 0.0087 kg m^2 (the
 eigenvalues of MuJoCo's mass matrix projected on the crank coordinates, along the optima). The

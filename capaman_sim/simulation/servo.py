@@ -92,7 +92,8 @@ def check_timestep(params, trajectory, gains, timestep: float, label: str = "ser
         raise CapamanError(
             f"timestep {1e3 * timestep:g} ms is too large for the {label} (kp {gains.kp:g} N m/rad, kv {gains.kv:g} "
             f"N m s/rad): its fastest pole on this trajectory gives |lambda| h = {MAX_LAMBDA_H * timestep / limit:.2f} "
-            f"> {MAX_LAMBDA_H:g}, beyond which the integrator no longer follows it accurately; use a timestep of at most "
+            f"> {MAX_LAMBDA_H:g}, beyond which the integrator no longer follows it accurately; "
+            "use a timestep of at most "
             f"{1e3 * limit:.3f} ms"
         )
 
