@@ -338,7 +338,7 @@ def _reproduce_into(out_dir, quick, model_path, progress, cases, calibration) ->
         },
     }
     results = []
-    all_runs = {}  # (case key, method): result, reused by the calibrated table when it is this run's calibration
+    all_runs = {}  # (case key, method): result, the case's own SLSQP run read again by its energy-time front
     fine_grid = {}
     verdicts = {}
     settings_replay = ReplaySettings()
@@ -605,9 +605,9 @@ def _reproduce(ahead, scope) -> dict:
             "epsilon_constraint": {"T": study["epsilon_constraint"]["T"], "E": study["epsilon_constraint"]["E"]},
         }
     data["comparison"] = comparison_lines(results, cases)
-    reuse = {}  # the calibrated table is the paper's problem (no limits): this run's optima are not its
+    # the calibrated table is the paper's problem (no limits): its runs are its own, never this run's
     data["paper_calibration"] = paper_table(
-        model_path, table_cases, settings, out, step, result_file, data, fine_grid, verdicts, reuse, ahead
+        model_path, table_cases, settings, out, step, result_file, data, fine_grid, verdicts, ahead
     )
     for key, case in data["cases"].items():  # the videos and figures, made meanwhile
         video, seconds = ahead.result(("video", key))
@@ -690,11 +690,10 @@ def _summary(result) -> dict:
 
 
 def paper_table(
-    model_path, cases, settings, out, step, result_file, data, fine_grid, verdicts, reuse, ahead: Ahead | None = None
+    model_path, cases, settings, out, step, result_file, data, fine_grid, verdicts, ahead: Ahead | None = None
 ) -> dict:
     """The paper's table on the ``paper`` calibration of the model file: every method of
-    ``settings["budgets"]`` per case (reusing ``reuse[(case key, method)]`` where this run is that
-    calibration already), the GA over ``settings["ga_seeds"]`` seeds, and the validated optimum
+    ``settings["budgets"]`` per case, the GA over ``settings["ga_seeds"]`` seeds, and the validated optimum
     of each case (:func:`validated_optimum`: the best within the model's limits, since the table
     optimises the paper's problem, ``limits="none"``) replayed and judged (its verdict added to
     ``verdicts`` as ``<key>_calpaper``). Runs started on ``ahead`` (keys ``("paper", case key,
@@ -714,20 +713,17 @@ def paper_table(
         runs, files = {}, {}
         for method, budget in settings["budgets"].items():
             step(f"{case.name} {method}, paper calibration")
-            if (case.key, method) in reuse:
-                runs[method] = reuse[(case.key, method)]
-            else:
-                runs[method] = run(
-                    ("paper", case.key, method),
-                    method,
-                    case,
-                    seed=0,
-                    budget=budget,
-                    calibration=calibration,
-                    limits=PAPER_PROBLEM,
-                )
-                runs[method].save(out / result_file(case, method, calibration="paper", limits="none"))
-                fine_grid[f"{case.name}/{method}/paper calibration"] = _bounds_hold(runs[method], case, data)
+            runs[method] = run(
+                ("paper", case.key, method),
+                method,
+                case,
+                seed=0,
+                budget=budget,
+                calibration=calibration,
+                limits=PAPER_PROBLEM,
+            )
+            runs[method].save(out / result_file(case, method, calibration="paper", limits="none"))
+            fine_grid[f"{case.name}/{method}/paper calibration"] = _bounds_hold(runs[method], case, data)
             files[method] = result_file(case, method, calibration="paper", limits="none")
         step(f"{case.name} faithful GA over {seeds} seeds (and initial-seeded), paper calibration")
         ga = [runs["ga"]] + [
@@ -755,14 +751,8 @@ def paper_table(
             for seed in range(int(settings.get("ga_initial_seeds", 0)))
         ]
         best = validated_optimum(runs, within=lambda r, case=case: within_limits(params, case, r))
-        # on a run that is on the paper calibration already, these are the optima replayed and judged above
-        judged = case.key in verdicts and all((case.key, m) in reuse for m in ("slsqp", "cmaes"))
         step(f"{case.name} replay of the validated calibrated optimum, validation")
-        verdict = (
-            verdicts[case.key]
-            if judged
-            else judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path)
-        )
+        verdict = judge(replay_trajectory(model, params, best.trajectory, ReplaySettings()), model_path)
         verdicts[f"{case.key}_calpaper"] = verdict
         p, (k1, k2) = case.paper_optimum, case.weights
         table["cases"][case.key] = {
