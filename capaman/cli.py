@@ -938,12 +938,15 @@ def _limit_overrides(args) -> dict | None:
     when none is given."""
     import numpy as np
 
-    from optimize.limits import overrides_label
+    from optimize.limits import overrides_label, positive_bound
+
+    def radians(value, flag: str, unit: str):  # checked in the degrees the user wrote, then SI
+        return None if value is None else float(np.radians(positive_bound(value, flag, unit)))
 
     overrides = {
         "mode": args.limits,
-        "max_accel": None if args.max_accel is None else float(np.radians(args.max_accel)),
-        "max_jerk": None if args.max_jerk is None else float(np.radians(args.max_jerk)),
+        "max_accel": radians(args.max_accel, "--max-accel", "deg/s^2"),
+        "max_jerk": radians(args.max_jerk, "--max-jerk", "deg/s^3"),
         "torque_limit": args.torque_limit,
         "servo_error": args.servo_error,
     }

@@ -101,7 +101,9 @@ class Limits:
         }
 
 
-def _positive(value, what: str, unit: str) -> float:
+def positive_bound(value, what: str, unit: str) -> float:
+    """``value`` as a float, refused in one line (:class:`CapamanError` naming ``what`` and its
+    ``unit``, the units it was written in) unless it is a positive number; inf passes (no bound)."""
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -150,17 +152,17 @@ def problem_limits(
         servo = DEFAULT_SERVO_ERROR * params.torque_scale if hasattr(params, "moving_mass") else np.inf
     parts = [] if mode == "model" else ["none"]
     if max_accel is not None:
-        accel = _positive(max_accel, "the acceleration bound", "rad/s^2")
+        accel = positive_bound(max_accel, "the acceleration bound", "rad/s^2")
         parts.append(f"amax{np.degrees(accel):g}")
     if max_jerk is not None:
-        jerk = _positive(max_jerk, "the jerk bound", "rad/s^3")
+        jerk = positive_bound(max_jerk, "the jerk bound", "rad/s^3")
         parts.append(f"jmax{np.degrees(jerk):g}")
     if torque_limit is not None:
-        value = _positive(torque_limit, "the torque limit", "N m")
+        value = positive_bound(torque_limit, "the torque limit", "N m")
         torque = np.tile([-value, value], (3, 1))
         parts.append(f"tau{value:g}")
     if servo_error is not None:
-        servo = _positive(servo_error, "the servo error bound", "N m")
+        servo = positive_bound(servo_error, "the servo error bound", "N m")
         parts.append(f"servo{servo:g}")
     gain = servo_coefficient(params, case) if np.isfinite(servo) and case is not None else 0.0
     return Limits(

@@ -588,9 +588,10 @@ def test_the_command_line_sets_and_relaxes_the_limits_and_names_the_results(caps
     assert document["settings"]["limits"]["max_accel_rad_s2"] == pytest.approx(np.radians(20000.0))
     assert document["settings"]["limits"]["torque_nm"] == [[-3.0, 3.0]] * 3
     capsys.readouterr()
-    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--max-accel", "0"]) == 2
+    # refused in the degrees the user wrote, not in the radians they become
+    assert main(["optimize", "--case", "1", "--method", "timescale", "--out", str(out), "--max-accel", "-5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("capaman: error: the acceleration bound must be positive")
+    assert err == ["capaman: error: --max-accel must be positive (deg/s^2; 'inf' for no bound), got -5"]
 
 
 def test_a_case_file_sets_the_limits(params, tmp_path):
