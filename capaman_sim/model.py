@@ -5,6 +5,9 @@ compiles it with MuJoCo and extracts, from the compiled model at its reference c
 (qpos0), every number the closed-form kinematics and the Newton-Euler dynamics need. It also checks
 that the model really is a CaPaMan laid out as ``docs/mechanism.md`` describes (parallelograms, leg
 angles, joint references), so that a changed robot is either described correctly or refused.
+The reading is done by :mod:`capaman_sim.mjcf_bodies` (legs and platform),
+:mod:`capaman_sim.mjcf_motors` (motors and joint limits) and :mod:`capaman_sim.mjcf_refusals`
+(the layout and what else refuses a model); this module puts their results together.
 
 All values are SI: metres, kilograms, kg m^2, radians.
 """
@@ -21,10 +24,19 @@ import mujoco
 import numpy as np
 
 from .errors import ModelError, one_line
+from .mjcf_bodies import LegData, PlatformData, read_leg, read_platform
+from .mjcf_motors import JointLimit, check_actuators, torque_limit
+from .mjcf_refusals import (
+    LEG_ANGLES,
+    N_LEGS,
+    check_home_keyframe,
+    check_joint_set,
+    check_loops,
+    check_no_other_forces,
+    check_passive_joints,
+    element_name,
+)
 
-N_LEGS = 3
-LEG_ANGLES = np.radians([0.0, 120.0, 240.0])  # gamma_k: the closed form of eq. (1)-(2) assumes these
-GEOMETRY_TOL = 1e-9  # m or rad: how far the MJCF may deviate from the CaPaMan layout
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
 
@@ -141,25 +153,6 @@ class JointLayout:
 
 
 @dataclass(frozen=True)
-class JointLimit:
-    """One joint's range as the robot's limit: the joint ``name`` of leg ``leg`` (0-2), ``kind``
-    crank, follower, coupler or slider; ``low``/``high`` its MJCF range and ``margin`` its margin
-    (rad or m). A limit constraint acts from range - margin, so the joint is free on
-    ``[low + margin, high - margin]`` (:attr:`free`)."""
-
-    name: str
-    leg: int
-    kind: str
-    low: float
-    high: float
-    margin: float
-
-    @property
-    def free(self) -> tuple[float, float]:
-        return self.low + self.margin, self.high - self.margin
-
-
-@dataclass(frozen=True)
 class Structure:
     """What decides the *form* of the analytic computation for a model, not its numbers: a
     differentiated (traced) computation is built once per structure, with the numbers as inputs
@@ -255,8 +248,21 @@ class RobotParameters:
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> RobotParameters:
-        """Read the parameters from a compiled model, checking the CaPaMan layout."""
-        return _read_parameters(model)
+        """Read the parameters from a compiled model, checking the CaPaMan layout: raises
+        :class:`ModelError` (one line) when the model is not a CaPaMan the analytic model
+        describes (``docs/mujoco-model.md``)."""
+        data = mujoco.MjData(model)
+        data.qpos[:] = model.qpos0
+        mujoco.mj_kinematics(model, data)
+        check_passive_joints(model)
+        legs = [read_leg(model, data, k) for k in range(1, N_LEGS + 1)]
+        platform = read_platform(model, data)
+        check_joint_set(model)
+        check_loops(model)
+        check_actuators(model)
+        check_no_other_forces(model)
+        check_home_keyframe(model)
+        return _parameters(model, legs, platform)
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> RobotParameters:
@@ -264,534 +270,57 @@ class RobotParameters:
         return cls.from_model(load_model(path))
 
 
-def _id(model, objtype, name: str) -> int:
-    index = mujoco.mj_name2id(model, objtype, name)
-    if index < 0:
-        kind = {
-            mujoco.mjtObj.mjOBJ_BODY: "body",
-            mujoco.mjtObj.mjOBJ_JOINT: "joint",
-            mujoco.mjtObj.mjOBJ_SITE: "site",
-        }.get(objtype, "element")
-        raise ModelError(f"model is not a CaPaMan: no {kind} named '{name}'")
-    return index
-
-
-def _require(condition: bool, message: str) -> None:
-    if not condition:
-        raise ModelError(f"model is not a CaPaMan: {message}")
-
-
-def _link_inertia(model, data, root: int):
-    """Mass (kg), centre of mass (world, m) and inertia about it (world, kg m^2) of body ``root``
-    together with every descendant welded to it (bodies without joints)."""
-    bodies = [root]
-    for body in range(root + 1, model.nbody):
-        parent = model.body_parentid[body]
-        if parent in bodies and model.body_jntnum[body] == 0:
-            bodies.append(body)
-    mass = sum(model.body_mass[b] for b in bodies)
-    _require(mass > 0, f"body '{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, root)}' has no mass")
-    com = sum(model.body_mass[b] * data.xipos[b] for b in bodies) / mass
-    inertia = np.zeros((3, 3))
-    for b in bodies:
-        frame = data.ximat[b].reshape(3, 3)
-        offset = data.xipos[b] - com
-        inertia += frame @ np.diag(model.body_inertia[b]) @ frame.T
-        inertia += model.body_mass[b] * (offset @ offset * np.eye(3) - np.outer(offset, offset))
-    return mass, com, inertia
-
-
-def _check_home_keyframe(model: mujoco.MjModel, tol: float = 1e-9) -> None:
-    """The 'home' keyframe, if any, must close every connect loop to ``tol`` metres."""
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-    if key < 0:
-        return
-    data = mujoco.MjData(model)
-    data.qpos[:] = model.key_qpos[key]
-    mujoco.mj_kinematics(model, data)
-    worst = 0.0
-    for e in range(model.neq):
-        if model.eq_type[e] == mujoco.mjtEq.mjEQ_CONNECT and model.eq_objtype[e] == mujoco.mjtObj.mjOBJ_SITE:
-            gap = data.site_xpos[model.eq_obj1id[e]] - data.site_xpos[model.eq_obj2id[e]]
-            worst = max(worst, float(np.linalg.norm(gap)))
-    if worst > tol:
-        raise ModelError(f"keyframe 'home' does not close its loops: a connect is open by {worst:.3e} m")
-
-
-def _name(model, objtype, index: int) -> str:
-    return mujoco.mj_id2name(model, objtype, index) or f"#{index}"
-
-
-def _joint_label(model, j: int) -> str:
-    """Joint ``j`` by its name, or, unnamed, by its index and body ('#12 on body gripper')."""
-    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-    body = int(model.jnt_bodyid[j])
-    where = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
-    where = where or (f"#{body}, a child of {_name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.body_parentid[body]))}")
-    return name or f"#{j} (unnamed) on body {where}"
-
-
-def _check_loops(model: mujoco.MjModel) -> None:
-    """Exactly the six loop closures of the CaPaMan, active: the parallelograms (coupler_C_k to
-    follower_C_k) and the ball joints (slider_H_k to platform_H_k), as site-based connects."""
-    site = lambda name: _id(model, mujoco.mjtObj.mjOBJ_SITE, name)  # noqa: E731
-    expected = {
-        frozenset((site(f"{a}_{k}"), site(f"{b}_{k}"))): f"{a}_{k} - {b}_{k}"
-        for k in range(1, N_LEGS + 1)
-        for a, b in (("coupler_C", "follower_C"), ("slider_H", "platform_H"))
-    }
-    found = set()
-    for e in range(model.neq):
-        name = _name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e)
-        pair = frozenset((int(model.eq_obj1id[e]), int(model.eq_obj2id[e])))
-        _require(
-            model.eq_type[e] == mujoco.mjtEq.mjEQ_CONNECT
-            and model.eq_objtype[e] == mujoco.mjtObj.mjOBJ_SITE
-            and pair in expected
-            and pair not in found,
-            f"equality '{name}' is not one of the six loop connects (the analytic model has only "
-            "coupler_C_k - follower_C_k and slider_H_k - platform_H_k, site-based)",
-        )
-        _require(bool(model.eq_active0[e]), f"loop connect '{name}' is inactive")
-        found.add(pair)
-    missing = [label for pair, label in expected.items() if pair not in found]
-    if missing:
-        _require(
-            False, f"no connect closes the loop {missing[0]} (with a loop removed the mechanism has more than 3 DOF)"
-        )
-
-
-def _check_actuators(model: mujoco.MjModel) -> None:
-    """Three direct-drive motors, one per crank (the per-crank check is in :func:`_read_parameters`):
-    joint transmission, gear 1, gain 1, no bias, no activation dynamics. The force on crank k is
-    then ctrl_k, clamped by the motor's ctrlrange, forcerange and the crank's actuatorfrcrange
-    (:func:`_torque_limit`). A gearbox is written as the torque at the crank (gear 1), its reflected
-    inertia as the crank joint's armature."""
-    _require(model.nu == N_LEGS, f"{model.nu} actuators; the analytic model has one motor per crank, 3 in all")
-    for i in range(model.nu):
-        name = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)
-        target = int(model.actuator_trnid[i, 0])
-        joint = _name(model, mujoco.mjtObj.mjOBJ_JOINT, target) if target >= 0 else "?"
-        _require(
-            model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and joint.startswith("crank_"),
-            f"actuator '{name}' drives '{joint}', not a crank joint",
-        )
-        _require(
-            np.array_equal(model.actuator_gear[i], [1, 0, 0, 0, 0, 0]),
-            f"actuator '{name}' has gear {model.actuator_gear[i, 0]:g}: the crank torque is the control "
-            "only with gear 1 (write a gearbox as the torque at the crank, its inertia as the crank's armature)",
-        )
-        _require(
-            model.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED and model.actuator_gainprm[i, 0] == 1,
-            f"actuator '{name}' has gain {model.actuator_gainprm[i, 0]:g}"
-            + ("" if model.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED else " of a non-fixed type")
-            + ": the analytic model's motor applies its control as the crank torque (a <motor>, gain 1)",
-        )
-        _require(
-            model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_NONE or not np.any(model.actuator_biasprm[i]),
-            f"actuator '{name}' has bias terms (biasprm {' '.join(f'{x:g}' for x in model.actuator_biasprm[i, :3])}): "
-            "a position, velocity or damping actuator is not the direct-drive motor the analytic model has",
-        )
-        _require(
-            model.actuator_dyntype[i] == mujoco.mjtDyn.mjDYN_NONE and model.actuator_delay[i] == 0,
-            f"actuator '{name}' has activation dynamics or a delay",
-        )
-        _require(
-            model.actuator_armature[i] == 0 and model.actuator_damping[i] == 0,
-            f"actuator '{name}' has armature or damping (give the crank joint its armature instead)",
-        )
-
-
-def _interval(low, high, limited: bool) -> np.ndarray:
-    return np.array([low, high], dtype=float) if limited else np.array([-np.inf, np.inf])
-
-
-def _torque_limit(model: mujoco.MjModel, actuator: int, joint: int) -> np.ndarray:
-    """[low, high] N m the motor ``actuator`` (gain 1, gear 1: :func:`_check_actuators`) can apply to
-    crank ``joint``: its ctrlrange (unless control clamping is disabled), its forcerange and the
-    joint's actuatorfrcrange, intersected; -inf/+inf where unlimited."""
-    clamp_ctrl = not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL
-    limit = np.array([-np.inf, np.inf])
-    for low_high, limited in (
-        (model.actuator_ctrlrange[actuator], model.actuator_ctrllimited[actuator] and clamp_ctrl),
-        (model.actuator_forcerange[actuator], model.actuator_forcelimited[actuator]),
-        (model.jnt_actfrcrange[joint], model.jnt_actfrclimited[joint]),
-    ):
-        if limited:
-            limit = np.array([max(limit[0], low_high[0]), min(limit[1], low_high[1])])
-    name = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator)
-    _require(
-        limit[0] <= 0 <= limit[1] and limit[0] < limit[1],
-        f"actuator '{name}' can apply only [{limit[0]:g}, {limit[1]:g}] N m (its ctrlrange, forcerange and "
-        "the crank's actuatorfrcrange intersected must contain 0)",
-    )
-    return limit
-
-
-def _joint_limit(model: mujoco.MjModel, joint: int, leg: int, kind: str) -> JointLimit | None:
-    """The range of ``joint`` as a :class:`JointLimit`, or None when it is not limited."""
-    if not model.jnt_limited[joint]:
-        return None
-    name = _name(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-    limit = JointLimit(
-        name=name,
-        leg=leg,
-        kind=kind,
-        low=float(model.jnt_range[joint, 0]),
-        high=float(model.jnt_range[joint, 1]),
-        margin=float(model.jnt_margin[joint]),
-    )
-    low, high = limit.free
-    _require(
-        low < high,
-        f"joint '{name}' has margin {limit.margin:g} that leaves nothing of its range [{limit.low:g}, {limit.high:g}]",
-    )
-    return limit
-
-
-def _crank_interval(limits, crank_ref: float, coupler_ref: float):
-    """The alpha range (rad) the limits of one leg's crank, follower and coupler leave, and the
-    names of the joints that set its bounds. The crank and the follower turn with alpha (equal
-    refs); the coupler's value is coupler_ref - (alpha - crank_ref)."""
-    low, high, names = -np.inf, np.inf, [None, None]
-    for limit in limits:
-        if limit is None or limit.kind == "slider":
-            continue
-        a, b = limit.free
-        if limit.kind == "coupler":
-            a, b = crank_ref + coupler_ref - b, crank_ref + coupler_ref - a
-        if a > low:
-            low, names[0] = a, limit.name
-        if b < high:
-            high, names[1] = b, limit.name
-    return (low, high), tuple(names)
-
-
-def _colliding_pair(model: mujoco.MjModel):
-    """The first pair of geoms MuJoCo would test for contact, as names, or None: contacts not
-    disabled, explicit <pair>s, or two geoms on different bodies (not both fixed, not parent and
-    child unless that filter is off, not excluded) whose contype and conaffinity match."""
-    if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
-        return None
-    geom = lambda g: _name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
-    if model.npair:
-        return geom(model.pair_geom1[0]), geom(model.pair_geom2[0])
-    filter_parent = not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT
-    excluded = set(model.exclude_signature.tolist())
-    weld, parent = model.body_weldid, model.body_parentid
-    candidates = np.flatnonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))
-    for i, g1 in enumerate(candidates):
-        for g2 in candidates[i + 1 :]:
-            b1, b2 = weld[model.geom_bodyid[g1]], weld[model.geom_bodyid[g2]]
-            if b1 == b2 or (b1 == 0 and b2 == 0):
-                continue
-            if filter_parent and (weld[parent[b1]] == b2 or weld[parent[b2]] == b1):
-                continue
-            if ((min(b1, b2) << 16) + max(b1, b2)) in excluded:
-                continue
-            if (model.geom_contype[g1] & model.geom_conaffinity[g2]) or (
-                model.geom_contype[g2] & model.geom_conaffinity[g1]
-            ):
-                return geom(g1), geom(g2)
-    return None
-
-
-def _check_no_other_forces(model: mujoco.MjModel) -> None:
-    """No force the analytic model leaves out: contacts, tendons, gravity compensation, a fluid
-    medium, armature on the free platform, gravity or the loop constraints switched off."""
-    pair = _colliding_pair(model)
-    if pair is not None:
-        _require(
-            False,
-            f"contacts are enabled between geoms '{pair[0]}' and '{pair[1]}' (the analytic model "
-            "has none: set contype and conaffinity to 0, or disable contacts)",
-        )
-    _require(model.ntendon == 0, "the model has tendons")
-    _require(not np.any(model.body_gravcomp), "a body has gravity compensation (gravcomp)")
-    _require(
-        model.opt.density == 0 and model.opt.viscosity == 0 and not np.any(model.opt.wind),
-        "the model has a fluid medium (density, viscosity or wind)",
-    )
-    for flag, what in (
-        (mujoco.mjtDisableBit.mjDSBL_GRAVITY, "gravity"),
-        (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT, "constraints"),
-        (mujoco.mjtDisableBit.mjDSBL_EQUALITY, "equality constraints"),
-        (mujoco.mjtDisableBit.mjDSBL_ACTUATION, "actuation (the motors)"),
-    ):
-        _require(not model.opt.disableflags & flag, f"{what} disabled in <option><flag>")
-
-
-def _read_parameters(model: mujoco.MjModel) -> RobotParameters:
-    data = mujoco.MjData(model)
-    data.qpos[:] = model.qpos0
-    mujoco.mj_kinematics(model, data)
-    body = lambda name: _id(model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
-    joint = lambda name: _id(model, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
-    site = lambda name: data.site_xpos[_id(model, mujoco.mjtObj.mjOBJ_SITE, name)].copy()  # noqa: E731
-    ez = np.array([0.0, 0.0, 1.0])
-    hinge, slide, free = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_FREE)
-
-    for j in range(model.njnt):
-        dof = model.jnt_dofadr[j]
-        name = _joint_label(model, j)
-        _require(
-            model.jnt_stiffness[j] == 0 and not np.any(model.jnt_stiffnesspoly[j]),
-            f"joint '{name}' has a spring (stiffness)",
-        )
-        ndof = 6 if model.jnt_type[j] == free else 1
-        _require(
-            not np.any(model.dof_damping[dof : dof + ndof]) and not np.any(model.dof_dampingpoly[dof : dof + ndof]),
-            f"joint '{name}' has damping",
-        )
-        _require(not np.any(model.dof_frictionloss[dof : dof + ndof]), f"joint '{name}' has friction")
-
-    per_leg: dict[str, list] = {
-        key: []
-        for key in (
-            "radial",
-            "tangential",
-            "r_f",
-            "a",
-            "b",
-            "h",
-            "range",
-            "slider_range",
-            "J",
-            "mass_moment",
-            "m_t",
-            "m_s",
-            "m_sb",
-            "crank_qpos",
-            "coupler_qpos",
-            "follower_qpos",
-            "slider_qpos",
-            "crank_dof",
-            "coupler_dof",
-            "follower_dof",
-            "slider_dof",
-            "coupler_ref",
-            "crank_ref",
-            "actuator",
-            "joint_limits",
-            "range_joint",
-            "slider_range_joint",
-        )
-    }
-    for k in range(1, N_LEGS + 1):
-        base = body(f"base_{k}")
-        frame = data.xmat[base].reshape(3, 3)
-        u, v = frame[:, 0], frame[:, 1]
-        gamma = LEG_ANGLES[k - 1]
-        tilt = float(np.degrees(np.arccos(np.clip(frame[2, 2], -1.0, 1.0))))
-        _require(
-            np.allclose(frame[:, 2], ez, atol=GEOMETRY_TOL),
-            f"base_{k} is tilted by {tilt:.3g} deg (its Z axis points along ({frame[0, 2]:.3f}, {frame[1, 2]:.3f}, "
-            f"{frame[2, 2]:.3f})): a leg's base must stand upright, rotated only about Z, by "
-            f"{np.degrees(gamma):.0f} deg",
-        )
-        _require(
-            np.allclose(u, [np.cos(gamma), np.sin(gamma), 0.0], atol=GEOMETRY_TOL),
-            f"base_{k} is rotated by {np.degrees(np.arctan2(u[1], u[0])) % 360:.3f} deg about Z; leg {k} must be "
-            f"at {np.degrees(gamma):.0f} deg",
-        )
-        jc, jo, jf, js = (joint(f"{n}_{k}") for n in ("crank", "coupler", "follower", "slider"))
-        for j, kind, label in (
-            (jc, hinge, "crank"),
-            (jo, hinge, "coupler"),
-            (jf, hinge, "follower"),
-            (js, slide, "slider"),
-        ):
-            _require(model.jnt_type[j] == kind, f"joint '{label}_{k}' has the wrong type")
-            _require(
-                np.allclose(data.xaxis[j], u, atol=GEOMETRY_TOL),
-                f"joint '{label}_{k}' axis must be the leg's radial X axis",
-            )
-        A, B, D = data.xanchor[jc].copy(), data.xanchor[jo].copy(), data.xanchor[jf].copy()
-        C, C_follower, H = site(f"coupler_C_{k}"), site(f"follower_C_{k}"), site(f"slider_H_{k}")
-        O_k = 0.5 * (A + D)
-        _require(
-            abs(O_k @ v) < GEOMETRY_TOL and abs(O_k[2]) < GEOMETRY_TOL,
-            f"leg {k}'s base A-D must be centred on the radial line in the plane z = 0",
-        )
-        _require(
-            abs((A - O_k) @ u) < GEOMETRY_TOL
-            and abs((D - O_k) @ u) < GEOMETRY_TOL
-            and abs((D - A) @ ez) < GEOMETRY_TOL,
-            f"leg {k}'s base A-D must run along the leg's Y axis",
-        )
-        _require(
-            np.allclose(C, C_follower, atol=GEOMETRY_TOL),
-            f"leg {k}'s parallelogram is not closed at qpos0 (coupler_C_{k} != follower_C_{k})",
-        )
-        _require(
-            np.allclose(C - D, B - A, atol=GEOMETRY_TOL) and np.allclose(C - B, D - A, atol=GEOMETRY_TOL),
-            f"leg {k}'s A B C D is not a parallelogram",
-        )
-        crank = B - A
-        b = float(np.linalg.norm(crank))
-        alpha0 = float(np.arctan2(crank @ ez, crank @ v))
-        qc, qo, qf, qs = (model.jnt_qposadr[j] for j in (jc, jo, jf, js))
-        _require(
-            abs(model.qpos0[qc] - alpha0) < GEOMETRY_TOL,
-            f"crank_{k}'s ref ({model.qpos0[qc]:.6f}) must equal its angle alpha at qpos0 ({alpha0:.6f})",
-        )
-        mid = 0.5 * (B + C)
-        h = float((H - mid) @ ez)
-        _require(abs((H - mid) @ v) < GEOMETRY_TOL, f"slider_H_{k} must sit above the coupler's midpoint")
-        _require(
-            abs(model.qpos0[qs] - (H - O_k) @ u) < GEOMETRY_TOL,
-            f"slider_{k}'s ref must equal the leg-frame x of slider_H_{k} at qpos0",
-        )
-
-        # Inertia of the leg's links reduced to the crank: the crank and follower rotate with alpha
-        # about their fixed hinges, coupler, bar and slider translate by b (cos alpha, sin alpha).
-        J, moment = 0.0, np.zeros(2)
-        for link, pivot in ((body(f"crank_{k}"), A), (body(f"follower_{k}"), D)):
-            m, com, inertia = _link_inertia(model, data, link)
-            r = com - pivot
-            J += u @ inertia @ u + m * (r @ r - (r @ u) ** 2)
-            delta = np.arctan2(r @ ez, r @ v) - alpha0
-            moment += m * np.hypot(r @ v, r @ ez) * np.array([np.cos(delta), np.sin(delta)])
-        m_coupler = _link_inertia(model, data, body(f"coupler_{k}"))[0]
-        m_slider = _link_inertia(model, data, body(f"slider_{k}"))[0]
-        m_t = m_coupler + m_slider
-        J += m_t * b**2 + sum(model.dof_armature[model.jnt_dofadr[j]] for j in (jc, jo, jf))
-        moment += m_t * b * np.array([1.0, 0.0])
-
-        actuators = [
-            i
-            for i in range(model.nu)
-            if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == jc
-        ]
-        _require(
-            len(actuators) == 1,
-            f"{'no' if not actuators else len(actuators)} actuators drive crank_{k} "
-            "(the analytic model has one motor per crank)",
-        )
-        limits = [
-            _joint_limit(model, j, k - 1, kind)
-            for j, kind in ((jc, "crank"), (jf, "follower"), (jo, "coupler"), (js, "slider"))
-        ]
-        (lower, upper), range_joint = _crank_interval(limits, alpha0, float(model.qpos0[qo]))
-        _require(
-            lower < upper,
-            f"the ranges of joints {range_joint[0]} and {range_joint[1]} leave crank_{k} no angle to move through",
-        )
-        slider_limit = limits[3]
-        slider_range = slider_limit.free if slider_limit is not None else (-np.inf, np.inf)
-        per_leg["joint_limits"].extend(limit for limit in limits if limit is not None)
-        per_leg["range_joint"].append(range_joint)
-        per_leg["slider_range_joint"].append((slider_limit.name,) * 2 if slider_limit is not None else (None, None))
-
-        for key, value in (
-            ("radial", u),
-            ("tangential", v),
-            ("r_f", O_k @ u),
-            ("a", np.linalg.norm(D - A)),
-            ("b", b),
-            ("h", h),
-            ("range", (lower, upper)),
-            ("slider_range", tuple(slider_range)),
-            ("J", J),
-            ("mass_moment", moment),
-            ("m_t", m_t),
-            ("m_s", m_slider + model.dof_armature[model.jnt_dofadr[js]]),
-            ("m_sb", m_slider),
-            ("crank_qpos", qc),
-            ("coupler_qpos", qo),
-            ("follower_qpos", qf),
-            ("slider_qpos", qs),
-            ("crank_dof", model.jnt_dofadr[jc]),
-            ("coupler_dof", model.jnt_dofadr[jo]),
-            ("follower_dof", model.jnt_dofadr[jf]),
-            ("slider_dof", model.jnt_dofadr[js]),
-            ("coupler_ref", model.qpos0[qo]),
-            ("crank_ref", alpha0),
-            ("actuator", actuators[0]),
-        ):
-            per_leg[key].append(value)
-        _require(abs(model.qpos0[qf] - alpha0) < GEOMETRY_TOL, f"follower_{k}'s ref must equal crank_{k}'s")
-
-    jp = joint("platform")
-    _require(model.jnt_type[jp] == free, "joint 'platform' must be a free joint")
-    _require(
-        not np.any(model.dof_armature[model.jnt_dofadr[jp] : model.jnt_dofadr[jp] + 6]),
-        "joint 'platform' has armature (a free body's inertia is its mass and inertia alone)",
-    )
-    platform = body("platform")
-    P0, R0 = data.xpos[platform].copy(), data.xmat[platform].reshape(3, 3).copy()
-    mass, com, inertia = _link_inertia(model, data, platform)
-    radii = []
-    for k in range(1, N_LEGS + 1):
-        local = R0.T @ (site(f"platform_H_{k}") - P0)
-        gamma = LEG_ANGLES[k - 1]
-        radius = float(np.hypot(local[0], local[1]))
-        _require(
-            abs(local[2]) < GEOMETRY_TOL and abs(np.arctan2(local[1], local[0]) % (2 * np.pi) - gamma) < GEOMETRY_TOL,
-            f"platform_H_{k} must lie in the platform's XY plane at {np.degrees(gamma):.0f} deg",
-        )
-        radii.append(radius)
-    _require(np.ptp(radii) < GEOMETRY_TOL, "the platform's ball joints must lie on one circle")
-    r_p = float(np.mean(radii))
-
-    for b_ in range(model.nbody):
-        if model.body_jntnum[b_] > 1:
-            _require(False, f"body '{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b_)}' has several joints")
-    known = {f"{n}_{k}" for n in ("crank", "coupler", "follower", "slider") for k in (1, 2, 3)} | {"platform"}
-    for j in range(model.njnt):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-        _require(
-            name in known, f"unexpected joint {_joint_label(model, j)!r} (the analytic model knows only the CaPaMan's)"
-        )
-
-    _check_loops(model)
-    _check_actuators(model)
-    _check_no_other_forces(model)
-    _check_home_keyframe(model)
-    as_array = lambda key, dtype=float: np.array(per_leg[key], dtype=dtype)  # noqa: E731
-    layout = JointLayout(
-        crank_qpos=as_array("crank_qpos", int),
-        coupler_qpos=as_array("coupler_qpos", int),
-        follower_qpos=as_array("follower_qpos", int),
-        slider_qpos=as_array("slider_qpos", int),
-        crank_dof=as_array("crank_dof", int),
-        coupler_dof=as_array("coupler_dof", int),
-        follower_dof=as_array("follower_dof", int),
-        slider_dof=as_array("slider_dof", int),
-        coupler_ref=as_array("coupler_ref"),
-        crank_ref=as_array("crank_ref"),
-        platform_qpos=int(model.jnt_qposadr[jp]),
-        platform_dof=int(model.jnt_dofadr[jp]),
-        actuators=as_array("actuator", int),
+def _layout(model: mujoco.MjModel, legs: list[LegData], platform: PlatformData) -> JointLayout:
+    """The :class:`JointLayout` of the legs and the platform read from ``model``."""
+    return JointLayout(
+        crank_qpos=np.array([leg.crank_qpos for leg in legs], dtype=int),
+        coupler_qpos=np.array([leg.coupler_qpos for leg in legs], dtype=int),
+        follower_qpos=np.array([leg.follower_qpos for leg in legs], dtype=int),
+        slider_qpos=np.array([leg.slider_qpos for leg in legs], dtype=int),
+        crank_dof=np.array([leg.crank_dof for leg in legs], dtype=int),
+        coupler_dof=np.array([leg.coupler_dof for leg in legs], dtype=int),
+        follower_dof=np.array([leg.follower_dof for leg in legs], dtype=int),
+        slider_dof=np.array([leg.slider_dof for leg in legs], dtype=int),
+        coupler_ref=np.array([leg.coupler_ref for leg in legs], dtype=float),
+        crank_ref=np.array([leg.crank_ref for leg in legs], dtype=float),
+        platform_qpos=platform.qpos,
+        platform_dof=platform.dof,
+        actuators=np.array([leg.actuator for leg in legs], dtype=int),
         nq=model.nq,
         nv=model.nv,
-        crank_range_joint=tuple(per_leg["range_joint"]),
-        slider_range_joint=tuple(per_leg["slider_range_joint"]),
-        joint_limits=tuple(per_leg["joint_limits"]),
-        motor_names=tuple(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in per_leg["actuator"]),
+        crank_range_joint=tuple(leg.crank_range_joint for leg in legs),
+        slider_range_joint=tuple(leg.slider_range_joint for leg in legs),
+        joint_limits=tuple(limit for leg in legs for limit in leg.joint_limits),
+        motor_names=tuple(element_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, leg.actuator) for leg in legs),
     )
-    torque_limit = np.array([_torque_limit(model, a, model.actuator_trnid[a, 0]) for a in per_leg["actuator"]])
+
+
+def _parameters(model: mujoco.MjModel, legs: list[LegData], platform: PlatformData) -> RobotParameters:
+    """The :class:`RobotParameters` of the checked legs and platform of ``model``, the motors'
+    torque limits included."""
     return RobotParameters(
         leg_angle=LEG_ANGLES.copy(),
-        radial=as_array("radial"),
-        tangential=as_array("tangential"),
-        fixed_radius=as_array("r_f"),
-        base_length=as_array("a"),
-        crank_length=as_array("b"),
-        bar_height=as_array("h"),
-        platform_radius=r_p,
-        crank_range=as_array("range"),
-        slider_range=as_array("slider_range"),
-        torque_limit=torque_limit,
-        leg_inertia=as_array("J"),
-        leg_mass_moment=as_array("mass_moment"),
-        translating_mass=as_array("m_t"),
-        slider_mass=as_array("m_s"),
-        slider_body_mass=as_array("m_sb"),
-        platform_mass=float(mass),
-        platform_com=R0.T @ (com - P0),
-        platform_inertia=R0.T @ inertia @ R0,
+        radial=np.array([leg.radial for leg in legs], dtype=float),
+        tangential=np.array([leg.tangential for leg in legs], dtype=float),
+        fixed_radius=np.array([leg.fixed_radius for leg in legs], dtype=float),
+        base_length=np.array([leg.base_length for leg in legs], dtype=float),
+        crank_length=np.array([leg.crank_length for leg in legs], dtype=float),
+        bar_height=np.array([leg.bar_height for leg in legs], dtype=float),
+        platform_radius=platform.radius,
+        crank_range=np.array([leg.crank_range for leg in legs], dtype=float),
+        slider_range=np.array([leg.slider_range for leg in legs], dtype=float),
+        torque_limit=np.array(
+            [torque_limit(model, leg.actuator, model.actuator_trnid[leg.actuator, 0]) for leg in legs]
+        ),
+        leg_inertia=np.array([leg.leg_inertia for leg in legs], dtype=float),
+        leg_mass_moment=np.array([leg.leg_mass_moment for leg in legs], dtype=float),
+        translating_mass=np.array([leg.translating_mass for leg in legs], dtype=float),
+        slider_mass=np.array([leg.slider_mass for leg in legs], dtype=float),
+        slider_body_mass=np.array([leg.slider_body_mass for leg in legs], dtype=float),
+        platform_mass=platform.mass,
+        platform_com=platform.com,
+        platform_inertia=platform.inertia,
         gravity=model.opt.gravity.copy(),
         moving_mass=float(sum(model.body_mass[b] for b in range(model.nbody) if model.body_weldid[b] != 0)),
-        layout=layout,
+        layout=_layout(model, legs, platform),
     )
