@@ -292,8 +292,8 @@ def _percent(x, digits: int = 1) -> str:
     return "-" if x is None else f"{100 * x:+.{digits}f} %"
 
 
-def format_calibration_report(report: dict) -> list[str]:
-    """The lines ``capaman calibrate`` prints."""
+def _law_and_fit_lines(report: dict) -> list[str]:
+    """The paper's E(T) = A/T^2 + G per pair of cases, and the fit of g_eff to it."""
     fit, law = report["fit"], report["paper_law"]
     lines = [
         f"model {report['model']}: calibrated by its {report['parameter']}",
@@ -315,7 +315,12 @@ def format_calibration_report(report: dict) -> list[str]:
         f"  joint:            g_eff = {joint['g_eff']:.5f} m/s^2 (L = {joint['length_scale']:.4f}); "
         "ratio residuals " + ", ".join(f"{k} {_percent(v, 3)}" for k, v in joint["ratio_residual"].items())
     )
-    lines += [
+    return lines
+
+
+def _e0_lines(report: dict) -> list[str]:
+    """E0 of every case on the calibrated model, scaled by the unit factor, against the paper's."""
+    lines = [
         "",
         f"E0 on the calibrated model after one unit factor, {report['unit_factor']:.2f} paper J per model J "
         f"(least squares in log over cases {', '.join(map(str, report['unit_factor_cases']))}):",
@@ -332,12 +337,17 @@ def format_calibration_report(report: dict) -> list[str]:
         "the paper's own numbers: time scaling of its initial shape, by its own A and G:",
         "  case  T* (s)  paper T (s)  f at T*  paper f  paper E_opt above the shape at paper T",
     ]
-    for n, v in law["cases"].items():
+    for n, v in report["paper_law"]["cases"].items():
         lines.append(
             f"  {n:>4}  {v['T_time_scaling']:6.4f}  {v['T_paper']:11.3f}  {v['f_time_scaling']:7.4f}  "
             f"{v['f_paper']:7.4f}  {_percent(v['E_opt_over_time_scaled_shape'])}"
         )
-    lines += [
+    return lines
+
+
+def _hypothesis_lines(report: dict) -> list[str]:
+    """The unit hypotheses on the nominal model, each with what excludes it."""
+    lines = [
         "",
         f"unit hypotheses on the nominal model (no fitted factor but the last; excluded if A/G is off by "
         f"more than {TOL_A_OVER_G:.0%} or E0(1)/E0(4) by more than {TOL_RATIO:.0%}):",
@@ -356,7 +366,12 @@ def format_calibration_report(report: dict) -> list[str]:
             + f" {ratio:>11}  {residuals}"
         )
         lines.append("      " + ("excluded by " + "; ".join(h["excluded_by"]) if h["excluded"] else "not excluded"))
-    lines += [
+    return lines
+
+
+def _case3_lines(report: dict) -> list[str]:
+    """Case 3's eight interval directions on the calibrated model."""
+    lines = [
         "",
         "case 3: the eight directions of its intervals on the calibrated model (E0 x the unit factor):",
         "  legs 1 2 3       start -> end (deg)              E0     vs paper  E(paper T)/E0",
@@ -375,3 +390,8 @@ def format_calibration_report(report: dict) -> list[str]:
         "whose time reverse has the same absolute work)"
     )
     return lines
+
+
+def format_calibration_report(report: dict) -> list[str]:
+    """The lines ``capaman calibrate`` prints for ``report`` (a :func:`calibration_report`)."""
+    return _law_and_fit_lines(report) + _e0_lines(report) + _hypothesis_lines(report) + _case3_lines(report)
