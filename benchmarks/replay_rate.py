@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from capaman_sim.cases import load_case
-from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
+from capaman_sim.evaluation import SIMULATION_CHECK_SAMPLES, check_trajectory
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
 from capaman_sim.simulation.replay import (
     DEFAULT_GAINS,
@@ -63,7 +63,7 @@ def long_replay(model, params, case="3", T=3.0, dt=1e-4):
     settings = ReplaySettings(timestep=dt).resolved(model)
     with Clock() as prepare:
         check_trajectory(params, trajectory)
-        check_bounds(trajectory, load_case(case).lower, load_case(case).upper, CHECK_SAMPLES)
+        check_bounds(trajectory, load_case(case).lower, load_case(case).upper, SIMULATION_CHECK_SAMPLES)
         for mode in MODES:
             check_timestep(params, trajectory, settings.gains[mode], dt, mode)
         with Clock() as planning:

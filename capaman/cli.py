@@ -20,7 +20,7 @@ from pathlib import Path
 from capaman_sim.energy import DEFAULT_MEASURE, MEASURES
 from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import Terminated
-from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, DEFAULT_SAMPLES, REST_CONDITIONS
+from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, EVALUATION_SAMPLES, REST_CONDITIONS
 from optimize import METHODS
 
 EXIT_FIGURE = 1  # a validation figure exceeds its tolerance
@@ -186,7 +186,7 @@ def cmd_evaluate(args) -> int:
         _warn_other_calibration(source, calibration, spec)
         # a result file says which grid its energies were computed on (checked when it was read):
         # use the same by default
-        samples = args.samples or (source.get("settings") or {}).get("samples") or DEFAULT_SAMPLES
+        samples = args.samples or (source.get("settings") or {}).get("samples") or EVALUATION_SAMPLES
         if case is not None:
             check_bounds(trajectory, case.lower, case.upper, samples)
         evaluation = evaluate_trajectory(params, trajectory, samples, ranges=False)  # ranges: judged below
@@ -429,7 +429,7 @@ def _warn_other_calibration(document: dict, calibration, spec) -> None:
 
 
 def cmd_replay(args) -> int:
-    from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
+    from capaman_sim.evaluation import SIMULATION_CHECK_SAMPLES, check_trajectory
     from capaman_sim.limits import check_steps
     from capaman_sim.simulation.replay import ReplaySettings, SimulationDiverged, replay_trajectory, simulation_times
     from capaman_sim.trajectory import check_bounds
@@ -440,7 +440,7 @@ def cmd_replay(args) -> int:
     _warn_other_calibration(document, calibration, args.target)
     check_trajectory(params, trajectory)
     if case is not None:
-        check_bounds(trajectory, case.lower, case.upper, CHECK_SAMPLES)
+        check_bounds(trajectory, case.lower, case.upper, SIMULATION_CHECK_SAMPLES)
     settings = ReplaySettings(timestep=args.dt)
     resolved = settings.resolved(model)
     check_steps(float(trajectory.duration), resolved.timestep, resolved.settle, "the replay")
@@ -635,7 +635,7 @@ def cmd_play(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
+    from capaman_sim.evaluation import SIMULATION_CHECK_SAMPLES, check_trajectory
     from capaman_sim.trajectory import check_bounds
     from validate.report import run_validation, validation_summary
     from validate.verdict import Verdict
@@ -656,7 +656,7 @@ def cmd_validate(args) -> int:
         _warn_other_calibration(document, calibration, path)
         check_trajectory(params, trajectory)
         if case is not None:
-            check_bounds(trajectory, case.lower, case.upper, CHECK_SAMPLES)
+            check_bounds(trajectory, case.lower, case.upper, SIMULATION_CHECK_SAMPLES)
         entries.append((Path(path).stem, Path(path).stem, trajectory))  # the report names it by its file's stem
         labels.append(f"the trajectory file {path}")
         read.append(case)
@@ -1044,7 +1044,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--samples",
         type=_limited(_integer, "samples"),
         default=None,
-        help=f"time samples (default {DEFAULT_SAMPLES}, or the grid a result file was computed on)",
+        help=f"time samples (default {EVALUATION_SAMPLES}, or the grid a result file was computed on)",
     )
     ev.add_argument(
         "--points",

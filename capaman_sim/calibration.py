@@ -41,12 +41,12 @@ from scipy.optimize import brentq, minimize_scalar
 from .errors import CapamanError, ModelError, one_line
 from .evaluation import trajectory_energy
 from .model import RobotParameters, default_model_path, load_model, model_file
+from .trajectory import OPTIMISER_SAMPLES
 
 CALIBRATIONS = ("nominal", "paper")
 DEFAULT_CALIBRATION = "nominal"
 PAIRS = ((1, 4), (2, 5))  # the paper's cases that share one motion, at T0 = 0.3 s and 1 s
 FIT_CASES = (1, 2, 4, 5)  # the unit factor's cases (case 3's directions are unknown: see calibration_report)
-FIT_SAMPLES = 201  # the optimisers' time grid (optimize.problem.DEFAULT_SAMPLES): E0 as eq. 13 scores it
 FIT_MEASURE = "absolute"
 
 
@@ -130,7 +130,7 @@ def with_gravity(params: RobotParameters, gravity: float) -> RobotParameters:
 def initial_energy_at(params: RobotParameters, case, duration: float | None = None) -> float:
     """Absolute work (J) of ``case``'s initial trajectory stretched to ``duration`` (default T0),
     on the optimisers' grid."""
-    return float(trajectory_energy(params, case.initial_trajectory(duration=duration), FIT_SAMPLES, FIT_MEASURE))
+    return float(trajectory_energy(params, case.initial_trajectory(duration=duration), OPTIMISER_SAMPLES, FIT_MEASURE))
 
 
 def _paper_cases(cases=None) -> dict:

@@ -24,7 +24,6 @@ import numpy as np
 
 from .calibration import (
     FIT_CASES,
-    FIT_SAMPLES,
     PAIRS,
     fit_gravity,
     initial_energy_at,
@@ -36,6 +35,7 @@ from .dynamics import rnea
 from .energy import energy
 from .evaluation import trajectory_energy
 from .model import RobotParameters
+from .trajectory import OPTIMISER_SAMPLES
 
 PARAMETER = "effective gravity g_eff (m/s^2), along the model's own gravity direction"
 WHY = (
@@ -117,13 +117,13 @@ def e0_table(calibrated: RobotParameters, factor: float, cases=None) -> list[dic
 def _degrees_energy(params, case, T, in_power: bool) -> float:
     """Absolute work with the rates (deg/s) and accelerations (deg/s^2) fed to the dynamics, and to
     the power too when ``in_power``: a program that mixed degrees into its dynamics."""
-    grid = case.initial_trajectory(duration=T).sample(FIT_SAMPLES)
+    grid = case.initial_trajectory(duration=T).sample(OPTIMISER_SAMPLES)
     tau = rnea(params, grid.alpha, DEG * grid.alpha_dot, DEG * grid.alpha_ddot).tau
     return float(energy(grid.t, tau, (DEG if in_power else 1.0) * grid.alpha_dot, "absolute"))
 
 
 def _measure(params, case, T, measure) -> float:
-    return float(trajectory_energy(params, case.initial_trajectory(duration=T), FIT_SAMPLES, measure))
+    return float(trajectory_energy(params, case.initial_trajectory(duration=T), OPTIMISER_SAMPLES, measure))
 
 
 def hypotheses(g: float, g_eff: float) -> list[tuple[str, Callable[..., float]]]:

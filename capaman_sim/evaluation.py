@@ -23,9 +23,9 @@ from .energy import MEASURES, energies, energy
 from .errors import CapamanError, TrajectoryError
 from .kinematics import platform_motion, rotation_to_quaternion
 from .model import RobotParameters
-from .trajectory import DEFAULT_POINTS, DEFAULT_SAMPLES, CubicBSplineTrajectory, TrajectorySamples, spline_samples
+from .trajectory import DEFAULT_POINTS, EVALUATION_SAMPLES, CubicBSplineTrajectory, TrajectorySamples, spline_samples
 
-CHECK_SAMPLES = 2001  # grid on which a trajectory is checked before it is simulated
+SIMULATION_CHECK_SAMPLES = 2001  # grid on which a trajectory is checked before it is simulated
 RANGE_SLACK = 1e-9  # rad: round-off allowed at a joint limit
 
 
@@ -92,7 +92,7 @@ def without_ranges(params: RobotParameters) -> RobotParameters:
 
 
 def evaluate_trajectory(
-    params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = DEFAULT_SAMPLES, ranges: bool = True
+    params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = EVALUATION_SAMPLES, ranges: bool = True
 ) -> TrajectoryEvaluation:
     """Newton-Euler torques and every energy measure of one trajectory, on ``samples`` uniform
     time samples. Raises :class:`~capaman_sim.errors.WorkspaceError` if it leaves the workspace,
@@ -276,7 +276,9 @@ def initial_energy(params: RobotParameters, case, samples: int, measure: str, n_
     return per_model[key]
 
 
-def check_trajectory(params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = CHECK_SAMPLES) -> None:
+def check_trajectory(
+    params: RobotParameters, trajectory: CubicBSplineTrajectory, samples: int = SIMULATION_CHECK_SAMPLES
+) -> None:
     """Refuse, before any simulation, a single trajectory that leaves the crank ranges, the
     workspace or the slider ranges on a grid of ``samples`` points: one
     :class:`~capaman_sim.errors.TrajectoryError` line naming leg, time and angle."""

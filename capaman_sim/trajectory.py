@@ -25,7 +25,8 @@ from .limits import LIMITS, check_limit, limit_text
 
 MIN_POINTS = 4
 DEFAULT_POINTS = 80  # N_p of the paper (section 6)
-DEFAULT_SAMPLES = 401  # time samples of an evaluation grid (``capaman evaluate``)
+EVALUATION_SAMPLES = 401  # time samples of ``capaman evaluate``'s grid (``evaluation.evaluate_trajectory``)
+OPTIMISER_SAMPLES = 201  # time samples the optimisers search on (``optimize.problem``); E0 of eq. 13 is scored on them
 REST_CONDITIONS = ("velocity", "accel")  # at the ends: zero rates (the paper's), or zero rates and accelerations
 DEFAULT_REST = "velocity"
 MAX_CONTROL_RAD = 100.0  # |control point| of a trajectory file: 16 crank turns (the workspace is within one)

@@ -31,12 +31,12 @@ from scipy.optimize import minimize_scalar
 
 from capaman_sim.errors import CapamanError
 from capaman_sim.limits import check_limit
-from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, CubicBSplineTrajectory
+from capaman_sim.trajectory import DEFAULT_POINTS, DEFAULT_REST, OPTIMISER_SAMPLES, CubicBSplineTrajectory
 
 from . import METHODS
 from .gaot import GaotGA
 from .ladder import ITERATIONS, STAGE_EVALUATIONS, climb, reduced_points
-from .problem import DEFAULT_SAMPLES, PENALTY, PymooProblem, TrajectoryProblem
+from .problem import PENALTY, PymooProblem, TrajectoryProblem
 from .results import make_result
 from .tracker import Tracker
 
@@ -147,7 +147,7 @@ def run_timescale(
     case,
     weights=None,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     budget=None,
     seed=0,
     progress=None,
@@ -190,7 +190,7 @@ def run_ga(
     case,
     weights=None,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     budget=None,
     seed=0,
     progress=None,
@@ -306,7 +306,7 @@ def run_slsqp(
     case,
     weights=None,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     budget=None,
     seed=0,
     progress=None,
@@ -368,7 +368,7 @@ def run_cmaes(
     case,
     weights=None,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     budget=None,
     seed=0,
     progress=None,

@@ -26,10 +26,11 @@ from scipy.optimize import minimize
 from capaman_sim.cases import CASE_DIR
 from capaman_sim.errors import CapamanError
 from capaman_sim.fileio import save_figure
+from capaman_sim.trajectory import OPTIMISER_SAMPLES
 
 from .ladder import REDUCED_POINTS
 from .methods import check_seed, finite_difference_gradient, run_budget
-from .problem import DEFAULT_SAMPLES, ParetoProblem, TrajectoryProblem
+from .problem import ParetoProblem, TrajectoryProblem
 from .tracker import Tracker
 
 REFERENCE_POINT = (2.0, 4.0)  # (E / E0, T / T0)
@@ -69,7 +70,7 @@ def epsilon_constraint(
     case,
     durations=DEFAULT_DURATIONS,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     n_points=REDUCED_POINTS,
     progress=None,
     budget=None,
@@ -168,7 +169,7 @@ def nsga2(
     params,
     case,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     n_points=REDUCED_POINTS,
     pop_size=100,
     generations=100,
@@ -236,7 +237,7 @@ def pareto_study(
     params,
     case,
     measure="absolute",
-    samples=DEFAULT_SAMPLES,
+    samples=OPTIMISER_SAMPLES,
     seed=0,
     durations=DEFAULT_DURATIONS,
     progress=None,

@@ -75,6 +75,7 @@ from capaman_sim.limits import LIMITS
 from capaman_sim.trajectory import (
     DEFAULT_POINTS,
     DEFAULT_REST,
+    OPTIMISER_SAMPLES,
     CubicBSplineTrajectory,
     basis_matrix,
     check_rest,
@@ -92,7 +93,6 @@ from .limits import (
     span_jerks,
 )
 
-DEFAULT_SAMPLES = 201
 # The check grid's intervals per interval of the optimiser's grid: at 10 (2,001 samples) the
 # trapezoidal rule still leaves a front's minimum at 1.5 s (case 1, warm-started at 0.8 s) 7.6e-7 J
 # below the work against gravity, a strict lower bound it lies 5.7e-6 J above; at 20 its error
@@ -123,9 +123,9 @@ def check_weights(weights) -> tuple:
     return k1, k2
 
 
-def check_samples(samples: int, n_points: int = DEFAULT_POINTS) -> int:
-    """The check grid of an optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as
-    fine, 20 (S - 1) + 1 points (4,001 for 201, every point of the optimiser's grid among them),
+def checked_samples(samples: int, n_points: int = DEFAULT_POINTS) -> int:
+    """The number of samples of the check grid (the grid every result is scored again on) of an
+    optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as fine, 20 (S - 1) + 1 points (4,001 for 201, every point of the optimiser's grid among them),
     within the samples and grid limits (:mod:`capaman_sim.limits`; at them as fine as they allow,
     never coarser than the optimiser's). ``n_points``: the N_p of the splines scored (E0's is 80)."""
     finest = min(LIMITS["samples"].high, LIMITS["grid"].high // (max(int(n_points), DEFAULT_POINTS) + 2))
@@ -177,11 +177,7 @@ class Evaluation:
     violation: np.ndarray  # rad beyond the angle bounds on the grid (0 when within)
     # relative excess beyond the robot's limits (optimize.limits: torque / tau_ref, slider travel
     # / b, acceleration / its bound, jerk / its bound; the largest of them, 0 when within)
-    limit_violation: np.ndarray | None = None
-
-    def __post_init__(self):
-        if self.limit_violation is None:
-            self.limit_violation = np.zeros_like(np.asarray(self.violation, dtype=float))
+    limit_violation: np.ndarray
 
     @property
     def feasible(self) -> np.ndarray:
@@ -209,7 +205,7 @@ class TrajectoryProblem:
         params,
         case: Case,
         n_points: int = DEFAULT_POINTS,
-        samples: int = DEFAULT_SAMPLES,
+        samples: int = OPTIMISER_SAMPLES,
         measure: str = "absolute",
         weights=None,
         T_bounds=DEFAULT_T_BOUNDS,
@@ -393,7 +389,8 @@ class TrajectoryProblem:
         beyond = np.zeros(len(T))
         if self.limits.torque_active:
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                knots = rnea_leg_first(self.params, *knot_states(control, T), None, False)
+                knot_alpha, knot_alpha_dot, knot_alpha_ddot = knot_states(control, T)
+                knots = rnea_leg_first(self.params, knot_alpha, knot_alpha_dot, knot_alpha_ddot, None, False)
             tau = np.concatenate([tau, knots[0] + knots[1]], axis=-1)  # the grid and the knots
             beyond = np.maximum(beyond, excess(tau, self.limits.torque, self.params.torque_scale))
         if self.limits.slider_active:
@@ -407,10 +404,10 @@ class TrajectoryProblem:
         return self.evaluate(x).penalised(penalty)
 
     def checked(self) -> TrajectoryProblem:
-        """This problem on its check grid (:func:`check_samples`), E0 included: what every result
+        """This problem on its check grid (:func:`checked_samples`), E0 included: what every result
         and front reports (module docstring, "The check grid")."""
         if not hasattr(self, "_checked"):
-            fine = check_samples(self.samples, self.n_points)
+            fine = checked_samples(self.samples, self.n_points)
             self._checked = (
                 self
                 if fine == self.samples

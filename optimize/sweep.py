@@ -21,10 +21,9 @@ from capaman_sim.calibration import Calibration, calibrated_model
 from capaman_sim.cases import case_from_dict, load_case
 from capaman_sim.errors import CapamanError, ModelError, one_line
 from capaman_sim.model import RobotParameters, custom_model
-from capaman_sim.trajectory import DEFAULT_REST
+from capaman_sim.trajectory import DEFAULT_REST, OPTIMISER_SAMPLES
 
 from .methods import DEFAULT_BUDGETS, check_budget, run_method
-from .problem import DEFAULT_SAMPLES
 from .results import NAME_PARTS, result_name, save_document
 
 WORKER_WAIT = 30.0  # s: how long a Dask sweep waits for a first worker, or for one after all left
@@ -100,7 +99,7 @@ def job_result_name(job: dict, case=None) -> str:
         "weights": job.get("weights"),
         "measure": job.get("measure"),
         "budget": None if job.get("budget") in (None, DEFAULT_BUDGETS.get(method)) else job["budget"],
-        "samples": None if job.get("samples") in (None, DEFAULT_SAMPLES) else job["samples"],
+        "samples": None if job.get("samples") in (None, OPTIMISER_SAMPLES) else job["samples"],
         "model": custom_model(job.get("model")),
         "calibration": (job.get("calibration") or {}).get("name"),
     }
