@@ -223,6 +223,9 @@ def _no_room(spec):  # margins that leave nothing of the crank's range
         (_set("body", "platform", gravcomp=1.0), "gravity compensation"),
         (_set("joint", "platform", armature=0.1), "joint 'platform' has armature"),
         (_no_gravity_flag, "gravity disabled"),
+        (_set("joint", "slider_1", type=mujoco.mjtJoint.mjJNT_HINGE), "joint 'slider_1' has the wrong type"),
+        (_set("joint", "follower_2", axis=[0, 1, 0]), "joint 'follower_2' axis must be the leg's radial X axis"),
+        (_set("joint", "follower_3", ref=1.0), "follower_3's ref must equal crank_3's"),
     ],
     ids=lambda x: x if isinstance(x, str) else "",
 )
