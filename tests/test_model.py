@@ -200,6 +200,55 @@ def _no_room(spec):  # margins that leave nothing of the crank's range
     spec.joint("crank_2").margin = 1.3
 
 
+def _belt(spec):  # a fixed tendon coupling crank_1 to nothing: a force the analytic model lacks
+    spec.add_tendon(name="belt").wrap_joint("crank_1", 1.0)
+
+
+def _air(spec):
+    spec.option.density = 1.2
+
+
+def _motor_that_only_pushes(spec):  # ctrlrange [1, 2] N m: the motor cannot hold the crank at rest
+    motor = spec.actuator("motor_1")
+    motor.ctrllimited, motor.ctrlrange = mujoco.mjtLimited.mjLIMITED_TRUE, [1.0, 2.0]
+
+
+def _second_slider_joint(spec):  # the home keyframe goes with the qpos it no longer matches
+    spec.delete(spec.key("home"))
+    spec.body("slider_1").add_joint(name="extra", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0])
+
+
+def _ball_platform(spec):
+    spec.delete(spec.key("home"))
+    spec.joint("platform").type = mujoco.mjtJoint.mjJNT_BALL
+
+
+def _moved_site(name, offset=(0.0, 0.0, 0.0), scale=1.0):
+    def edit(spec):
+        site = spec.site(name)
+        site.pos = np.asarray(site.pos) * scale + np.asarray(offset)
+
+    return edit
+
+
+def _moved_joint(name, offset):
+    def edit(spec):
+        joint = spec.joint(name)
+        joint.pos = np.asarray(joint.pos) + np.asarray(offset)
+
+    return edit
+
+
+def _sheared_leg(spec):  # C moved on both links alike: the loop closes, A B C D is no parallelogram
+    for name in ("coupler_C_2", "follower_C_2"):
+        _moved_site(name, offset=(0.0, 0.0, 0.01))(spec)
+
+
+def _follower_range(spec):  # follower_1 limited to 0.1..0.2 rad, crank_1 to 20..160 deg: nothing left
+    follower = spec.joint("follower_1")
+    follower.limited, follower.range = mujoco.mjtLimited.mjLIMITED_TRUE, [0.1, 0.2]
+
+
 @pytest.mark.parametrize(
     "edit,message",
     [
@@ -226,6 +275,21 @@ def _no_room(spec):  # margins that leave nothing of the crank's range
         (_set("joint", "slider_1", type=mujoco.mjtJoint.mjJNT_HINGE), "joint 'slider_1' has the wrong type"),
         (_set("joint", "follower_2", axis=[0, 1, 0]), "joint 'follower_2' axis must be the leg's radial X axis"),
         (_set("joint", "follower_3", ref=1.0), "follower_3's ref must equal crank_3's"),
+        (_set("joint", "coupler_2", stiffness=[5.0, 0.0, 0.0]), "joint 'coupler_2' has a spring (stiffness)"),
+        (_set("joint", "slider_3", frictionloss=0.1), "joint 'slider_3' has friction"),
+        (_belt, "the model has tendons"),
+        (_air, "the model has a fluid medium"),
+        (_motor_that_only_pushes, "actuator 'motor_1' can apply only [1, 2] N m"),
+        (_second_slider_joint, "body 'slider_1' has several joints"),
+        (_ball_platform, "joint 'platform' must be a free joint"),
+        (_moved_site("platform_H_2", scale=1.1), "the platform's ball joints must lie on one circle"),
+        (_moved_site("platform_H_3", offset=(0.0, 0.0, 0.01)), "platform_H_3 must lie in the platform's XY plane"),
+        (_moved_site("slider_H_1", offset=(0.0, 0.01, 0.0)), "slider_H_1 must sit above the coupler's midpoint"),
+        (_set("joint", "slider_2", ref=0.05), "slider_2's ref must equal the leg-frame x of slider_H_2"),
+        (_moved_joint("crank_1", (0.0, 0.0, 0.01)), "leg 1's base A-D must be centred on the radial line"),
+        (_moved_joint("crank_1", (0.01, 0.0, 0.0)), "leg 1's base A-D must run along the leg's Y axis"),
+        (_sheared_leg, "leg 2's A B C D is not a parallelogram"),
+        (_follower_range, "the ranges of joints crank_1 and follower_1 leave crank_1 no angle to move through"),
     ],
     ids=lambda x: x if isinstance(x, str) else "",
 )
