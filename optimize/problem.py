@@ -125,9 +125,10 @@ def check_weights(weights) -> tuple:
 
 def checked_samples(samples: int, n_points: int = DEFAULT_POINTS) -> int:
     """The number of samples of the check grid (the grid every result is scored again on) of an
-    optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as fine, 20 (S - 1) + 1 points (4,001 for 201, every point of the optimiser's grid among them),
-    within the samples and grid limits (:mod:`capaman_sim.limits`; at them as fine as they allow,
-    never coarser than the optimiser's). ``n_points``: the N_p of the splines scored (E0's is 80)."""
+    optimiser's grid of ``samples`` points: :data:`CHECK_FACTOR` times as fine, 20 (S - 1) + 1
+    points (4,001 for 201, every point of the optimiser's grid among them), within the samples and
+    grid limits (:mod:`capaman_sim.limits`; at them as fine as they allow, never coarser than the
+    optimiser's). ``n_points``: the N_p of the splines scored (E0's is 80)."""
     finest = min(LIMITS["samples"].high, LIMITS["grid"].high // (max(int(n_points), DEFAULT_POINTS) + 2))
     return max(int(samples), min(CHECK_FACTOR * (int(samples) - 1) + 1, int(finest)))
 
