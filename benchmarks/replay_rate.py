@@ -21,18 +21,11 @@ import numpy as np
 from capaman_sim.cases import load_case
 from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
-from capaman_sim.simulation.replay import (
-    DEFAULT_GAINS,
-    DEFAULT_SETTLE,
-    MODES,
-    ReplaySettings,
-    dynamic_replay,
-    inverse_replay,
-    plan_motion,
-    plan_simulation,
-    servo_model,
-)
+from capaman_sim.simulation.dynamic import dynamic_replay, servo_model
+from capaman_sim.simulation.inverse import inverse_replay
+from capaman_sim.simulation.plan import plan_motion, plan_simulation
 from capaman_sim.simulation.servo import check_timestep
+from capaman_sim.simulation.settings import DEFAULT_GAINS, DEFAULT_SETTLE, MODES, ReplaySettings
 from capaman_sim.trajectory import check_bounds
 
 
@@ -72,7 +65,7 @@ def long_replay(model, params, case="3", T=3.0, dt=1e-4):
             inverse_replay(model, params, plan)
     with Clock() as simulate:
         for mode in MODES:
-            dynamic_replay(model, params, trajectory, mode, timestep=dt, gains=settings.gains[mode], plan=plan)
+            dynamic_replay(model, params, trajectory, mode, settings, plan=plan)
     from validate.pinocchio_check import available, pinocchio_torques
 
     pinocchio = None

@@ -119,8 +119,8 @@ def servo_coefficient(params, case) -> float:
     dj in the planned jerk (at a knot of the spline) leaves the servo a torque error of energy
     integral dtau^2 dt = c dj^2, so the RMS torque error over a motion of duration T is
     sqrt(c sum dj^2 / T) (docs/energy-and-optimisation.md, "The servo bound")."""
-    from capaman_sim.simulation.replay import DEFAULT_GAINS
     from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
+    from capaman_sim.simulation.settings import DEFAULT_GAINS
 
     gains = DEFAULT_GAINS["feedback"]
     try:

@@ -185,7 +185,8 @@ def test_a_tilted_robots_torques_agree_with_mujocos_constrained_inverse_dynamics
     # MuJoCo's inverse dynamics of the same file with the loop forces projected out, at the same
     # samples (round-off only: measured 1e-14 of the peak torque)
     from capaman_sim.model import RobotParameters, load_model
-    from capaman_sim.simulation.replay import inverse_replay, plan_motion
+    from capaman_sim.simulation.inverse import inverse_replay
+    from capaman_sim.simulation.plan import plan_motion
     from capaman_sim.trajectory import CubicBSplineTrajectory
 
     text = DEFAULT_MODEL_PATH.read_text()
@@ -253,6 +254,7 @@ def no_runs(monkeypatch, tmp_path):
     must not start a main job), in a working folder of the test's own."""
     import capaman.reproduce
     import capaman_sim.calibration_report
+    import capaman_sim.simulation.dynamic
     import capaman_sim.simulation.replay
     import optimize.pareto
     import optimize.sweep
@@ -264,7 +266,7 @@ def no_runs(monkeypatch, tmp_path):
         (optimize.sweep, "run_sweep"),
         (optimize.pareto, "pareto_study"),
         (capaman_sim.simulation.replay, "replay_trajectory"),
-        (capaman_sim.simulation.replay, "dynamic_replay"),
+        (capaman_sim.simulation.dynamic, "dynamic_replay"),
         (capaman_sim.calibration_report, "calibration_report"),
     ]:
         monkeypatch.setattr(module, name, lambda *a, _name=name, **k: pytest.fail(f"{_name} started"))

@@ -10,7 +10,8 @@ from capaman_sim.energy import energies
 from capaman_sim.evaluation import evaluate_trajectory, trajectory_energy
 from capaman_sim.kinematics import platform_motion
 from capaman_sim.simulation.assembly import close_loops, mechanical_energy, mjcf_state
-from capaman_sim.simulation.replay import inverse_replay, plan_motion
+from capaman_sim.simulation.inverse import inverse_replay
+from capaman_sim.simulation.plan import plan_motion
 from capaman_sim.trajectory import CubicBSplineTrajectory
 from model_variants import edited_model
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
+from capaman_sim.simulation.replay import replay_trajectory
+from capaman_sim.simulation.settings import ReplaySettings
 from optimize.pareto import front_figure, plot_front
 from validate.figures import (
     convergence_figure,

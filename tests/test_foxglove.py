@@ -151,7 +151,8 @@ def random_states(model, n, rng):
 
 def capaman_log(model, params, cases, folder):
     """A real replay log written by the package (case 3 at T = 0.2 s)."""
-    from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
+    from capaman_sim.simulation.replay import replay_trajectory
+    from capaman_sim.simulation.settings import ReplaySettings
 
     trajectory = cases[2].initial_trajectory().with_duration(0.2)
     path = folder / "case3.mcap"

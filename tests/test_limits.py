@@ -65,7 +65,9 @@ def test_command_line_numbers_beyond_their_limits_are_one_line(capsys, argv, mat
 
 
 def test_the_library_entry_points_refuse_before_allocating(model, params, cases):
-    from capaman_sim.simulation.replay import ReplaySettings, dynamic_replay, replay_trajectory
+    from capaman_sim.simulation.dynamic import dynamic_replay
+    from capaman_sim.simulation.replay import replay_trajectory
+    from capaman_sim.simulation.settings import ReplaySettings
 
     with pytest.raises(LimitError, match="duration T = 1e\\+09 is outside the limit 0.001..30 s"):
         CubicBSplineTrajectory(np.zeros((3, 10)), 1e9)
@@ -77,9 +79,9 @@ def test_the_library_entry_points_refuse_before_allocating(model, params, cases)
     with pytest.raises(CapamanError, match="needs 10,000,500 basis values, more than the limit 1..10,000,000"):
         basis_matrix(498, 20_001, 0)
     with pytest.raises(LimitError, match="the timestep = 1e-09 is outside the limit 1e-05..0.002 s"):
-        dynamic_replay(model, params, trajectory, timestep=1e-9)
+        dynamic_replay(model, params, trajectory, settings=ReplaySettings(timestep=1e-9))
     with pytest.raises(LimitError, match="the settling time = 1e\\+09 is outside the limit 0..1 s"):
-        dynamic_replay(model, params, trajectory, settle=1e9)
+        dynamic_replay(model, params, trajectory, settings=ReplaySettings(settle=1e9))
     with pytest.raises(LimitError, match="= 300,801 steps, more than the limit of 200,000"):
         replay_trajectory(model, params, trajectory.with_duration(30.0), ReplaySettings(timestep=1e-4, settle=0.08))
     with pytest.raises(LimitError, match="the timestep = 1 is outside"):

@@ -318,7 +318,7 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
     # peaks at 0.87 N m, below tau_ref = 1.95 N m, the inverse figure's floor
     from capaman_sim.model import default_model_path
     from capaman_sim.recording.logs import replay_log
-    from capaman_sim.simulation.replay import ReplaySettings
+    from capaman_sim.simulation.settings import ReplaySettings
     from capaman_sim.trajectory import CubicBSplineTrajectory
     from validate.verdict import log_start_window, recorded_torque_agreement, summarise
 

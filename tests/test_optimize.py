@@ -44,7 +44,8 @@ def mujoco_absolute_work(model, params, trajectory, samples):
     """Absolute work (J) of a trajectory with the torques MuJoCo's inverse dynamics give on a
     grid of ``samples`` points (trapezoidal rule): an energy that owes nothing to the Newton-Euler
     code nor to the energy module."""
-    from capaman_sim.simulation.replay import inverse_replay, plan_motion
+    from capaman_sim.simulation.inverse import inverse_replay
+    from capaman_sim.simulation.plan import plan_motion
 
     t = np.linspace(0.0, float(trajectory.duration), samples)
     tau = inverse_replay(model, params, plan_motion(params, trajectory, t)).tau

@@ -28,7 +28,7 @@ SMALL = "160x120"
 @pytest.fixture(scope="module")
 def motion(model, params, cases):
     """Recorded states of the feedback-alone run of case 3 at T = 0.2 s."""
-    from capaman_sim.simulation.replay import dynamic_replay
+    from capaman_sim.simulation.dynamic import dynamic_replay
 
     run = dynamic_replay(model, params, cases[2].initial_trajectory().with_duration(0.2), "feedback")
     return run.t, run.qpos

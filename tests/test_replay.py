@@ -16,15 +16,11 @@ from capaman_sim.evaluation import check_trajectory
 from capaman_sim.kinematics import platform_motion
 from capaman_sim.model import DEFAULT_MODEL_PATH
 from capaman_sim.simulation.assembly import loop_violation, mjcf_acceleration, mjcf_state
-from capaman_sim.simulation.replay import (
-    DEFAULT_GAINS,
-    SimulationDiverged,
-    dynamic_replay,
-    plan_simulation,
-    replay_trajectory,
-    servo_model,
-)
+from capaman_sim.simulation.dynamic import SimulationDiverged, dynamic_replay, servo_model
+from capaman_sim.simulation.plan import plan_simulation
+from capaman_sim.simulation.replay import replay_trajectory
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
+from capaman_sim.simulation.settings import DEFAULT_GAINS, ReplaySettings
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
 from cli_run import one_line_error
 from validate.report import run_validation
@@ -180,10 +176,10 @@ def test_a_timestep_too_large_for_the_servo_is_refused_naming_the_range(model, p
     # the feedback servo's fastest pole, 1548 1/s on this machine, allows h <= 1/1548 s
     trajectory = cases[0].initial_trajectory()
     with pytest.raises(CapamanError) as info:
-        dynamic_replay(model, params, trajectory, timestep=0.0007)
+        dynamic_replay(model, params, trajectory, settings=ReplaySettings(timestep=0.0007))
     text = str(info.value)
     assert "\n" not in text and "|lambda| h = 1.08 > 1" in text and "at most 0.646 ms" in text, text
-    assert dynamic_replay(model, params, trajectory, timestep=0.00064).complete
+    assert dynamic_replay(model, params, trajectory, settings=ReplaySettings(timestep=0.00064)).complete
     assert timestep_limit(params, trajectory, DEFAULT_GAINS["feedback"]) == pytest.approx(1 / 1547.9, rel=1e-4)
 
 
@@ -234,7 +230,7 @@ def test_a_diverging_simulation_stops_and_keeps_its_record(model, params, cases)
     # a divergence bound below the loop error of the fastest part of the motion (2.2e-8 m): the
     # run must stop at the first step beyond it and keep everything recorded before
     with pytest.raises(SimulationDiverged, match=r"diverged at step \d+ \(t = 0\.\d+ s\): a loop opened") as info:
-        dynamic_replay(model, params, cases[0].initial_trajectory(), divergence=1.5e-8)
+        dynamic_replay(model, params, cases[0].initial_trajectory(), settings=ReplaySettings(divergence=1.5e-8))
     partial = info.value.replay
     assert not partial.complete and 0 < len(partial.t) < 601
     assert np.all(partial.loop_violation <= 1.5e-8)
@@ -306,13 +302,13 @@ def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, pa
     assert err.startswith("capaman: error: the motion (T = 10 ms) ends before") and err.count("\n") == 1
 
 
-def test_the_replay_docstring_states_the_servos_as_they_are(params, cases):
+def test_the_dynamic_replay_docstring_states_the_servos_as_they_are(params, cases):
     # gains, stiffness ratio and damping ratios of both servos over the reduced crank inertia
-    # along the cases, as capaman_sim.simulation.replay says them
-    from capaman_sim.simulation import replay
+    # along the cases, as capaman_sim.simulation.dynamic says them
+    from capaman_sim.simulation import dynamic
     from capaman_sim.simulation.servo import reduced_inertia, trajectory_poses
 
-    text = " ".join(replay.__doc__.split())
+    text = " ".join(dynamic.__doc__.split())
     mu = np.concatenate(
         [np.linalg.eigvalsh(reduced_inertia(params, trajectory_poses(c.initial_trajectory()))).ravel() for c in cases]
     )
@@ -487,8 +483,8 @@ def test_a_motors_ctrlrange_limits_the_servo_as_its_torque_limit_not_its_positio
 def test_batched_loop_jacobians_are_mujocos_own(model, params, cases):
     # the inverse replay assembles the loop Jacobians over all samples at once from what
     # mj_inverse leaves (cdof, subtree_com, site_xpos); mj_jacSite per state is the reference
-    from capaman_sim.simulation.assembly import loop_constraints
-    from capaman_sim.simulation.replay import _connect_pairs, loop_jacobians
+    from capaman_sim.simulation.assembly import connect_sites, loop_constraints
+    from capaman_sim.simulation.inverse import loop_jacobians
 
     trajectory = cases[2].initial_trajectory()
     plan = plan_simulation(params, trajectory, 0.01)
@@ -500,5 +496,5 @@ def test_batched_loop_jacobians_are_mujocos_own(model, params, cases):
         mujoco.mj_comPos(model, data)
         cdof.append(data.cdof.copy()), com.append(data.subtree_com.copy()), sites.append(data.site_xpos.copy())
         reference.append(loop_constraints(model, data)[1])
-    batched = loop_jacobians(model, _connect_pairs(model), np.array(cdof), np.array(com), np.array(sites))
+    batched = loop_jacobians(model, connect_sites(model), np.array(cdof), np.array(com), np.array(sites))
     assert np.max(np.abs(np.moveaxis(batched, -1, 0) - np.array(reference))) < 1e-15

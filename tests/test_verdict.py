@@ -58,8 +58,8 @@ def test_a_passing_unlabelled_figure_is_shown_and_passes():
 def test_every_row_of_every_report_table_has_the_headers_column_count(params, cases):
     # the convergence table quotes the servo's refusal, which says "|lambda| h": a bare | there
     # would split its row
-    from capaman_sim.simulation.replay import DEFAULT_GAINS
     from capaman_sim.simulation.servo import check_timestep
+    from capaman_sim.simulation.settings import DEFAULT_GAINS
 
     with pytest.raises(CapamanError) as refusal:
         check_timestep(params, cases[0].initial_trajectory(), DEFAULT_GAINS["feedback"], 0.001, "feedback servo")

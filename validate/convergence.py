@@ -15,7 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from capaman_sim.errors import CapamanError
-from capaman_sim.simulation.replay import SimulationDiverged, dynamic_replay, plan_simulation
+from capaman_sim.simulation.dynamic import SimulationDiverged, dynamic_replay
+from capaman_sim.simulation.plan import plan_simulation
+from capaman_sim.simulation.settings import ReplaySettings
 
 from .verdict import ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, after_window, derived_window, power_balance, rms, rms_rel
 
@@ -40,9 +42,8 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                 row = {"loop_timeconst": tc, "effective_timeconst": max(tc, 2 * dt), "timestep": dt, "mode": mode}
                 try:
                     plan = plans.get(dt) or plans.setdefault(dt, plan_simulation(params, trajectory, dt))
-                    run = dynamic_replay(
-                        model, params, trajectory, mode=mode, timestep=dt, loop_timeconst=tc, plan=plan
-                    )
+                    settings = ReplaySettings(timestep=dt, loop_timeconst=tc)
+                    run = dynamic_replay(model, params, trajectory, mode, settings, plan=plan)
                 except SimulationDiverged as exc:
                     rows.append({**row, "diverged": str(exc)})
                     continue

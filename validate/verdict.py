@@ -54,8 +54,11 @@ import numpy as np
 
 from capaman_sim.energy import energies
 from capaman_sim.errors import CapamanError
-from capaman_sim.simulation.replay import DynamicReplay, ReplaySet, ReplaySettings, plan_motion, simulation_times
+from capaman_sim.simulation.dynamic import DynamicReplay
+from capaman_sim.simulation.plan import plan_motion, simulation_times
+from capaman_sim.simulation.replay import ReplaySet
 from capaman_sim.simulation.servo import servo_poles, start_window, trajectory_poses
+from capaman_sim.simulation.settings import ReplaySettings
 
 TOLERANCES = {
     "inverse_max_rel": 1e-13,
@@ -238,7 +241,7 @@ def after_window(t, window: float, duration: float, imposed: bool = False) -> np
 def check_outlasts_window(model, params, trajectory, settings: ReplaySettings | None = None) -> None:
     """Refuse, before anything is simulated, a motion that :func:`summarise` would refuse: one
     that ends before the feedback-alone start window of its replay under ``settings`` (default
-    :class:`~capaman_sim.simulation.replay.ReplaySettings`) on ``model``, ``params``
+    :class:`~capaman_sim.simulation.settings.ReplaySettings`) on ``model``, ``params``
     (:func:`after_window`; the window from the plan's torques on the replay's own step grid)."""
     settings = (settings or ReplaySettings()).resolved(model)
     t = simulation_times(float(trajectory.duration), settings.timestep)

@@ -431,7 +431,7 @@ class ReplayLog:
     @contextlib.contextmanager
     def recording(self, plan, inverse):
         """Open the log for a feedback-alone run of ``plan`` (a
-        :class:`~capaman_sim.simulation.replay.PlannedMotion`) whose inverse replay is ``inverse``,
+        :class:`~capaman_sim.simulation.plan.PlannedMotion`) whose inverse replay is ``inverse``,
         and yield the run's ``on_block`` callback; the log is finalised when the block ends. Pass
         this method as the ``recorder`` of
         :func:`~capaman_sim.simulation.replay.replay_trajectory`."""
@@ -439,7 +439,7 @@ class ReplayLog:
             yield self.block_writer(plan, inverse.tau)
 
     def block_writer(self, plan, tau_inverse):
-        """The ``on_block`` callback of :func:`~capaman_sim.simulation.replay.dynamic_replay` that
+        """The ``on_block`` callback of :func:`~capaman_sim.simulation.dynamic.dynamic_replay` that
         writes each block of simulated steps with the plan, the analytic and the inverse torques,
         the mechanical energies and the running works beside them (the log must be open)."""
         from scipy.integrate import cumulative_trapezoid
@@ -598,7 +598,7 @@ def replay_log(
     calibration=None,
 ) -> ReplayLog:
     """The :class:`ReplayLog` of the feedback-alone run of ``trajectory`` that ``settings`` (the
-    run's :class:`~capaman_sim.simulation.replay.ReplaySettings`) describe: the trajectory
+    run's :class:`~capaman_sim.simulation.settings.ReplaySettings`) describe: the trajectory
     document, and as metadata every setting of that run, the case, method, the model's
     calibration (:class:`~capaman_sim.calibration.Calibration`, if given) and versions.
     ``model_xml`` and ``assets`` are the model's self-contained form

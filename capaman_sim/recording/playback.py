@@ -24,7 +24,8 @@ import numpy as np
 from ..errors import CapamanError, TrajectoryError
 from ..limits import check_limit, check_steps, is_finite_number
 from ..model import RobotParameters
-from ..simulation.replay import MODES, ServoGains, dynamic_replay
+from ..simulation.dynamic import dynamic_replay
+from ..simulation.settings import MODES, ReplaySettings, ServoGains
 from ..trajectory import CubicBSplineTrajectory, parse_json
 from .logs import (
     ENERGY_FIELDS,
@@ -260,16 +261,10 @@ def resimulate(log) -> dict:
     params = RobotParameters.from_model(model)
     t, qpos, qvel = recorded_states(log, model)
     # the run as it was logged: the servo check of a new replay is not held against a recording
-    run = dynamic_replay(
-        model,
-        params,
-        trajectory,
-        mode=settings["mode"],
-        timestep=settings["timestep"],
-        gains=ServoGains(settings["kp"], settings["kv"]),
-        settle=settings["settle"],
-        servo_check=False,
-    )
+    mode = settings["mode"]
+    gains = {mode: ServoGains(settings["kp"], settings["kv"])}
+    logged = ReplaySettings(timestep=settings["timestep"], settle=settings["settle"], gains=gains)
+    run = dynamic_replay(model, params, trajectory, mode, logged, servo_check=False)
     n = min(len(t), len(run.t))
     return {
         "steps_compared": int(n),

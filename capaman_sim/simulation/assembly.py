@@ -68,7 +68,9 @@ def mjcf_acceleration(params: RobotParameters, alpha, alpha_ddot, motion: Platfo
     return qacc
 
 
-def _connect_sites(model: mujoco.MjModel):
+def connect_sites(model: mujoco.MjModel) -> list[tuple[int, int]]:
+    """(site1, site2) of each connect equality of ``model``, in order; raises
+    :class:`~capaman_sim.errors.ModelError` for a connect between bodies."""
     pairs = []
     for e in range(model.neq):
         if model.eq_type[e] != mujoco.mjtEq.mjEQ_CONNECT:
@@ -86,7 +88,7 @@ def loop_constraints(model: mujoco.MjModel, data: mujoco.MjData, jacobian: bool 
     """Residual (3 n,) m of the model's ``n`` connect constraints (site1 - site2) at ``data``'s
     kinematics (call ``mj_kinematics`` and ``mj_comPos`` first) and its Jacobian (3 n, nv), or
     None for it when ``jacobian`` is False."""
-    pairs = _connect_sites(model)
+    pairs = connect_sites(model)
     residual = np.concatenate([data.site_xpos[a] - data.site_xpos[b] for a, b in pairs])
     if not jacobian:
         return residual, None
