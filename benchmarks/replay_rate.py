@@ -2,9 +2,11 @@
 included, with the model's integrator: RK4, controls set at every stage), beside the raw mj_step
 rate of the same model with nothing recorded (its servos holding the keyframe's pose: a target of
 0 rad would throw the model off at once and time MuJoCo's reset instead), and the inverse replay's
-samples per second; then what ``capaman replay 3 --T 3 --dt 0.0001`` spends before its first
-simulated step (the checks, the plan on the stage grid, the inverse replay) beside the time of its
-three simulations, and the Pinocchio figure's time. Wall and CPU seconds, with the load average.
+samples per second; then what ``capaman replay 3 --T 3 --dt 0.0001``, run as a user runs it (a
+process of its own), spends before its first simulated step (from the interpreter's start:
+imports, the model, the checks, the plan on the stage grid, the inverse replay) beside the time of
+its three simulations, and the Pinocchio figure's time. Wall and CPU seconds, with the load
+average.
 
     python3 benchmarks/replay_rate.py [--case 4] [--repeat 3]
 
@@ -12,21 +14,23 @@ Prints the figures; asserts nothing.
 """
 
 import argparse
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from capaman_sim.cases import load_case
-from capaman_sim.evaluation import CHECK_SAMPLES, check_trajectory
 from capaman_sim.model import DEFAULT_MODEL_PATH, RobotParameters, load_model
 from capaman_sim.simulation.dynamic import dynamic_replay, servo_model
 from capaman_sim.simulation.inverse import inverse_replay
 from capaman_sim.simulation.plan import plan_motion, plan_simulation
-from capaman_sim.simulation.servo import check_timestep
-from capaman_sim.simulation.settings import DEFAULT_GAINS, DEFAULT_SETTLE, MODES, ReplaySettings
-from capaman_sim.trajectory import check_bounds
+from capaman_sim.simulation.settings import DEFAULT_GAINS, DEFAULT_SETTLE
 
 
 def best_of(repeat, run):
@@ -49,45 +53,87 @@ class Clock:
         self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
 
 
-def long_replay(model, params, case="3", T=3.0, dt=1e-4):
-    """``capaman replay 3 --T 3 --dt 0.0001``'s preparation (its checks, the plan, the inverse
-    replay: everything before the first simulated step) and its three simulations, timed."""
-    trajectory = load_case(case).initial_trajectory(duration=T)
-    settings = ReplaySettings(timestep=dt).resolved(model)
-    with Clock() as prepare:
-        check_trajectory(params, trajectory)
-        check_bounds(trajectory, load_case(case).lower, load_case(case).upper, CHECK_SAMPLES)
-        for mode in MODES:
-            check_timestep(params, trajectory, settings.gains[mode], dt, mode)
-        with Clock() as planning:
-            plan = plan_simulation(params, trajectory, dt)
-        with Clock() as inverse:
-            inverse_replay(model, params, plan)
-    with Clock() as simulate:
-        for mode in MODES:
-            dynamic_replay(model, params, trajectory, mode, settings, plan=plan)
-    from validate.pinocchio_check import available, pinocchio_torques
+# run as the command itself in a child process: times from the interpreter's start to its first
+# simulated step (mj_step of the settling), the plan and the inverse replay inside it, and the rest
+# of the replays (the three simulations) until replay_trajectory returns
+CHILD = """
+import json, sys, time
+import mujoco
+import capaman_sim.simulation.replay as replay
 
-    pinocchio = None
-    if available():
-        with Clock() as pinocchio:
-            pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, plan.t)
+clock = lambda: (time.perf_counter(), time.process_time())
+marks = {"start": clock()}
+step = mujoco.mj_step
+
+
+def first_step(model, data, *rest):
+    marks.setdefault("first_step", clock())
+    mujoco.mj_step = step
+    return step(model, data, *rest)
+
+
+def timed(module, name):
+    original = getattr(module, name)
+
+    def run(*args, **kwargs):
+        begin = clock()
+        result = original(*args, **kwargs)
+        marks[name] = [b - a for a, b in zip(begin, clock())]
+        marks[name + "_end"] = clock()
+        return result
+
+    setattr(module, name, run)
+
+
+for name in ("plan_simulation", "inverse_replay", "replay_trajectory"):
+    timed(replay, name)
+mujoco.mj_step = first_step
+from capaman.cli import main
+
+code = main(sys.argv[2:])
+with open(sys.argv[1], "w") as out:
+    json.dump({**marks, "code": code}, out)
+"""
+
+
+def long_replay(case="3", T=3.0, dt=1e-4):
+    """``capaman replay 3 --T 3 --dt 0.0001`` as the command runs, in a child process: what it
+    spends before its first simulated step (from the interpreter's start: imports, the model, the
+    checks, the plan on the stage grid, the inverse replay) beside the time of its three
+    simulations; the inverse replay's rate; then the Pinocchio figure alone, in this process."""
+    with tempfile.TemporaryDirectory() as folder:
+        marks_path = Path(folder) / "marks.json"
+        argv = [sys.executable, "-c", CHILD, str(marks_path), "replay", case, "--T", f"{T:g}", "--dt", f"{dt:g}"]
+        subprocess.run(argv, check=True, cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        marks = json.loads(marks_path.read_text())
+    (start_wall, start_cpu), (step_wall, step_cpu) = marks["start"], marks["first_step"]
+    end_wall, end_cpu = marks["replay_trajectory_end"]
+    prepare, simulate = (step_wall - start_wall, step_cpu - start_cpu), (end_wall - step_wall, end_cpu - step_cpu)
+    planning, inverse = marks["plan_simulation"], marks["inverse_replay"]
+    model = load_model()
+    params = RobotParameters.from_model(model)
+    trajectory = load_case(case).initial_trajectory(duration=T)
+    plan = plan_simulation(params, trajectory, dt)
     samples = len(plan.t)
     print(f"capaman replay {case} --T {T:g} --dt {dt:g} ({samples} samples), wall (CPU) s:")
     print(
-        f"  before the first simulated step: {prepare.wall:6.2f} ({prepare.cpu:.2f}); of it the plan "
-        f"{planning.wall:.2f} ({planning.cpu:.2f}), the inverse replay {inverse.wall:.2f} ({inverse.cpu:.2f}): "
-        f"{samples / inverse.wall:.0f} samples per s ({samples / inverse.cpu:.0f} per CPU s)"
+        f"  before the first simulated step: {prepare[0]:6.2f} ({prepare[1]:.2f}), from the interpreter's start; "
+        f"of it the plan {planning[0]:.2f} ({planning[1]:.2f}), the inverse replay {inverse[0]:.2f} "
+        f"({inverse[1]:.2f}): {samples / inverse[0]:.0f} samples per s ({samples / inverse[1]:.0f} per CPU s)"
     )
-    print(f"  the three simulations          : {simulate.wall:6.2f} ({simulate.cpu:.2f})")
+    print(f"  the three simulations          : {simulate[0]:6.2f} ({simulate[1]:.2f})")
     print(
-        f"  preparation / simulation       : {prepare.wall / simulate.wall:6.1%} wall, "
-        f"{prepare.cpu / simulate.cpu:.1%} CPU (goal: at most 25 %)"
+        f"  preparation / simulation       : {prepare[0] / simulate[0]:6.1%} wall, "
+        f"{prepare[1] / simulate[1]:.1%} CPU (goal: at most 25 %)"
     )
-    if pinocchio is not None:
+    from validate.pinocchio_check import available, pinocchio_torques
+
+    if available():
+        with Clock() as pinocchio:
+            pinocchio_torques(DEFAULT_MODEL_PATH, params, plan)
         print(
             f"  Pinocchio figure               : {pinocchio.wall:6.2f} ({pinocchio.cpu:.2f}): "
-            f"{samples / pinocchio.wall:.0f} samples per s"
+            f"{samples / pinocchio.wall:.0f} samples per s ({samples / pinocchio.cpu:.0f} per CPU s)"
         )
 
 
@@ -136,7 +182,7 @@ def main():
         f"  inverse replay                : {steps / inverse_time:8.0f} samples per s "
         f"({steps / inverse_cpu:.0f} per CPU s, mean of {args.repeat})"
     )
-    long_replay(model, params)
+    long_replay()
     print("load average (1, 5, 15 min): " + " / ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 

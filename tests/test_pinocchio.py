@@ -6,11 +6,18 @@ import pytest
 from capaman_sim.cases import all_cases
 from capaman_sim.dynamics import rnea
 from capaman_sim.model import DEFAULT_MODEL_PATH
+from capaman_sim.simulation.plan import plan_motion
 
 pytest.importorskip("pinocchio")
 
 from validate.pinocchio_check import pinocchio_model, pinocchio_torques  # noqa: E402
 from validate.verdict import PINOCCHIO_TOLERANCE, max_rel  # noqa: E402
+
+
+def pinocchio_at(path, params, trajectory, t):
+    """Pinocchio's crank torques at times ``t`` of ``trajectory`` on the MJCF at ``path``: the
+    plan's states from the closed-form kinematics, handed over as the verdict hands them."""
+    return pinocchio_torques(path, params, plan_motion(params, trajectory, t))
 
 
 def test_pinocchio_reads_the_whole_machine(model, params):
@@ -30,9 +37,7 @@ def pinocchio_figures(params):
         trajectory = case.initial_trajectory()
         t = np.linspace(0.0, case.T0, 61)
         ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
-        figures[case.name] = max_rel(
-            pinocchio_torques(DEFAULT_MODEL_PATH, params, trajectory, t), ours, params.torque_scale
-        )
+        figures[case.name] = max_rel(pinocchio_at(DEFAULT_MODEL_PATH, params, trajectory, t), ours, params.torque_scale)
     return figures
 
 
@@ -66,7 +71,7 @@ def test_pinocchio_torques_equal_newton_euler_on_model_variants(variant, tmp_pat
     trajectory = case.initial_trajectory()
     t = np.linspace(0.0, case.T0, 31)
     ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
-    assert max_rel(pinocchio_torques(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE
+    assert max_rel(pinocchio_at(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE
 
 
 def test_pinocchio_runs_at_the_calibrated_gravity():
@@ -79,7 +84,7 @@ def test_pinocchio_runs_at_the_calibrated_gravity():
     trajectory = case.initial_trajectory()
     t = np.linspace(0.0, case.T0, 31)
     ours = rnea(calibrated, *(trajectory(t, d) for d in range(3))).tau
-    theirs = pinocchio_torques(DEFAULT_MODEL_PATH, calibrated, trajectory, t)
+    theirs = pinocchio_at(DEFAULT_MODEL_PATH, calibrated, trajectory, t)
     assert max_rel(theirs, ours, calibrated.torque_scale) <= PINOCCHIO_TOLERANCE
 
 
@@ -113,4 +118,4 @@ def test_pinocchio_reads_the_inertias_mujoco_compiled(tmp_path, old, new):
     trajectory = case.initial_trajectory()
     t = np.linspace(0.0, case.T0, 31)
     ours = rnea(params, *(trajectory(t, d) for d in range(3))).tau
-    assert max_rel(pinocchio_torques(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE
+    assert max_rel(pinocchio_at(path, params, trajectory, t), ours, params.torque_scale) <= PINOCCHIO_TOLERANCE

@@ -484,7 +484,7 @@ def test_batched_loop_jacobians_are_mujocos_own(model, params, cases):
     # the inverse replay assembles the loop Jacobians over all samples at once from what
     # mj_inverse leaves (cdof, subtree_com, site_xpos); mj_jacSite per state is the reference
     from capaman_sim.simulation.assembly import connect_sites, loop_constraints
-    from capaman_sim.simulation.inverse import loop_jacobians
+    from capaman_sim.simulation.inverse import LoopChains, loop_jacobians
 
     trajectory = cases[2].initial_trajectory()
     plan = plan_simulation(params, trajectory, 0.01)
@@ -496,5 +496,5 @@ def test_batched_loop_jacobians_are_mujocos_own(model, params, cases):
         mujoco.mj_comPos(model, data)
         cdof.append(data.cdof.copy()), com.append(data.subtree_com.copy()), sites.append(data.site_xpos.copy())
         reference.append(loop_constraints(model, data)[1])
-    batched = loop_jacobians(model, connect_sites(model), np.array(cdof), np.array(com), np.array(sites))
+    batched = loop_jacobians(LoopChains.of(model, connect_sites(model)), np.array(cdof), np.array(com), np.array(sites))
     assert np.max(np.abs(np.moveaxis(batched, -1, 0) - np.array(reference))) < 1e-15

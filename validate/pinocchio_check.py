@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from capaman_sim.kinematics import platform_motion
-from capaman_sim.simulation.assembly import mjcf_acceleration, mjcf_state
+from capaman_sim.model import RobotParameters
+from capaman_sim.simulation.assembly import mjcf_velocity
+from capaman_sim.simulation.plan import PlannedMotion
 
 
 def available() -> bool:
@@ -78,6 +80,8 @@ def pinocchio_mjcf(model_path) -> str:
         spec.delete(key)
     root = ElementTree.fromstring(spec.to_xml())
     world = root.find("worldbody")
+    if world is None:
+        raise ValueError("MuJoCo wrote an MJCF without a worldbody")  # every compiled model has one
     wrapper = ElementTree.Element("body", {"name": "pinocchio_root"})
     for body in world.findall("body"):
         world.remove(body)
@@ -103,44 +107,47 @@ def pinocchio_model(model_path, gravity=None):
     return model
 
 
-def pinocchio_torques(model_path, params, trajectory, t) -> np.ndarray:
-    """Crank torques (S, 3) at times ``t`` by Pinocchio's RNEA and virtual power."""
+def pinocchio_torques(model_path, params: RobotParameters, plan: PlannedMotion) -> np.ndarray:
+    """Crank torques (S, 3) by Pinocchio's RNEA and virtual power at the S states of ``plan``
+    (its MJCF states from the closed-form kinematics; its own torques are not read), on the
+    MJCF at ``model_path`` under ``params``' gravity (a calibration changes only that)."""
     import pinocchio as pin
 
-    model = pinocchio_model(model_path, params.gravity)  # the run's gravity: a calibration changes only that
+    model = pinocchio_model(model_path, params.gravity)
     data = model.createData()
+    q, v, a, null = _pinocchio_states(params, plan)
+    f = np.empty_like(v)
+    rnea = pin.rnea
+    for i, (qi, vi, ai) in enumerate(zip(q, v, a, strict=True)):  # Pinocchio's call only, per sample
+        f[i] = rnea(model, data, qi, vi, ai)
+    return np.einsum("sjk,sj->sk", null, f)
+
+
+def _pinocchio_states(params: RobotParameters, plan: PlannedMotion):
+    """The plan's states in Pinocchio's convention, batched: q (S, nq) with (x, y, z, w)
+    quaternions, v and a (S, nv) with the free flyer's linear velocity in the body frame, and N
+    (S, nv, 3), the joint velocities per unit crank rate (one column per crank), likewise."""
     layout = params.layout
-    t = np.asarray(t, dtype=float)
-    alpha, rate, accel = (trajectory(t, d) for d in range(3))
-    motion = platform_motion(params, alpha, rate, accel)
-    qpos, qvel = mjcf_state(params, alpha, rate, motion)
-    qacc = mjcf_acceleration(params, alpha, accel, motion)
+    alpha, motion = plan.alpha, plan.motion
     p, d = layout.platform_qpos, layout.platform_dof
     zero = np.zeros_like(alpha)
-    # N: MuJoCo joint velocities per unit crank rate, one column per crank
-    columns = [
-        mjcf_state(
-            params,
-            alpha,
-            np.broadcast_to(np.eye(3)[k], alpha.shape),
-            platform_motion(params, alpha, np.broadcast_to(np.eye(3)[k], alpha.shape), zero),
-        )[1]
-        for k in range(3)
-    ]
+    columns = []
+    for k in range(3):  # N: MuJoCo joint velocities per unit crank rate
+        unit = np.broadcast_to(np.eye(3)[k], alpha.shape)
+        columns.append(mjcf_velocity(params, unit, platform_motion(params, alpha, unit, zero)))
     null = np.stack(columns, axis=-1)  # (S, nv, 3)
-    # to Pinocchio's free flyer, batched: (x, y, z, w) quaternion, body-frame linear velocity
-    q = qpos.copy()
-    q[:, p + 3 : p + 6], q[:, p + 6] = qpos[:, p + 4 : p + 7], qpos[:, p + 3]
+    q = plan.qpos.copy()
+    q[:, p + 3 : p + 6], q[:, p + 6] = plan.qpos[:, p + 4 : p + 7], plan.qpos[:, p + 3]
     R = motion.pose.rotation  # (S, 3, 3)
-    to_body = lambda x: np.einsum("sji,sj...->si...", R, x)  # noqa: E731  R^T x: world to the body frame
-    v, a, null_pin = qvel.copy(), qacc.copy(), null.copy()
+
+    def to_body(x):  # R^T x: world to the body frame
+        return np.einsum("sji,sj...->si...", R, x)
+
+    v, a, null_pin = plan.qvel.copy(), plan.qacc.copy(), null.copy()
     v[:, d : d + 3], a[:, d : d + 3], null_pin[:, d : d + 3] = (
-        to_body(qvel[:, d : d + 3]),
-        to_body(qacc[:, d : d + 3]),
+        to_body(plan.qvel[:, d : d + 3]),
+        to_body(plan.qacc[:, d : d + 3]),
         to_body(null[:, d : d + 3]),
     )
     a[:, d : d + 3] -= np.cross(v[:, d + 3 : d + 6], v[:, d : d + 3])  # d/dt (R^T p_dot) = R^T p_ddot - w_b x v_b
-    f = np.empty_like(v)
-    for i in range(len(t)):  # Pinocchio's call only, per sample
-        f[i] = pin.rnea(model, data, q[i], v[i], a[i])
-    return np.einsum("sjk,sj->sk", null_pin, f)
+    return q, v, a, null_pin

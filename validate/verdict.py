@@ -309,7 +309,7 @@ def add_pinocchio_figure(verdict: Verdict, model_path, replays: ReplaySet) -> Ve
     if model_path is None or not available():
         return verdict
     plan = replays.plan
-    tau = pinocchio_torques(model_path, replays.params, plan.trajectory, plan.t)
+    tau = pinocchio_torques(model_path, replays.params, plan)
     return verdict.with_figure(
         "pinocchio_max_rel", max_rel(tau, plan.tau, replays.params.torque_scale), PINOCCHIO_TOLERANCE
     )

@@ -29,26 +29,32 @@ def mjcf_state(params: RobotParameters, alpha, alpha_dot, motion: PlatformMotion
     platform motion is ``motion`` (from :func:`~capaman_sim.kinematics.platform_motion`)."""
     layout = params.layout
     alpha = np.asarray(alpha, dtype=float)
-    alpha_dot = np.broadcast_to(np.asarray(alpha_dot, dtype=float), alpha.shape)
-    lead = alpha.shape[:-1]
-    qpos = np.zeros(lead + (layout.nq,))
-    qvel = np.zeros(lead + (layout.nv,))
+    qpos = np.zeros(alpha.shape[:-1] + (layout.nq,))
     qpos[..., layout.crank_qpos] = alpha
     qpos[..., layout.coupler_qpos] = layout.coupler_ref - (alpha - layout.crank_ref)
     qpos[..., layout.follower_qpos] = alpha
     qpos[..., layout.slider_qpos] = motion.slider
+    p = layout.platform_qpos
+    qpos[..., p : p + 3] = motion.pose.position
+    qpos[..., p + 3 : p + 7] = rotation_to_quaternion(motion.pose.rotation)
+    return qpos, mjcf_velocity(params, np.broadcast_to(np.asarray(alpha_dot, dtype=float), alpha.shape), motion)
+
+
+def mjcf_velocity(params: RobotParameters, alpha_dot, motion: PlatformMotion) -> np.ndarray:
+    """qvel (..., nv) of the MJCF for crank rates (..., 3) along ``motion`` (the qvel of
+    :func:`mjcf_state`)."""
+    layout = params.layout
+    alpha_dot = np.asarray(alpha_dot, dtype=float)
+    qvel = np.zeros(alpha_dot.shape[:-1] + (layout.nv,))
     qvel[..., layout.crank_dof] = alpha_dot
     qvel[..., layout.coupler_dof] = -alpha_dot
     qvel[..., layout.follower_dof] = alpha_dot
     qvel[..., layout.slider_dof] = motion.slider_velocity
-    p, d = layout.platform_qpos, layout.platform_dof
-    R = motion.pose.rotation
-    qpos[..., p : p + 3] = motion.pose.position
-    qpos[..., p + 3 : p + 7] = rotation_to_quaternion(R)
+    d = layout.platform_dof
     qvel[..., d : d + 3] = motion.velocity
     # a free joint's angular velocity is expressed in the body frame
-    qvel[..., d + 3 : d + 6] = np.einsum("...ji,...j->...i", R, motion.angular_velocity)
-    return qpos, qvel
+    qvel[..., d + 3 : d + 6] = np.einsum("...ji,...j->...i", motion.pose.rotation, motion.angular_velocity)
+    return qvel
 
 
 def mjcf_acceleration(params: RobotParameters, alpha, alpha_ddot, motion: PlatformMotion) -> np.ndarray:

@@ -48,88 +48,98 @@ def inverse_replay(model: mujoco.MjModel, params: RobotParameters, plan: Planned
 
     Per sample, MuJoCo alone runs (``mj_inverse`` with the constraints disabled, which also leaves
     the kinematics, the motion axes ``cdof`` and the subtree centres of mass); what it leaves is
-    copied out and everything else is batched over the samples: each connect's Jacobian
-    J = J_site1 - J_site2 by MuJoCo's own formula (:func:`loop_jacobians`), and the split
-    f = B tau + J^T lambda solved by the crank and passive rows (:func:`_split_forces`).
-    Raises :class:`~capaman_sim.errors.CapamanError` at a sample where the loops leave the
-    cranks other than 3 degrees of freedom (a singular pose).
+    copied out (:func:`_mujoco_pass`) and everything else is batched over blocks of
+    :data:`INVERSE_BLOCK` samples: each connect's Jacobian J = J_site1 - J_site2 by MuJoCo's own
+    formula (:func:`loop_jacobians`), and the split f = B tau + J^T lambda solved by the crank
+    and passive rows (:func:`_split_forces`). Raises :class:`~capaman_sim.errors.CapamanError` at
+    a sample where the loops leave the cranks other than 3 degrees of freedom (a singular pose).
     """
     free = copy.deepcopy(model)
     free.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT  # no soft loop forces in f
     data = mujoco.MjData(free)
     S, block = len(plan.t), INVERSE_BLOCK
-    pairs = connect_sites(model)
-    ends = np.array(pairs, dtype=int).reshape(-1, 2)
+    chains = LoopChains.of(model, connect_sites(model))
     B = actuator_matrix(model, params)
     force = np.empty((block, model.nv))
     cdof = np.empty((block, model.nv, 6))
     subtree_com = np.empty((block, model.nbody, 3))
     site_xpos = np.empty((block, model.nsite, 3))
     tau, violation = np.empty((S, 3)), np.zeros(S)
-    q, v, a, f, axes, com, points = (
-        data.qpos,
-        data.qvel,
-        data.qacc,
-        data.qfrc_inverse,
-        data.cdof,
-        data.subtree_com,
-        data.site_xpos,
-    )  # views of data's buffers
     for start in range(0, S, block):  # blocks that stay in the cache
         stop = min(start + block, S)
-        qpos, qvel, qacc = plan.qpos[start:stop], plan.qvel[start:stop], plan.qacc[start:stop]
-        for i in range(stop - start):  # MuJoCo's calls and copies only: no Python arithmetic per sample
-            q[:], v[:], a[:] = qpos[i], qvel[i], qacc[i]
-            mujoco.mj_inverse(free, data)
-            force[i], cdof[i], subtree_com[i], site_xpos[i] = f, axes, com, points
         n = stop - start
-        if len(pairs):
-            residual = site_xpos[:n, ends[:, 0]] - site_xpos[:n, ends[:, 1]]  # (n, pairs, 3)
+        states = plan.qpos[start:stop], plan.qvel[start:stop], plan.qacc[start:stop]
+        _mujoco_pass(free, data, states, (force[:n], cdof[:n], subtree_com[:n], site_xpos[:n]))
+        if len(chains.ends):
+            residual = site_xpos[:n, chains.ends[:, 0]] - site_xpos[:n, chains.ends[:, 1]]  # (n, pairs, 3)
             violation[start:stop] = np.max(np.linalg.norm(residual, axis=-1), axis=-1)
-        jac = loop_jacobians(model, pairs, cdof[:n], subtree_com[:n], site_xpos[:n])
+        jac = loop_jacobians(chains, cdof[:n], subtree_com[:n], site_xpos[:n])
         tau[start:stop] = _split_forces(jac, B, force[:n], params.layout.crank_dof, plan.t[start:stop])
     return InverseReplay(t=plan.t, tau=tau, loop_violation=violation)
 
 
-def loop_jacobians(model: mujoco.MjModel, pairs, cdof, subtree_com, site_xpos) -> np.ndarray:
-    """The Jacobians (3 n, nv, S) of the ``n`` site ``pairs`` (site1 - site2, the connect
+def _mujoco_pass(model: mujoco.MjModel, data: mujoco.MjData, states, out) -> None:
+    """``mj_inverse`` at each of the states ``(qpos, qvel, qacc)`` (rows of (S, nq), (S, nv),
+    (S, nv)), copying ``qfrc_inverse``, ``cdof``, ``subtree_com`` and ``site_xpos`` into the rows of
+    the four arrays of ``out``: MuJoCo's calls and copies only, no Python arithmetic per sample."""
+    q, v, a = data.qpos, data.qvel, data.qacc  # views of data's buffers
+    f, axes, com, points = data.qfrc_inverse, data.cdof, data.subtree_com, data.site_xpos
+    inverse = mujoco.mj_inverse
+    for qpos, qvel, qacc, force, cdof, subtree_com, site_xpos in zip(*states, *out, strict=True):
+        q[:], v[:], a[:] = qpos, qvel, qacc
+        inverse(model, data)
+        force[:], cdof[:], subtree_com[:], site_xpos[:] = f, axes, com, points
+
+
+@dataclass(frozen=True)
+class LoopChains:
+    """Where the nonzero entries of the loop Jacobians lie, found once per model: per side of the
+    site pairs (sign +1 for site1, -1 for site2), the flat index row * nv + dof of each entry
+    (3 components per (pair, dof) on the chain from the site's body to the world), its dof, its
+    site and the root body of the site's body; and the pairs ``ends`` (n, 2) themselves."""
+
+    ends: np.ndarray
+    nv: int
+    sides: tuple
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, pairs) -> LoopChains:
+        """The chains of the (site1, site2) ``pairs`` of ``model``
+        (:func:`~capaman_sim.simulation.assembly.connect_sites`)."""
+        nv, sides = model.nv, []
+        for side, sign in ((0, 1.0), (1, -1.0)):
+            entries = []  # (row, dof, site) for every dof on the chain from the site to the world
+            for n, pair in enumerate(pairs):
+                site = pair[side]
+                body = model.site_bodyid[site]
+                while body > 0:
+                    for j in range(model.body_dofadr[body], model.body_dofadr[body] + model.body_dofnum[body]):
+                        entries.append((3 * n, j, site))
+                    body = model.body_parentid[body]
+            rows, dofs, sites = np.array(entries, dtype=int).reshape(-1, 3).T
+            flat = np.stack([(rows + c) * nv + dofs for c in range(3)])  # (3, K): component c of each entry
+            sides.append((sign, flat, dofs, sites, model.body_rootid[model.site_bodyid[sites]]))
+        return cls(ends=np.array(pairs, dtype=int).reshape(-1, 2), nv=nv, sides=tuple(sides))
+
+
+def loop_jacobians(chains: LoopChains, cdof, subtree_com, site_xpos) -> np.ndarray:
+    """The Jacobians (3 n, nv, S) of the ``n`` site pairs of ``chains`` (site1 - site2, the connect
     residuals of :func:`~capaman_sim.simulation.assembly.loop_constraints`) at S states, samples
     last, from what MuJoCo's position pass leaves per state: ``cdof`` (S, nv, 6), ``subtree_com``
     (S, nbody, 3) and ``site_xpos`` (S, nsite, 3). MuJoCo's own formula (``mj_jac``): for each dof
     j on the chain from a site's body to the world, column j of its Jacobian is
     cdof_lin + cdof_ang x (p - c), c the centre of mass of the subtree of the body's root; the
     other columns are zero. Only the columns on a chain are computed."""
-    S, nv = cdof.shape[0], model.nv
-    axes = np.ascontiguousarray(np.moveaxis(cdof, 0, -1))  # (nv, 6, S)
-    com = np.ascontiguousarray(np.moveaxis(subtree_com, 0, -1))  # (nbody, 3, S)
-    points = np.ascontiguousarray(np.moveaxis(site_xpos, 0, -1))  # (nsite, 3, S)
-    flat = np.zeros((3 * len(pairs) * nv, S))  # row-major (3 n, nv) entries
-    for sign, rows, dofs, sites, roots in _jacobian_chains(model, tuple(map(tuple, pairs))):
-        offset = points[sites] - com[roots]  # (K, 3, S)
-        w, v = axes[dofs, :3], axes[dofs, 3:]  # angular and linear parts (K, 3, S)
+    S, nv = cdof.shape[0], chains.nv
+    flat = np.zeros((3 * len(chains.ends) * nv, S))  # row-major (3 n, nv) entries
+    for sign, index, dofs, sites, roots in chains.sides:
+        offset = (site_xpos[:, sites] - subtree_com[:, roots]).T  # (3, K, S)
+        axes = cdof[:, dofs].T  # (6, K, S): angular, then linear parts
+        w, v = axes[:3], axes[3:]
         for c in range(3):  # v + w x offset, component c
             a, b = (c + 1) % 3, (c + 2) % 3
-            flat[(rows + c) * nv + dofs] += sign * (v[:, c] + w[:, a] * offset[:, b] - w[:, b] * offset[:, a])
-    return flat.reshape(3 * len(pairs), nv, S)
-
-
-def _jacobian_chains(model: mujoco.MjModel, pairs) -> list:
-    """Per side of the site ``pairs`` (sign +1 for site1, -1 for site2): the first residual row
-    3 n, the dof j, the site and its body's root body of every nonzero column of the pairs'
-    Jacobians (the dofs on the chain from each site's body to the world)."""
-    chains = []
-    for side, sign in ((0, 1.0), (1, -1.0)):
-        entries = []  # (row, dof, site) for every dof on the chain from the site to the world
-        for n, pair in enumerate(pairs):
-            site = pair[side]
-            body = model.site_bodyid[site]
-            while body > 0:
-                for j in range(model.body_dofadr[body], model.body_dofadr[body] + model.body_dofnum[body]):
-                    entries.append((3 * n, j, site))
-                body = model.body_parentid[body]
-        rows, dofs, sites = np.array(entries, dtype=int).reshape(-1, 3).T
-        chains.append((sign, rows, dofs, sites, model.body_rootid[model.site_bodyid[sites]]))
-    return chains
+            flat[index[c]] += sign * (v[c] + w[a] * offset[b] - w[b] * offset[a])
+    return flat.reshape(3 * len(chains.ends), nv, S)
 
 
 def _cholesky_solve(gram, rhs):
