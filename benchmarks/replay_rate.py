@@ -57,12 +57,14 @@ class Clock:
 # simulated step (mj_step of the settling), the plan and the inverse replay inside it, and the rest
 # of the replays (the three simulations) until replay_trajectory returns
 CHILD = """
-import json, sys, time
-import mujoco
-import capaman_sim.simulation.replay as replay
+import time
 
 clock = lambda: (time.perf_counter(), time.process_time())
-marks = {"start": clock()}
+marks = {"start": (time.perf_counter(), 0.0)}  # CPU time counts from the process's start
+
+import json, sys
+import mujoco
+import capaman_sim.simulation.replay as replay
 step = mujoco.mj_step
 
 
@@ -76,7 +78,7 @@ def timed(module, name):
     original = getattr(module, name)
 
     def run(*args, **kwargs):
-        begin = clock()
+        begin = marks[name + "_start"] = clock()
         result = original(*args, **kwargs)
         marks[name] = [b - a for a, b in zip(begin, clock())]
         marks[name + "_end"] = clock()
@@ -90,6 +92,7 @@ for name in ("plan_simulation", "inverse_replay", "replay_trajectory"):
 mujoco.mj_step = first_step
 from capaman.cli import main
 
+marks["main"] = clock()
 code = main(sys.argv[2:])
 with open(sys.argv[1], "w") as out:
     json.dump({**marks, "code": code}, out)
@@ -106,9 +109,16 @@ def long_replay(case="3", T=3.0, dt=1e-4):
         argv = [sys.executable, "-c", CHILD, str(marks_path), "replay", case, "--T", f"{T:g}", "--dt", f"{dt:g}"]
         subprocess.run(argv, check=True, cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         marks = json.loads(marks_path.read_text())
-    (start_wall, start_cpu), (step_wall, step_cpu) = marks["start"], marks["first_step"]
-    end_wall, end_cpu = marks["replay_trajectory_end"]
-    prepare, simulate = (step_wall - start_wall, step_cpu - start_cpu), (end_wall - step_wall, end_cpu - step_cpu)
+
+    def between(first, last):  # (wall, CPU) s from mark first to mark last
+        return tuple(b - a for a, b in zip(marks[first], marks[last], strict=True))
+
+    simulate = between("first_step", "replay_trajectory_end")
+    before = {
+        "start": "the interpreter's start",
+        "main": "the command's start",
+        "replay_trajectory_start": "the replays' start",
+    }
     planning, inverse = marks["plan_simulation"], marks["inverse_replay"]
     model = load_model()
     params = RobotParameters.from_model(model)
@@ -116,15 +126,17 @@ def long_replay(case="3", T=3.0, dt=1e-4):
     plan = plan_simulation(params, trajectory, dt)
     samples = len(plan.t)
     print(f"capaman replay {case} --T {T:g} --dt {dt:g} ({samples} samples), wall (CPU) s:")
-    print(
-        f"  before the first simulated step: {prepare[0]:6.2f} ({prepare[1]:.2f}), from the interpreter's start; "
-        f"of it the plan {planning[0]:.2f} ({planning[1]:.2f}), the inverse replay {inverse[0]:.2f} "
-        f"({inverse[1]:.2f}): {samples / inverse[0]:.0f} samples per s ({samples / inverse[1]:.0f} per CPU s)"
-    )
     print(f"  the three simulations          : {simulate[0]:6.2f} ({simulate[1]:.2f})")
+    for mark, label in before.items():
+        prepare = between(mark, "first_step")
+        print(
+            f"  before the first simulated step: {prepare[0]:6.2f} ({prepare[1]:.2f}) from {label}: "
+            f"{prepare[0] / simulate[0]:.1%} of the simulations' wall time, {prepare[1] / simulate[1]:.1%} of their "
+            "CPU time (goal: at most 25 %)"
+        )
     print(
-        f"  preparation / simulation       : {prepare[0] / simulate[0]:6.1%} wall, "
-        f"{prepare[1] / simulate[1]:.1%} CPU (goal: at most 25 %)"
+        f"  of it the plan {planning[0]:.2f} ({planning[1]:.2f}), the inverse replay {inverse[0]:.2f} "
+        f"({inverse[1]:.2f}): {samples / inverse[0]:.0f} samples per s ({samples / inverse[1]:.0f} per CPU s)"
     )
     from validate.pinocchio_check import available, pinocchio_torques
 

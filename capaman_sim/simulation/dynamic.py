@@ -201,7 +201,7 @@ def _failure_text(warnings: list, violation: float, limit: float, where: str) ->
     return f"simulation diverged {where}: a loop opened by {violation:.2e} m > {limit:.0e} m"
 
 
-def check_dynamic_replay(
+def checked_settings(
     model: mujoco.MjModel,
     params: RobotParameters,
     trajectory: CubicBSplineTrajectory,
@@ -240,7 +240,7 @@ def dynamic_replay(
     """Simulate the closed chain following ``trajectory`` in ``mode`` (see module docstring) with
     ``settings`` (default :class:`ReplaySettings`: the model's timestep, the default gains).
 
-    The settings and the run are checked first (:func:`check_dynamic_replay`; a timestep too
+    The settings and the run are checked first (:func:`checked_settings`; a timestep too
     large for the mode's servo is refused unless ``servo_check`` is False, to re-run a recorded
     simulation as it was). ``plan``, if given, is the trajectory already sampled for this run
     (:func:`~capaman_sim.simulation.plan.plan_simulation` at the settings' timestep), so that it
@@ -250,7 +250,7 @@ def dynamic_replay(
     :class:`SimulationDiverged` (holding the steps recorded so far) on NaN or a loop opened by
     more than ``settings.divergence`` metres.
     """
-    resolved = check_dynamic_replay(model, params, trajectory, mode, settings or ReplaySettings(), servo_check)
+    resolved = checked_settings(model, params, trajectory, mode, settings or ReplaySettings(), servo_check)
     if plan is None:
         plan = plan_simulation(params, trajectory, resolved.dt)
     elif plan.trajectory is not trajectory or plan.timestep != resolved.dt:
@@ -268,7 +268,7 @@ def simulate(
     progress=None,
     on_block=None,
 ) -> DynamicReplay:
-    """The ``mode`` simulation of ``plan`` under ``settings`` that :func:`check_dynamic_replay`
+    """The ``mode`` simulation of ``plan`` under ``settings`` that :func:`checked_settings`
     has resolved and checked and ``plan`` is sampled for (:func:`dynamic_replay` says the rest)."""
     steps = len(simulation_times(float(plan.trajectory.duration), settings.dt))
     if plan.timestep != settings.dt or len(plan.t) != steps:

@@ -22,7 +22,7 @@ import mujoco
 from ..limits import check_steps
 from ..model import RobotParameters
 from ..trajectory import CubicBSplineTrajectory
-from .dynamic import DynamicReplay, check_dynamic_replay, simulate
+from .dynamic import DynamicReplay, checked_settings, simulate
 from .inverse import InverseReplay, inverse_replay
 from .plan import PlannedMotion, plan_simulation
 from .settings import MODES, ReplaySettings
@@ -68,7 +68,7 @@ def replay_trajectory(
     check_steps(float(trajectory.duration), settings.dt, settings.settle, "the replay")
     modes = MODES if open_loop else MODES[:2]
     for mode in modes:  # refuse a timestep too large for any servo before anything runs
-        check_dynamic_replay(model, params, trajectory, mode, settings)
+        checked_settings(model, params, trajectory, mode, settings)
     plan = plan_simulation(params, trajectory, settings.dt)
     inverse = inverse_replay(model, params, plan)
     runs = {}
