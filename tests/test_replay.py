@@ -20,7 +20,7 @@ from capaman_sim.simulation.dynamic import SimulationDiverged, dynamic_replay, s
 from capaman_sim.simulation.plan import plan_simulation
 from capaman_sim.simulation.replay import replay_trajectory
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
-from capaman_sim.simulation.settings import DEFAULT_GAINS, ReplaySettings
+from capaman_sim.simulation.settings import DEFAULT_GAINS, ReplaySettings, ServoGains
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
 from cli_run import one_line_error
 from validate.report import run_validation
@@ -181,6 +181,21 @@ def test_a_timestep_too_large_for_the_servo_is_refused_naming_the_range(model, p
     assert "\n" not in text and "|lambda| h = 1.08 > 1" in text and "at most 0.646 ms" in text, text
     assert dynamic_replay(model, params, trajectory, settings=ReplaySettings(timestep=0.00064)).complete
     assert timestep_limit(params, trajectory, DEFAULT_GAINS["feedback"]) == pytest.approx(1 / 1547.9, rel=1e-4)
+
+
+def test_a_dynamic_replay_runs_with_the_gains_and_loops_of_its_settings(model, params, comparison):
+    # a softer feedback servo (kp 8000, kv 8), then also loops twice as soft: each run uses and
+    # records its settings; the softer servo's torques differ from the default servo's, the
+    # softer loops open further (measured 3.9 times: 8.4e-8 against 2.2e-8 m; the other modes' gains
+    # are not read)
+    gains = {"feedback": ServoGains(8000.0, 8.0)}
+    trajectory = comparison.plan.trajectory
+    softer = dynamic_replay(model, params, trajectory, "feedback", ReplaySettings(gains=gains))
+    assert softer.gains == gains["feedback"] and (softer.settings["kp"], softer.settings["kv"]) == (8000.0, 8.0)
+    assert np.max(np.abs(softer.tau - comparison.feedback.tau)) > 1e-4
+    loose = dynamic_replay(model, params, trajectory, "feedback", ReplaySettings(gains=gains, loop_timeconst=0.004))
+    assert softer.settings["loop_solref"][0] == model.eq_solref[0, 0] != 0.004 == loose.settings["loop_solref"][0]
+    assert np.max(loose.loop_violation) > 1.5 * np.max(softer.loop_violation)
 
 
 def test_the_start_window_is_where_the_servos_answer_to_the_start_has_decayed(model, params):
