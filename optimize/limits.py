@@ -32,12 +32,12 @@ from capaman_sim.errors import CapamanError
 
 # The servo bound (docs/energy-and-optimisation.md, "The servo bound"): the reference feedback
 # servo (kp 10000 N m/rad, kv 9.5 N m s/rad, RK4 at 0.5 ms) follows a rest-to-rest motion within
-# its 1 % RMS torque figure where the crank accelerations stay within DEFAULT_MAX_ACCEL.
+# its 1 % RMS torque metric where the crank accelerations stay within DEFAULT_MAX_ACCEL.
 DEFAULT_MAX_ACCEL = 500.0  # rad/s^2
 DEFAULT_MAX_JERK = np.inf  # rad/s^3: off unless asked for
 # The bound on the servo's predicted RMS torque error from the plan's jerk steps, as a fraction of
 # tau_ref (docs/energy-and-optimisation.md, "The servo bound"): 0.35 % of 1.95 N m = 6.8 mN m,
-# 0.7 of the 1 % figure on a motion whose RMS torque is half tau_ref.
+# 0.7 of the 1 % metric on a motion whose RMS torque is half tau_ref.
 DEFAULT_SERVO_ERROR = 3.5e-3
 MODES = ("model", "none")
 TOLERANCE = 1e-9  # relative excess tolerated (round-off at an active bound)

@@ -10,7 +10,7 @@ def comparison_lines(results: list[dict], cases) -> list[str]:
     optimiser beats the faithful GA and the time-scaling baseline; and the paper comparison."""
     width = max([6] + [len(result_case_key(r)) + 2 for r in results])
     lines = [f"{'case':<{width}}{'method':<11}{'f':>10}{'E (J)':>10}{'T (s)':>9}{'evals':>9}{'wall (s)':>10}  feasible"]
-    by_case = {}
+    by_case: dict[str, dict[str, dict]] = {}
     for r in results:
         key = result_case_key(r)
         by_case.setdefault(key, {})[r["method"]] = r

@@ -13,7 +13,7 @@ accelerations), ``peak_torque`` (N m per leg), ``evaluations``, ``wall_time`` (s
 (including ``samples``, the time grid E was computed on, ``search_samples``, the optimiser's, and
 ``calibration``, the model's calibration record, :mod:`capaman_sim.calibration`), ``versions`` and
 ``history`` (``[evaluations, best f on the optimiser's grid, wall seconds]`` rows), plus ``extra``
-(method-specific figures).
+(method-specific numbers).
 
 A result's file name (:func:`result_name`) holds the case key, the method, every setting that
 changes the result and is not at its default, and the seed of a method that draws random numbers,
@@ -35,6 +35,7 @@ from capaman_sim.trajectory import CubicBSplineTrajectory
 from capaman_sim.versions import versions
 
 from . import SEEDED_METHODS
+from .limits import CHECK_TOLERANCE
 
 # The settings that change a result, each with its part of a file name (None at its default). A
 # setting at its default adds nothing, so the default run of a case keeps the plain name
@@ -187,34 +188,13 @@ def make_result(
 ) -> OptimizationResult:
     """Package the run whose best genes are ``x`` of ``problem``: E in every measure, E0 and f of
     eq. 13 on the problem's check grid (:meth:`~optimize.problem.TrajectoryProblem.checked`, 20
-    times finer than the grid the optimiser searched on), with the optimiser's own figures under
+    times finer than the grid the optimiser searched on), with the optimiser's own numbers under
     ``search``. A trajectory that leaves the angle bounds on either grid, or whose f is not finite,
     is no result (one line)."""
     x = np.asarray(x, dtype=float)
     checked = problem.checked()
     scores, check = problem.evaluate(x[None]), checked.evaluate(x[None])
-    case_method = f"{problem.case.name} {method}"
-    from .limits import CHECK_TOLERANCE
-
-    for grid, on in ((problem, scores), (checked, check)):
-        # the check grid may see a torque peak between the samples searched, by |tau''| dt^2 / 8
-        # at most: up to CHECK_TOLERANCE of its scale is reported (settings.limit_excess_check_grid),
-        # not refused
-        allowed = CHECK_TOLERANCE if grid is checked and grid is not problem else 0.0
-        if not (
-            on.feasible[0]
-            or (np.isfinite(on.energy[0]) and on.violation[0] <= 1e-12 and on.limit_violation[0] <= allowed)
-        ):
-            raise CapamanError(
-                f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
-                f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad, limit "
-                f"violation {on.limit_violation[0]:.3g} of the bound's scale): no result"
-            )
-    if not (np.isfinite(check.f[0]) and np.isfinite(scores.objective[0])):
-        raise CapamanError(
-            f"{case_method}: f of eq. 13 = {check.f[0]} is not finite (weights K1 K2 = "
-            f"{problem.weights[0]:g} {problem.weights[1]:g}): no result"
-        )
+    _check_scores(problem, checked, scores, check, f"{problem.case.name} {method}")
     trajectory = problem.decode(x)
     evaluation = evaluate_trajectory(problem.params, trajectory, checked.samples)
     settings = dict(
@@ -260,3 +240,28 @@ def make_result(
         case_definition=problem.case.to_dict(),
         search=search,
     )
+
+
+def _check_scores(problem, checked, scores, check, case_method: str) -> None:
+    """Refuse, in one line naming ``case_method``, a best trajectory that is not feasible on the
+    grid searched (``scores`` of ``problem``) or on the check grid (``check`` of ``checked``), or
+    whose f is not finite."""
+    for grid, on in ((problem, scores), (checked, check)):
+        # the check grid may see a torque peak between the samples searched, by |tau''| dt^2 / 8
+        # at most: up to CHECK_TOLERANCE of its scale is reported (settings.limit_excess_check_grid),
+        # not refused
+        allowed = CHECK_TOLERANCE if grid is checked and grid is not problem else 0.0
+        if not (
+            on.feasible[0]
+            or (np.isfinite(on.energy[0]) and on.violation[0] <= 1e-12 and on.limit_violation[0] <= allowed)
+        ):
+            raise CapamanError(
+                f"{case_method}: its best trajectory is not feasible on {grid.samples} samples "
+                f"(E = {on.energy[0]:.6g}, bound violation {on.violation[0]:.3g} rad, limit "
+                f"violation {on.limit_violation[0]:.3g} of the bound's scale): no result"
+            )
+    if not (np.isfinite(check.f[0]) and np.isfinite(scores.objective[0])):
+        raise CapamanError(
+            f"{case_method}: f of eq. 13 = {check.f[0]} is not finite (weights K1 K2 = "
+            f"{problem.weights[0]:g} {problem.weights[1]:g}): no result"
+        )

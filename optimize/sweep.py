@@ -123,7 +123,8 @@ class _Cluster:
     :data:`WORKER_WAIT` seconds."""
 
     def __init__(self, client, address: str):
-        self.client, self.address, self.workerless_since = client, address, None
+        self.client, self.address = client, address
+        self.workerless_since: float | None = None  # time.monotonic() when the last worker left
 
     def workers(self) -> int:
         try:
@@ -265,21 +266,22 @@ def run_sweep(
                     progress(done, len(jobs), job, results[-1])
             return results
         futures = {executor.submit(run_job, job): i for i, job in enumerate(jobs)}
-        results, pending, done = [None] * len(jobs), set(futures), 0
+        saved: dict[int, dict] = {}  # job index -> its result, as the jobs finish
+        pending, done = set(futures), 0
         cluster = getattr(executor, "cluster", None)
         try:
             while pending:
                 finished, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
                 for future in finished:
                     i = futures[future]
-                    results[i] = _save(jobs[i], _result(future, jobs[i]))
+                    saved[i] = _save(jobs[i], _result(future, jobs[i]))
                     done += 1
                     if progress is not None:
-                        progress(done, len(jobs), jobs[i], results[i])
+                        progress(done, len(jobs), jobs[i], saved[i])
                 if not finished and cluster is not None:
                     cluster.check()
         except BaseException:
             for future in futures:
                 future.cancel()
             raise
-    return results
+    return [saved[i] for i in range(len(jobs))]
