@@ -1,18 +1,24 @@
 """The energy-time Pareto front that the paper only samples with two weight pairs.
 
-* epsilon-constraint: the minimum energy at fixed duration over a grid of durations, each a
-  shape optimisation (SLSQP on the reduced parameterisation, N_p = 8 by default, with
-  central-difference gradients and the angle bounds as linear constraints; not the slsqp of
-  ``optimize.methods``, which climbs the ladder to N_p = 80 with exact gradients) warm-started
-  from the previous duration's optimum;
-* NSGA-II (pymoo) on (E / E0, T / T0) with the angle bounds as a constraint, for comparison;
-* the hypervolume of each front on the normalised objectives (E / E0, T / T0) with the fixed
-  reference point ``REFERENCE_POINT`` = (2, 4): points beyond it do not count.
+* epsilon-constraint (:func:`epsilon_constraint`): the minimum energy at each duration of a grid,
+  shortest first. At each, the duration gene is held at T / T0 and SciPy's SLSQP moves the shape
+  genes of an N_p = 8 spline (``REDUCED_POINTS``), minimising the penalised objective of
+  :meth:`~optimize.tracker.Tracker.penalised_f` (the robot's limits and the angle bounds
+  penalised) with central-difference gradients (one batch of 2n + 1 evaluations,
+  :func:`~optimize.methods.finite_difference_gradient`) and the angle bounds also as linear
+  inequality constraints, started from the previous duration's optimum; a result that is not
+  feasible is replaced by that start. A budget is shared equally between the durations.
+* NSGA-II (pymoo, :func:`nsga2`) on (E / E0, T / T0), the angle bounds and the robot's limits as
+  its two constraints, its first population the initial trajectory time-scaled over the duration
+  range and random candidates.
+* the hypervolume of each front and of the time-scaling curve on the normalised objectives
+  (E / E0, T / T0) with the fixed reference point ``REFERENCE_POINT`` = (2, 4): points beyond it
+  do not count.
 
 Every point of both fronts, the time-scaling curve and E0 are reported on the check grid, 20
 times finer than the one the optimisers search on (``optimize.problem``, "The check grid"): on
 its own grid the front's long-duration minima lie below the work against gravity, a strict lower
-bound.
+bound. The fronts' plot is ``validate.plots.plot_front``.
 """
 
 from __future__ import annotations
@@ -25,7 +31,6 @@ from scipy.optimize import minimize
 
 from capaman_sim.cases import CASE_DIR
 from capaman_sim.errors import CapamanError
-from capaman_sim.fileio import save_figure
 
 from .ladder import REDUCED_POINTS
 from .methods import check_seed, finite_difference_gradient, run_budget
@@ -95,52 +100,15 @@ def epsilon_constraint(
     )
     share = None if budget is None else _front_budget(problem, durations, budget) // len(durations)
     tracker = Tracker(problem, 10**9, f"pareto {case.name}")
-    G, g = problem.linear_bound_constraints()
-    shape_bounds = list(zip(problem.xl[:-1], problem.xu[:-1], strict=True))
     start = time.perf_counter()
     shape = problem.initial_x()[:-1]
     energies, genes = [], []
-    # one SLSQP iteration costs a gradient: 2 n + 1 evaluations of the n shape genes
-    iterations = 200 if share is None else share // (2 * len(shape) + 1)
     for k, T in enumerate(durations):
         if progress is not None:
             progress(k, len(durations), f"duration {k + 1} of {len(durations)}, T = {T:g} s")
-        ratio = T / problem.T0  # the duration gene, T / T0, held fixed
-        spent, best = tracker.evaluations, {"f": np.inf, "shape": shape}
-
-        def energy_at_fixed_duration(shapes, spent=spent, best=best, ratio=ratio):
-            if share is not None and tracker.evaluations + len(shapes) > spent + share:
-                raise _DurationSpent
-            f = tracker.penalised_f(np.column_stack([shapes, np.full(len(shapes), ratio)]))
-            i = int(np.argmin(f))
-            if f[i] < best["f"]:
-                best.update(f=f[i], shape=shapes[i].copy())
-            return f
-
-        constraint = {
-            "type": "ineq",
-            "fun": lambda s, ratio=ratio: G[:, :-1] @ s + G[:, -1] * ratio + g,
-            "jac": lambda s: G[:, :-1],
-        }
-        try:
-            found = minimize(
-                lambda s: finite_difference_gradient(energy_at_fixed_duration, s),
-                shape,
-                jac=True,
-                method="SLSQP",
-                bounds=shape_bounds,
-                constraints=[constraint],
-                options={"maxiter": iterations, "ftol": 1e-10},
-            ).x
-        except _DurationSpent:
-            found = best["shape"]
-        candidate = np.append(found, ratio)
-        scores = problem.evaluate(candidate[None])
-        if not scores.feasible[0]:  # keep the warm start rather than an infeasible point
-            candidate = np.append(shape, ratio)
-            scores = problem.evaluate(candidate[None])
+        candidate, energy = _minimum_at_duration(tracker, shape, T / problem.T0, share)
         shape = candidate[:-1]
-        energies.append(float(scores.energy[0]))
+        energies.append(energy)
         genes.append(candidate.tolist())
     checked = problem.checked()  # every point scored again, E0 too, on the check grid
     return {
@@ -155,6 +123,48 @@ def epsilon_constraint(
         "samples": checked.samples,
         "search": {"samples": problem.samples, "E": energies, "E0": problem.E0},
     }
+
+
+def _minimum_at_duration(tracker: Tracker, shape, ratio: float, share: int | None) -> tuple[np.ndarray, float]:
+    """One point of the epsilon-constraint front: SLSQP on the shape genes of ``tracker``'s
+    problem from ``shape``, the duration gene held at ``ratio`` (T / T0), spending at most
+    ``share`` evaluations (None: up to 200 iterations). Returns the genes (shape and ratio) and
+    their energy (J) on the optimiser's grid; a result that is not feasible gives way to the
+    start ``shape``."""
+    problem = tracker.problem
+    G, g = problem.linear_bound_constraints()
+    # one SLSQP iteration costs a gradient: 2 n + 1 evaluations of the n shape genes
+    iterations = 200 if share is None else share // (2 * len(shape) + 1)
+    spent, best = tracker.evaluations, {"f": np.inf, "shape": shape}
+
+    def energy_at_fixed_duration(shapes):
+        if share is not None and tracker.evaluations + len(shapes) > spent + share:
+            raise _DurationSpent
+        f = tracker.penalised_f(np.column_stack([shapes, np.full(len(shapes), ratio)]))
+        i = int(np.argmin(f))
+        if f[i] < best["f"]:
+            best.update(f=f[i], shape=shapes[i].copy())
+        return f
+
+    constraint = {"type": "ineq", "fun": lambda s: G[:, :-1] @ s + G[:, -1] * ratio + g, "jac": lambda s: G[:, :-1]}
+    try:
+        found = minimize(
+            lambda s: finite_difference_gradient(energy_at_fixed_duration, s),
+            shape,
+            jac=True,
+            method="SLSQP",
+            bounds=list(zip(problem.xl[:-1], problem.xu[:-1], strict=True)),
+            constraints=[constraint],
+            options={"maxiter": iterations, "ftol": 1e-10},
+        ).x
+    except _DurationSpent:
+        found = best["shape"]
+    candidate = np.append(found, ratio)
+    scores = problem.evaluate(candidate[None])
+    if not scores.feasible[0]:  # keep the warm start rather than an infeasible point
+        candidate = np.append(shape, ratio)
+        scores = problem.evaluate(candidate[None])
+    return candidate, float(scores.energy[0])
 
 
 def _front_budget(problem: TrajectoryProblem, durations, budget) -> int:
@@ -201,7 +211,7 @@ def nsga2(
         limits=limits,
     )
     rng = np.random.default_rng(seed)
-    seeded = np.stack([problem.initial_x(T) for T in np.geomspace(*T_bounds, pop_size // 2)])
+    seeded = np.stack([problem.initial_x(T) for T in np.geomspace(T_bounds[0], T_bounds[1], pop_size // 2)])
     random = problem.xl + rng.random((pop_size - len(seeded), problem.n_var)) * (problem.xu - problem.xl)
     start = time.perf_counter()
     result = pymoo_minimize(
@@ -283,18 +293,12 @@ def pareto_study(
         progress=shifted,
         limits=limits,
     )
-    scaling_problem = TrajectoryProblem(
-        params,
-        case,
-        samples=samples,
-        measure=measure,
-        weights=(1.0, 0.0),
-        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001),
-        limits=limits,
-    )
-    scaled = scaling_problem.checked().evaluate(np.stack([scaling_problem.initial_x(T) for T in durations]))
+    scaled, limits_document = _time_scaling(params, case, measure, samples, durations, limits)
     E0, T0 = eps["E0"], eps["T0"]
-    normalise = lambda T, E: np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])  # noqa: E731
+
+    def normalise(T, E) -> np.ndarray:
+        return np.column_stack([np.asarray(E) / E0, np.asarray(T) / T0])
+
     return {
         "case": case.number,
         "case_key": case.key,
@@ -305,61 +309,30 @@ def pareto_study(
         "reference_point": list(REFERENCE_POINT),
         "epsilon_constraint": eps,
         "nsga2": front,
-        "limits": scaling_problem.limits.to_json(),
-        "time_scaling": {"T": list(map(float, durations)), "E": scaled.energy.tolist()},
+        "limits": limits_document,
+        "time_scaling": {"T": list(map(float, durations)), "E": scaled.tolist()},
         "hypervolume": {
             "epsilon_constraint": hypervolume(normalise(eps["T"], eps["E"])),
             "nsga2": hypervolume(normalise(front["T"], front["E"])),
-            "time_scaling": hypervolume(normalise(durations, scaled.energy)),
+            "time_scaling": hypervolume(normalise(durations, scaled)),
         },
     }
 
 
-FIGURE_RC = {"font.size": 10, "legend.fontsize": 8.5, "svg.fonttype": "none"}
-
-
-def plot_front(path, study: dict, case, marks: dict) -> list:
-    """:func:`front_figure` as a PNG at 200 dpi to ``path`` and an SVG beside it."""
-    import matplotlib as mpl
-
-    fig = front_figure(study, case, marks)
-    png = Path(path)
-    with mpl.rc_context(FIGURE_RC):
-        save_figure(fig, png, dpi=200)
-        save_figure(fig, png.with_suffix(".svg"))
-    return [png, png.with_suffix(".svg")]
-
-
-def front_figure(study: dict, case, marks: dict):
-    """E against T on log-log axes with plain tick labels: both fronts, the time-scaling curve,
-    and ``marks`` {label: (T, E)}."""
-    import matplotlib as mpl
-    from matplotlib.figure import Figure  # no pyplot: nothing global changes
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    with mpl.rc_context(FIGURE_RC):
-        fig = Figure(figsize=(7.5, 5.6), layout="constrained")
-        ax = fig.subplots()
-        eps, front, scaled = study["epsilon_constraint"], study["nsga2"], study["time_scaling"]
-        ax.plot(scaled["T"], scaled["E"], "-", color="0.55", lw=1.5, label="initial shape, time-scaled")
-        ax.plot(eps["T"], eps["E"], "o-", color="tab:blue", lw=1.5, label="epsilon-constraint (min E at fixed T)")
-        ax.plot(front["T"], front["E"], "x", color="tab:orange", ms=6, label="NSGA-II")
-        styles = iter(["ks", "r^", "mv", "g*", "cD", "yP"])
-        for label, (T, E) in marks.items():
-            ax.plot([T], [E], next(styles), markersize=9, label=label)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        for axis in (ax.xaxis, ax.yaxis):  # ticks at 1, 2, 5 x 10^k labelled 0.2, 0.5, 1, 2
-            axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-            axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
-            axis.set_minor_formatter(NullFormatter())
-        ax.set_xlabel("duration T (s)")
-        ax.set_ylabel(f"{study['measure']} energy E (J)")
-        ax.set_title(f"{case.name}: energy-time trade-off")
-        ax.grid(True, which="major", lw=0.4, alpha=0.6)
-        ax.grid(True, which="minor", lw=0.3, alpha=0.25)
-        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, frameon=False)
-    return fig
+def _time_scaling(params, case, measure, samples, durations, limits) -> tuple[np.ndarray, dict]:
+    """The energies (J, on the check grid) of the case's initial trajectory time-scaled to each
+    of ``durations`` (s), and the limits (:meth:`~optimize.limits.Limits.to_json`) it is held to."""
+    problem = TrajectoryProblem(
+        params,
+        case,
+        samples=samples,
+        measure=measure,
+        weights=(1.0, 0.0),
+        T_bounds=(min(durations) * 0.999, max(max(durations), case.T0) * 1.001),
+        limits=limits,
+    )
+    scaled = problem.checked().evaluate(np.stack([problem.initial_x(T) for T in durations]))
+    return scaled.energy, problem.limits.to_json()
 
 
 PARTNER_CASES = {1: 4, 4: 1, 2: 5, 5: 2}  # the same motion with the other weight pair

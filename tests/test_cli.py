@@ -345,12 +345,12 @@ def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsy
 
 
 def test_the_exit_status_follows_all_passed_not_the_lines_that_name_failures(capsys, monkeypatch):
-    """A figure held to a tolerance but missing from the list that names failing figures (as one
-    outside FIGURE_LABELS was) still makes the status 1."""
+    """A metric held to a tolerance but missing from the list that names failing metrics (as one
+    outside METRIC_LABELS was) still makes the status 1."""
     from capaman.cli import EXIT_FIGURE, _verdict_status
-    from validate import verdict
+    from validate import presentation, verdict
 
-    monkeypatch.setattr(verdict, "failure_lines", lambda v: [])  # a display list that misses the figure
+    monkeypatch.setattr(presentation, "failure_lines", lambda v: [])  # a display list that misses the figure
     failing = verdict.Verdict({"unlabelled_figure": 2.0, "fine": 0.1}, {"unlabelled_figure": 1.0, "fine": 1.0})
     assert not failing.all_passed
     assert _verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0}), failing]) == EXIT_FIGURE

@@ -320,7 +320,8 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
     from capaman_sim.recording.logs import replay_log
     from capaman_sim.simulation.replay import ReplaySettings
     from capaman_sim.trajectory import CubicBSplineTrajectory
-    from validate.verdict import log_start_window, recorded_torque_agreement, summarise
+    from validate.log_metrics import log_start_window, recorded_torque_agreement
+    from validate.verdict import summarise
 
     trajectory = (
         CubicBSplineTrajectory.from_points(np.full((3, 8), np.radians(90.0)), 0.05)
@@ -331,9 +332,9 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
     log = replay_log(tmp_path / "run.mcap", model, default_model_path().read_text(), trajectory, settings)
     verdict = summarise(replay_trajectory(model, params, trajectory, settings, open_loop=False, recorder=log.recording))
     recorded = open_replay_log(tmp_path / "run.mcap")
-    assert log_start_window(recorded) == verdict.figures["start_window"]
+    assert log_start_window(recorded) == verdict.metrics["start_window"]
     played = recorded_torque_agreement(recorded, log_start_window(recorded))
-    figures = verdict.figures
+    figures = verdict.metrics
     assert played == pytest.approx(
         {
             "rms_rel_sim_vs_analytic": figures["feedback_rms_rel"],

@@ -9,8 +9,9 @@ from capaman_sim.model import DEFAULT_MODEL_PATH
 
 pytest.importorskip("pinocchio")
 
+from validate.metrics import max_rel  # noqa: E402
 from validate.pinocchio_check import pinocchio_model, pinocchio_torques  # noqa: E402
-from validate.verdict import PINOCCHIO_TOLERANCE, max_rel  # noqa: E402
+from validate.verdict import PINOCCHIO_TOLERANCE  # noqa: E402
 
 
 def test_pinocchio_reads_the_whole_machine(model, params):

@@ -1,4 +1,4 @@
-"""Figures a reviewer accepts: a straight path drawn straight with equal scales on the three
+"""Plots a reviewer accepts: a straight path drawn straight with equal scales on the three
 axes, no curve hidden under another without the legend saying so, a first-order reference slope
 and readable ticks on the convergence plot, plain Pareto ticks, PNG at >= 150 dpi with an SVG
 beside it."""
@@ -8,12 +8,13 @@ import pytest
 from PIL import Image
 
 from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
-from optimize.pareto import front_figure, plot_front
-from validate.figures import (
+from validate.plots import (
     convergence_figure,
     crank_angles_figure,
+    front_figure,
     platform_path_figure,
     plot_crank_angles,
+    plot_front,
     torques_figure,
 )
 

@@ -31,7 +31,8 @@ def test_the_python_snippets_run(tmp_path, monkeypatch, capsys):
     printed = capsys.readouterr().out.splitlines()
     # the verdict printed passes, and its figure is the one the log the snippet wrote gives back
     # (read from the MCAP file, as `capaman play` reports it)
-    from validate.verdict import TOLERANCES, log_start_window, recorded_torque_agreement
+    from validate.log_metrics import log_start_window, recorded_torque_agreement
+    from validate.verdict import TOLERANCES
 
     passed, figure = printed[1].split()
     recorded = namespace["recorded"]

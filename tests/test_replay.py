@@ -27,8 +27,10 @@ from capaman_sim.simulation.replay import (
 from capaman_sim.simulation.servo import start_jump, start_window, timestep_limit
 from capaman_sim.trajectory import CubicBSplineTrajectory, rest_to_rest_points
 from cli_run import one_line_error
+from validate.metrics import rms
+from validate.presentation import METRIC_LABELS, failed_metrics
 from validate.report import run_validation
-from validate.verdict import FIGURE_LABELS, TOLERANCES, check_outlasts_window, rms, summarise
+from validate.verdict import TOLERANCES, check_outlasts_window, summarise
 
 
 @pytest.fixture(scope="module")
@@ -44,26 +46,26 @@ def summary(comparison):
 
 def test_inverse_replay_agrees_to_round_off(summary):
     # same physics, independent code paths: MuJoCo's M qacc + bias, split by the loop Jacobian
-    assert summary.figures["inverse_max_rel"] <= TOLERANCES["inverse_max_rel"]
-    assert summary.figures["inverse_loop_violation"] < 1e-12
+    assert summary.metrics["inverse_max_rel"] <= TOLERANCES["inverse_max_rel"]
+    assert summary.metrics["inverse_loop_violation"] < 1e-12
 
 
 @pytest.mark.parametrize("figure", sorted(TOLERANCES))
 def test_replay_figures_within_tolerance(summary, figure):
-    assert summary.figures[figure] <= TOLERANCES[figure], summary.figures[figure]
+    assert summary.metrics[figure] <= TOLERANCES[figure], summary.metrics[figure]
 
 
 @pytest.mark.parametrize("figure", ["inverse_max_rel", "feedforward_rms_rel", "feedforward_energy_rel"])
 def test_round_off_and_integration_error_are_held_at_about_a_hundred_times_what_they_measure(summary, figure):
     # case 1 measures 8.5e-16, 2.3e-5 and 3.1e-5 (118, 43 and 32 times within the tolerances);
     # a tolerance loosened beyond 300 times would hold nothing these figures could show
-    assert 10 <= TOLERANCES[figure] / summary.figures[figure] <= 300, summary.figures[figure]
+    assert 10 <= TOLERANCES[figure] / summary.metrics[figure] <= 300, summary.metrics[figure]
 
 
 def test_each_figure_says_something_no_other_says(summary):
     # a figure equal to another by construction (the feed-forward "correction", ff.tau minus the
     # plan's torque fed forward, was feedforward_rms_rel again, to the bit) adds a row, not a fact
-    shown = {key: summary.figures[key] for key, _, _ in FIGURE_LABELS if key in summary.figures}
+    shown = {key: summary.metrics[key] for key, _, _ in METRIC_LABELS if key in summary.metrics}
     assert len(set(shown.values())) == len(shown), shown
 
 
@@ -83,7 +85,7 @@ def test_feedback_torques_are_the_machines_own_not_zero(comparison, summary):
     # what the servo applies is the torque the motion needs: its RMS is the analytic RMS (to the
     # 1 % of the feedback figure) and far from zero, and the mean power it delivers is the plan's
     fb, plan = comparison.feedback, comparison.plan
-    assert summary.figures["rms_tau_analytic"] > 0.1
+    assert summary.metrics["rms_tau_analytic"] > 0.1
     assert rms(fb.tau) == pytest.approx(rms(plan.tau), rel=1e-2)
     np.testing.assert_allclose(
         np.mean(fb.tau * fb.alpha_dot, axis=0),
@@ -212,8 +214,8 @@ def test_a_trajectory_that_holds_still_passes_on_absolute_floors(model, params):
     # |tau| ~ 1e-17 N m: without the floors a relative figure divides round-off by round-off
     hold = CubicBSplineTrajectory.from_points(np.full((3, 8), np.radians(90.0)), 0.05)
     verdict = summarise(replay_trajectory(model, params, hold))
-    assert verdict.figures["rms_tau_analytic"] < 1e-12 and verdict.all_passed, verdict.failed
-    assert verdict.figures["start_window"] == 0.0
+    assert verdict.metrics["rms_tau_analytic"] < 1e-12 and verdict.all_passed, failed_metrics(verdict)
+    assert verdict.metrics["start_window"] == 0.0
 
 
 def test_mjcf_acceleration_is_the_derivative_of_the_mjcf_velocity(params, cases):
@@ -299,7 +301,7 @@ def test_a_motion_shorter_than_the_start_window_is_refused_in_one_line(model, pa
     with pytest.raises(CapamanError, match=r"ends before the start window of 10\.1 ms the replay settings impose"):
         summarise(imposed)
     assert (
-        summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).figures["start_window"] == 0.01
+        summarise(replace(replays, settings=replace(replays.settings, transient=0.01))).metrics["start_window"] == 0.01
     )
     assert main(["replay", "1", "--T", "0.01"]) == 2
     err = capsys.readouterr().err

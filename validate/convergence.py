@@ -1,11 +1,11 @@
 """The timestep convergence study of the replays: a table of its own, never part of a verdict.
 
 Each trajectory is replayed at timesteps of 1, 0.5 and 0.25 ms and at two loop time constants
-(the model's and twice it), feed-forward and feedback alone, with the verdict's own figures
-(``validate.verdict``: the feed-forward RMS torque difference over the whole motion, the
-feedback-alone one after its start window, the feedback-alone power balance, the loop
+(the model's and twice it), feed-forward and feedback alone, with the verdict's own metrics
+(``validate.metrics``, ``validate.verdict``: the feed-forward RMS torque difference over the whole
+motion, the feedback-alone one after its start window, the feedback-alone power balance, the loop
 violation). The feed-forward difference is numerical: it shrinks with the timestep. The table
-shows at which timestep each figure is within its tolerance; a timestep too large for a servo
+shows at which timestep each metric is within its tolerance; a timestep too large for a servo
 (:func:`capaman_sim.simulation.servo.check_timestep`) is reported as refused, with the largest
 timestep the servo allows.
 """
@@ -15,24 +15,25 @@ from __future__ import annotations
 import numpy as np
 
 from capaman_sim.errors import CapamanError
-from capaman_sim.simulation.replay import SimulationDiverged, dynamic_replay, plan_simulation
+from capaman_sim.simulation.replay import PlannedMotion, SimulationDiverged, dynamic_replay, plan_simulation
 
-from .verdict import ENERGY_FLOOR, TOLERANCES, TORQUE_FLOOR, after_window, derived_window, power_balance, rms, rms_rel
+from .metrics import ENERGY_FLOOR, TORQUE_FLOOR, power_balance, rms_rel
+from .verdict import TOLERANCES, after_window, feedback_start_window
 
 TIMESTEPS = (0.001, 0.0005, 0.00025)
-FIGURES = {
+METRICS = {  # per mode, the held metrics of the study (the first is its row's rms_rel)
     "feedforward": ("feedforward_rms_rel",),
     "feedback": ("feedback_rms_rel", "feedback_power_balance_rel", "feedback_loop_violation"),
 }
 
 
 def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts=None) -> list[dict]:
-    """Rows of replay figures per (loop time constant, timestep, mode), each with ``passes``:
-    which of the verdict's figures are within their tolerance at that timestep."""
+    """Rows of replay metrics per (loop time constant, timestep, mode), each with ``passes``:
+    which of the verdict's metrics are within their tolerance at that timestep."""
     base = float(model.eq_solref[0, 0])
     timeconsts = timeconsts or (base, 2 * base)
     torque_floor, energy_floor = TORQUE_FLOOR * params.torque_scale, ENERGY_FLOOR * params.torque_scale
-    plans = {}
+    plans: dict[float, PlannedMotion] = {}
     rows = []
     for tc in timeconsts:
         for dt in timesteps:
@@ -51,21 +52,21 @@ def convergence_study(model, params, trajectory, timesteps=TIMESTEPS, timeconsts
                     continue
                 loop = float(np.max(run.loop_violation))
                 if mode == "feedforward":
-                    figures = {"feedforward_rms_rel": rms_rel(run.tau, plan.tau, floor=torque_floor)}
+                    metrics = {"feedforward_rms_rel": rms_rel(run.tau, plan.tau, floor=torque_floor)}
                 else:
-                    window = derived_window(params, trajectory, rms(plan.tau), run.gains)
+                    window = feedback_start_window(params, trajectory, plan.tau, run.gains)
                     after = after_window(plan.t, window, float(trajectory.duration))
-                    figures = {
+                    metrics = {
                         "feedback_rms_rel": rms_rel(run.tau, plan.tau, after, torque_floor),
                         "feedback_power_balance_rel": power_balance(run, energy_floor),
                         "feedback_loop_violation": loop,
                     }
                 row.update(
-                    figures,
-                    rms_rel=figures[FIGURES[mode][0]],
+                    metrics,
+                    rms_rel=metrics[METRICS[mode][0]],
                     loop_violation=loop,
                     tracking=float(np.max(np.abs(run.alpha - plan.alpha))),
-                    passes={key: bool(figures[key] <= TOLERANCES[key]) for key in FIGURES[mode]},
+                    passes={key: bool(metrics[key] <= TOLERANCES[key]) for key in METRICS[mode]},
                 )
                 rows.append(row)
     return rows

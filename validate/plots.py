@@ -1,6 +1,8 @@
-"""Figures of the validation and the reproduction, at publication quality: crank angles against
+"""Plots of the validation and the reproduction, at publication quality: crank angles against
 time (the paper's Fig. 3, 5, 6, 8, 9), the platform centre's path in 3D (Fig. 4, 7), analytic
-against simulated torques, and the timestep convergence.
+against simulated torques, the timestep convergence and the energy-time fronts. (The numbers a
+verdict holds are its metrics, ``validate.metrics``; "plot" and "figure" here mean a matplotlib
+figure.)
 
 Drawn with matplotlib's object-oriented API (:class:`matplotlib.figure.Figure`), which needs no
 pyplot and no backend selection: nothing here changes matplotlib's global state (the font sizes
@@ -16,23 +18,28 @@ What a reader can trust:
 * 3D paths have equal scales on x, y and z (a millimetre is as long on every axis); a
   coordinate that varies only by round-off (below 1e-9 of the path's size) is drawn constant,
   so a straight line is drawn as one;
-* the convergence plot has a first-order reference slope and its ticks at the timesteps.
+* the convergence plot has a first-order reference slope and its ticks at the timesteps;
+* the fronts' log axes have plain tick labels (0.2, 0.5, 1, 2).
 """
 
 from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from capaman_sim import fileio
 from capaman_sim.kinematics import forward_kinematics
 
+if TYPE_CHECKING:  # matplotlib is imported where a plot is drawn, never on import
+    from matplotlib.typing import RcKeyType
+
 DPI = 200
 COINCIDENT = 1e-2  # of the data's range, about a line's width: closer, one curve would hide another
 ROUND_OFF = 1e-9  # of the data's range: a coordinate varying less is constant, curves closer are identical
-RC = {
+RC: dict[RcKeyType, Any] = {
     "font.size": 10,
     "axes.titlesize": 11,
     "axes.labelsize": 10,
@@ -41,6 +48,7 @@ RC = {
     "ytick.labelsize": 9,
     "svg.fonttype": "none",
 }
+FRONT_RC: dict[RcKeyType, Any] = {"font.size": 10, "legend.fontsize": 8.5, "svg.fonttype": "none"}
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 DASHES = ((0, (5, 4)), (4, (2, 4)), (0, (1, 2)))
 
@@ -66,14 +74,19 @@ def styled(function):
     return wrapper
 
 
-@styled
-def save_figure(fig, path) -> list[Path]:
-    """``fig`` as a PNG at :data:`DPI` to ``path`` and as an SVG beside it; returns both paths."""
-    png = Path(path)
-    fileio.save_figure(fig, png, dpi=DPI)  # atomically: a previous figure is never lost
-    svg = png.with_suffix(".svg")
+def png_and_svg(fig, path) -> list[Path]:
+    """``fig`` as a PNG at :data:`DPI` to ``path`` and as an SVG beside it, each written
+    atomically (a previous file is never lost); returns both paths."""
+    png, svg = Path(path), Path(path).with_suffix(".svg")
+    fileio.save_figure(fig, png, dpi=DPI)
     fileio.save_figure(fig, svg)
     return [png, svg]
+
+
+@styled
+def save_figure(fig, path) -> list[Path]:
+    """:func:`png_and_svg` inside ``rc_context(RC)``, the context this module's plots are drawn in."""
+    return png_and_svg(fig, path)
 
 
 def plain(value, _position=None) -> str:
@@ -137,7 +150,9 @@ def curve_styles(
     ranges = np.ptp(np.vstack(data), axis=0)
     scale = np.where(ranges > 0, ranges, 1.0) if per_column else max(float(ranges.max()), 1e-300)
     scaled = [d / scale for d in data]
-    owners, out, repeats = [], [], {}
+    owners: list[int] = []
+    out: list[tuple[dict, str]] = []
+    repeats: dict[int, int] = {}
     for i, (label, curve) in enumerate(zip(labels, scaled, strict=True)):
         gap = {j: distance(scaled[j], curve) for j in range(i) if owners[j] == j}
         owner = next((j for j, g in gap.items() if g <= COINCIDENT), i)
@@ -371,4 +386,43 @@ def convergence_figure(rows):
         ax.set_title(title)
         ax.grid(True, which="major", lw=0.4, alpha=0.6)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=2, frameon=False)
+    return fig
+
+
+def plot_front(path, study: dict, case, marks: dict) -> list[Path]:
+    """:func:`front_figure` saved to ``path`` (PNG) and beside it (SVG), in its
+    ``rc_context(FRONT_RC)``."""
+    import matplotlib as mpl
+
+    fig = front_figure(study, case, marks)
+    with mpl.rc_context(FRONT_RC):
+        return png_and_svg(fig, path)
+
+
+def front_figure(study: dict, case, marks: dict):
+    """E against T on log-log axes with plain tick labels of a
+    :func:`~optimize.pareto.pareto_study` document ``study``: both fronts, the time-scaling
+    curve, and ``marks`` {label: (T s, E J)} (:func:`~optimize.pareto.front_marks`)."""
+    import matplotlib as mpl
+
+    with mpl.rc_context(FRONT_RC):
+        fig = new_figure(figsize=(7.5, 5.6), layout="constrained")
+        ax = fig.subplots()
+        eps, front, scaled = study["epsilon_constraint"], study["nsga2"], study["time_scaling"]
+        ax.plot(scaled["T"], scaled["E"], "-", color="0.55", lw=1.5, label="initial shape, time-scaled")
+        ax.plot(eps["T"], eps["E"], "o-", color="tab:blue", lw=1.5, label="epsilon-constraint (min E at fixed T)")
+        ax.plot(front["T"], front["E"], "x", color="tab:orange", ms=6, label="NSGA-II")
+        styles = iter(["ks", "r^", "mv", "g*", "cD", "yP"])
+        for label, (T, E) in marks.items():
+            ax.plot([T], [E], next(styles), markersize=9, label=label)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):  # ticks at 1, 2, 5 x 10^k labelled 0.2, 0.5, 1, 2
+            log_ticks(axis)
+        ax.set_xlabel("duration T (s)")
+        ax.set_ylabel(f"{study['measure']} energy E (J)")
+        ax.set_title(f"{case.name}: energy-time trade-off")
+        ax.grid(True, which="major", lw=0.4, alpha=0.6)
+        ax.grid(True, which="minor", lw=0.3, alpha=0.25)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, frameon=False)
     return fig
