@@ -3,6 +3,7 @@ axes, no curve hidden under another without the legend saying so, a first-order 
 and readable ticks on the convergence plot, plain Pareto ticks, PNG at >= 150 dpi with an SVG
 beside it."""
 
+import matplotlib as mpl
 import numpy as np
 import pytest
 from PIL import Image
@@ -15,6 +16,7 @@ from validate.plots import (
     platform_path_figure,
     plot_crank_angles,
     plot_front,
+    save_figure,
     torques_figure,
 )
 
@@ -137,3 +139,24 @@ def test_figures_are_written_at_200_dpi_with_an_svg_beside(tmp_path, cases):
     }
     front = plot_front(tmp_path / "front.png", study, case, {})
     assert front[1].is_file() and round(Image.open(front[0]).info["dpi"][0]) == 200
+
+
+def test_the_svg_is_drawn_with_the_layout_of_the_png(tmp_path, cases):
+    """Constrained layout runs once per figure, for the PNG (laying out again for the SVG costs as
+    much as drawing it); the SVG keeps the axes where the PNG has them, and the figure keeps its
+    layout engine."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    from capaman_sim import fileio
+    from validate.plots import DPI, RC
+
+    case = cases[0]
+    shown = {"initial": case.initial_trajectory()}
+    both = crank_angles_figure(case, shown)
+    plot_path = tmp_path / "angles.png"
+    save_figure(both, plot_path)  # the PNG, then the SVG
+    png_only = crank_angles_figure(case, shown)
+    with mpl.rc_context(RC):
+        fileio.save_figure(png_only, tmp_path / "png_only.png", dpi=DPI)
+    assert [ax.get_position().bounds for ax in both.axes] == [ax.get_position().bounds for ax in png_only.axes]
+    assert isinstance(both.get_layout_engine(), ConstrainedLayoutEngine)

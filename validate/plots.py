@@ -7,7 +7,8 @@ figure.)
 Drawn with matplotlib's object-oriented API (:class:`matplotlib.figure.Figure`), which needs no
 pyplot and no backend selection: nothing here changes matplotlib's global state (the font sizes
 are set in an ``rc_context`` around each figure). Every figure is written as a PNG at
-:data:`DPI` and as an SVG beside it (same name, ``.svg``).
+:data:`DPI` and as an SVG beside it (same name, ``.svg``), both with the one layout the PNG
+computed (:func:`save_figure`).
 
 What a reader can trust:
 
@@ -76,10 +77,18 @@ def styled(function):
 
 def png_and_svg(fig, path) -> list[Path]:
     """``fig`` as a PNG at :data:`DPI` to ``path`` and as an SVG beside it, each written
-    atomically (a previous file is never lost); returns both paths."""
+    atomically (a previous file is never lost); returns both paths. A layout engine (constrained
+    layout) lays the figure out once, for the PNG: the SVG is drawn with that layout (the engine
+    is put back afterwards), since laying it out again at the SVG's 72 dpi costs as much as the
+    drawing and moves the axes by a fraction of a point."""
     png, svg = Path(path), Path(path).with_suffix(".svg")
     fileio.save_figure(fig, png, dpi=DPI)
-    fileio.save_figure(fig, svg)
+    engine = fig.get_layout_engine()
+    fig.set_layout_engine("none")  # keeps the axes where the PNG's layout put them
+    try:
+        fileio.save_figure(fig, svg)
+    finally:
+        fig.set_layout_engine(engine)
     return [png, svg]
 
 
