@@ -84,6 +84,9 @@ def png_and_svg(fig, path) -> list[Path]:
     png, svg = Path(path), Path(path).with_suffix(".svg")
     fileio.save_figure(fig, png, dpi=DPI)
     engine = fig.get_layout_engine()
+    if engine is None:  # a figure with manual margins: nothing to keep
+        fileio.save_figure(fig, svg)
+        return [png, svg]
     fig.set_layout_engine("none")  # keeps the axes where the PNG's layout put them
     try:
         fileio.save_figure(fig, svg)

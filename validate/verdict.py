@@ -25,12 +25,9 @@ optima the full ``capaman reproduce`` validates: SLSQP's at N_p = 80 under the r
 on "every optimum" (those and the rest-accel and calibrated optima of the full run).
 
 Open loop (the analytic torques alone): the max crank drift from the plan is reported, not held.
-The mechanism driven by torques alone is unstable here (its drift grows e-fold every 0.09 s): with
-the exact torques it drifts by 1.1e-5 to 7.3e-5 rad on the five optima (T 0.25-0.34 s) and 2.3e-7
-to 8.1e-7 rad on the initial trajectories of cases 1-3 (0.3 s), but 6.1e-4 and 1.4e-3 rad on those
-of cases 4 and 5 (1 s) and 0.67 rad on the path of cases 1 and 4 in 2 s: no fixed tolerance holds
-for every duration. Torques 1 % off drift by 0.09 rad and more within 0.3 s (``tests/test_replay.py``
-holds that on short motions).
+The mechanism driven by torques alone is unstable (its drift grows e-fold within a fraction of a
+second, ``docs/mujoco-model.md`` gives the measured drifts): no fixed tolerance holds for every
+duration. ``tests/test_replay.py`` holds that torques 1 % off drift far more on short motions.
 """
 
 from __future__ import annotations
