@@ -10,8 +10,9 @@ from capaman_sim.simulation.plan import plan_motion
 
 pytest.importorskip("pinocchio")
 
+from validate.metrics import max_rel  # noqa: E402
 from validate.pinocchio_check import pinocchio_model, pinocchio_torques  # noqa: E402
-from validate.verdict import PINOCCHIO_TOLERANCE, max_rel  # noqa: E402
+from validate.verdict import PINOCCHIO_TOLERANCE  # noqa: E402
 
 
 def pinocchio_at(path, params, trajectory, t):
