@@ -18,7 +18,8 @@ select_backend()  # MUJOCO_GL, before mujoco is imported
 import mujoco  # noqa: E402
 
 from capaman_sim.model import default_model_path, load_model  # noqa: E402
-from capaman_sim.recording.rendering import FrameRenderer, frame_fill, framed_camera, overlay  # noqa: E402
+from capaman_sim.recording.framing import framed_camera  # noqa: E402
+from capaman_sim.recording.rendering import DEFAULT_SIZE, FrameRenderer, frame_fill, overlay  # noqa: E402
 from capaman_sim.simulation.assembly import home_qpos  # noqa: E402
 
 
@@ -29,7 +30,7 @@ def main():
     model = load_model()
     qpos = home_qpos(model)
     trace = [[0.0, 0.0, 0.13], [0.0, 0.01, 0.135], [0.01, 0.02, 0.14]]
-    renderer = FrameRenderer(model, camera=framed_camera(model, qpos))
+    renderer = FrameRenderer(model, camera=framed_camera(model, qpos, DEFAULT_SIZE))
     renderer.render(qpos, trace)
     start = time.perf_counter()
     for _ in range(args.frames):

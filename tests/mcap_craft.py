@@ -9,7 +9,7 @@ import struct
 
 from mcap.writer import CompressionType, Writer
 
-from capaman_sim.recording.logs import read_log
+from capaman_sim.recording.log_reader import read_log
 
 CHUNK = 0x06
 

@@ -17,7 +17,8 @@ from mcap.decoder import DecoderFactory as _DecoderFactory
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
-from capaman_sim.recording.logs import ENERGY_FIELDS, JOINT_FIELDS, SCHEMAS, ReplayLog, replay_log
+from capaman_sim.recording.log_format import ENERGY_FIELDS, JOINT_FIELDS, SCHEMAS
+from capaman_sim.recording.logs import ReplayLog, replay_log
 from capaman_sim.recording.scene import PLANE_THICKNESS, plane_half_extent
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -14,7 +14,7 @@ import pytest
 
 from capaman.cli import main
 from capaman_sim.recording import playback
-from capaman_sim.recording.logs import read_log
+from capaman_sim.recording.log_reader import read_log
 from capaman_sim.recording.mcap_reader import LogCorrupt, LogTooLarge
 from capaman_sim.recording.portable_model import AttachedModelError, load_attached_model
 from mcap_craft import lie_about_chunk_size, replace_bytes, rewrite, top_records

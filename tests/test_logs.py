@@ -10,7 +10,8 @@ from mcap.reader import make_reader
 from scipy.integrate import cumulative_trapezoid
 
 from capaman.cli import main
-from capaman_sim.recording.logs import STEP_TOPICS, TOPICS, read_log
+from capaman_sim.recording.log_format import STEP_TOPICS, TOPICS
+from capaman_sim.recording.log_reader import read_log
 from capaman_sim.recording.playback import open_replay_log, resimulate
 from capaman_sim.simulation.assembly import mechanical_energy
 from capaman_sim.simulation.replay import replay_trajectory

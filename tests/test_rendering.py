@@ -10,15 +10,14 @@ import pytest
 from PIL import Image
 
 from capaman.cli import main
+from capaman_sim.recording.framing import framed_camera, robot_geoms
 from capaman_sim.recording.rendering import (
     FrameRenderer,
     default_speed,
     frame_fill,
     frame_indices,
-    framed_camera,
     overlay,
     render_states,
-    robot_geoms,
 )
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -131,3 +130,62 @@ def test_the_camera_frames_the_robot_with_all_three_legs_in_view(model, motion):
             g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{part}_{leg}")
             assert np.sum(ids == g) > 30, f"{part}_{leg} hidden"
     assert set(robot_geoms(model)) >= {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "platform")}
+
+
+def test_the_trace_passes_within_its_tolerance_of_every_frames_centre_with_few_capsules():
+    from capaman_sim.recording.rendering import trace_polylines
+
+    turn = np.linspace(0.0, 2.0, 150)  # a smooth path of 150 centres, 1 cm across, as a platform's
+    points = 0.01 * np.column_stack([np.cos(turn), np.sin(turn), 0.3 * turn**2])
+    tolerance = 7e-6  # 0.01 of a pixel at 640 x 480, where a pixel spans about 0.7 mm at the platform
+    polylines = trace_polylines(points, tolerance)
+    assert len(polylines) == len(points)
+    for k, line in enumerate(polylines):
+        assert line[0] == 0 and line[-1] == k and line == sorted(set(line))
+        drawn = points[line]
+        for p in points[: k + 1]:  # every centre up to frame k lies near a drawn segment
+            a, b = (drawn[:-1], drawn[1:]) if len(drawn) > 1 else (drawn, drawn)
+            ab = b - a
+            s = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0, 1)
+            assert np.min(np.linalg.norm(p - (a + s[:, None] * ab), axis=1)) <= tolerance * (1 + 1e-9)
+    assert len(polylines[-1]) < len(points) / 4  # and it takes far fewer capsules than frames
+
+
+def test_the_overlay_composites_the_boxes_as_a_whole_frame_composite_would():
+    """The reference: every box drawn on one frame-sized layer composited over the whole frame,
+    also where the boxes overlap (a small frame)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    rng = np.random.default_rng(1)
+    texts = ("case 1, slsqp optimum", "start (held)", "t = 0.000 s / 0.300 s", "x0.1 (10x slow motion)")
+    for width, height in ((320, 240), (64, 48), (20, 12)):
+        frame = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+        image = Image.fromarray(frame).convert("RGBA")
+        layer = Image.new("RGBA", image.size, (0, 0, 0, 0))
+        draw = ImageDraw.Draw(layer)
+        font, pad = ImageFont.load_default(size=max(10, round(0.042 * height))), max(3, round(0.012 * height))
+        for text, corner in zip(texts, ("tl", "tr", "bl", "br"), strict=True):
+            x0, y0, x1, y1 = draw.multiline_textbbox((0, 0), text, font=font)
+            x = pad if corner[1] == "l" else width - (x1 - x0) - 3 * pad
+            y = pad if corner[0] == "t" else height - (y1 - y0) - 3 * pad
+            box = [x, y, x + (x1 - x0) + 2 * pad, y + (y1 - y0) + 2 * pad]
+            draw.rounded_rectangle(box, radius=pad, fill=(0, 0, 0, 140))
+            draw.multiline_text((x + pad - x0, y + pad - y0), text, font=font, fill=(255, 255, 255, 255))
+        reference = np.asarray(Image.alpha_composite(image, layer).convert("RGB"))
+        np.testing.assert_array_equal(overlay(frame, *texts), reference)
+
+
+def test_the_camera_is_framed_on_the_hull_of_the_robot_as_on_all_its_points(model, motion):
+    from capaman_sim.recording.framing import _camera_axes, hull_vertices, projected_extent, robot_points
+
+    t, qpos = motion
+    points = robot_points(model, qpos[:: max(1, len(qpos) // 30)])
+    hull = hull_vertices(points)
+    assert 10 < len(hull) < len(points) / 20
+    camera = framed_camera(model, qpos, (320, 240))
+    fovy, forward = float(model.vis.global_.fovy), _camera_axes(camera.azimuth, camera.elevation)[0]
+    for distance in (camera.distance, 2 * camera.distance, 0.7 * camera.distance):
+        lookat = camera.lookat + 0.01 * forward
+        view = (lookat, distance, camera.azimuth, camera.elevation, fovy, 4 / 3)
+        for whole, of_hull in zip(projected_extent(points, *view), projected_extent(hull, *view), strict=True):
+            np.testing.assert_array_equal(whole, of_hull)

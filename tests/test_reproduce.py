@@ -9,7 +9,7 @@ import pytest
 from mcap.reader import make_reader
 
 from capaman.cli import main
-from capaman_sim.recording.logs import STEP_TOPICS, TOPICS
+from capaman_sim.recording.log_format import STEP_TOPICS, TOPICS
 from optimize import SEEDED_METHODS
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

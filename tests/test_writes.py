@@ -16,7 +16,8 @@ import pytest
 from capaman.cli import main
 from capaman_sim import fileio
 from capaman_sim.fileio import WriteError, atomic_path, atomic_write, check_writable, save_figure
-from capaman_sim.recording.logs import STATUS_NAME, read_log
+from capaman_sim.recording.log_format import STATUS_NAME
+from capaman_sim.recording.log_reader import read_log
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 ROOT = Path(__file__).resolve().parent.parent
@@ -399,7 +400,8 @@ def test_a_signal_in_the_middle_of_a_step_waits_for_the_block(tmp_path):
     # block is written whole first, so every per-step topic holds as many messages as the status counts
     from capaman_sim.fileio import Terminated
     from capaman_sim.model import default_model_path, load_model
-    from capaman_sim.recording.logs import ENERGY_FIELDS, JOINT_FIELDS, ReplayLog
+    from capaman_sim.recording.log_format import ENERGY_FIELDS, JOINT_FIELDS
+    from capaman_sim.recording.logs import ReplayLog
 
     class SignalOnRead(dict):
         """An energy block that sends this process SIGTERM when step 3's first value is read."""

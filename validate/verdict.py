@@ -505,7 +505,7 @@ def recorded_torque_agreement(log, transient: float) -> dict | None:
     model): the simulated against the analytic torque after ``transient`` seconds (None when no
     step lies after it) and over the whole run, the inverse replay against the analytic torque,
     and the largest loop violation (m); None without joint messages."""
-    from capaman_sim.recording.logs import LOOP_FIELD, NM_PER_M
+    from capaman_sim.recording.log_format import LOOP_FIELD, NM_PER_M
 
     joints = [m for _, m in log.messages.get("/capaman/joints", [])]
     if not joints:

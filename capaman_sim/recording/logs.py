@@ -1,47 +1,17 @@
-"""MCAP logs of replays, for Foxglove, and reading them back.
+"""Writing the MCAP log of a replay, for Foxglove (what it holds: :mod:`.log_format`).
 
-Written with ``foxglove-sdk`` (chunked, zstd-compressed, indexed, with chunk CRCs), read back
-with the independent ``mcap`` package. ``log_time`` is wall-clock time: the moment the recording
-opened, just before the run (metadata ``log_start_time_ns``), plus simulation time, so Foxglove's
-timeline shows when the run happened. Every JSON message also carries ``t``, the simulation time
-in seconds, so its series need no log time at all.
+Written with ``foxglove-sdk`` (chunked, zstd-compressed, indexed, with chunk CRCs) and read back
+by :mod:`.log_reader`. ``log_time`` is wall-clock time: the moment the recording opened, just
+before the run (metadata ``log_start_time_ns``), plus simulation time, so Foxglove's timeline
+shows when the run happened. Every JSON message also carries ``t``, the simulation time in
+seconds, so its series need no log time at all.
 
-Topics:
-
-* ``/scene`` -- ``foxglove.SceneUpdate``: every geom of the model as primitives locked to its
-  body's frame, kept until replaced; the whole scene at the first log time and again at every
-  /tf time, so that a viewer that clears its scene (Foxglove Studio 1.48's 3D panel does, on the
-  first playback tick after a layout change) has it back within one /tf period, and Foxglove's
-  seek backfill finds it as the last message before any seek point. Compressed, the repetition
-  costs little (case 1: 150 more copies, 423,001 -> 446,887 bytes, +5.6 %);
-* ``/tf`` -- ``foxglove.FrameTransforms`` at :data:`~capaman_sim.recording.scene.TF_RATE` (every
-  4th step at 0.5 ms, and the last step): each body's pose in its MuJoCo parent body's frame;
-* ``/capaman/joints`` -- JSON (schema ``capaman.Joints``), every step: ``t`` (s), ``alpha_plan``,
-  ``alpha_dot_plan``, ``alpha_ddot_plan``, ``alpha_sim``, ``alpha_dot_sim`` (rad, rad/s, rad/s^2),
-  ``tau_analytic``, ``tau_inverse``, ``tau_sim`` (N m), each a list of three, and
-  ``loop_violation_nm`` (nm: its values, 1e-9 to 1e-7 m, read on a viewer's three-decimal axis);
-* ``/capaman/energy`` -- JSON (``capaman.Energy``), every step: ``t`` (s), ``mechanical_plan``,
-  ``mechanical_sim`` (J, MuJoCo's kinetic + potential energy of the planned and of the simulated
-  state), ``power_analytic``, ``power_sim`` (W, sum tau alpha_dot), ``work_analytic``,
-  ``work_sim`` (J, running integrals of those powers);
-* ``/capaman/state`` -- JSON (``capaman.State``), every step: ``t`` (s), full ``qpos`` and
-  ``qvel``, the source that ``capaman play`` renders and re-simulates from.
-
-Attachments: ``capaman.xml`` (the model used, self-contained: fully resolved, full precision),
-``assets/<name>`` (each mesh or texture it names, if any) and ``trajectory.json`` (control points,
-T, case). Metadata record ``capaman``: versions, case, method, timestep, integrator, loop
-constraint settings, servo gains, the log's start time and /tf rate, and the model's calibration
-(``calibration``, ``calibration_gravity`` in m/s^2, ``calibration_unit_factor``; the attached
-model is the calibrated one, so the record only says which it is). Attachments, metadata and
-the scene are written first, so that a truncated log keeps them; messages follow in blocks while
-the simulation runs, and the file is finalised whatever ends the run (completion, divergence,
-Ctrl-C, SIGTERM), with a last metadata record ``capaman_status`` (``complete``, ``stopped_by``,
-``steps``). The log is written under a temporary name beside its path and renamed onto it when
-finalised, so two runs aimed at one path leave one valid log, and a run that fails to write (a
-full disk) or stops before its first step leaves the previous file in place.
-
-Reading (:func:`read_log`) goes through :mod:`.mcap_reader`: bounded, every CRC checked,
-corruption an error and truncation a warning.
+Attachments, metadata and the scene are written first, so that a truncated log keeps them;
+messages follow in blocks while the simulation runs, and the file is finalised whatever ends the
+run (completion, divergence, Ctrl-C, SIGTERM), with a last metadata record ``capaman_status``.
+The log is written under a temporary name beside its path and renamed onto it when finalised, so
+two runs aimed at one path leave one valid log, and a run that fails to write (a full disk) or
+stops before its first step leaves the previous file in place.
 """
 
 from __future__ import annotations
@@ -53,14 +23,12 @@ import re
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import mujoco
 import numpy as np
 
-from ..errors import TrajectoryError
 from ..fileio import (
     Terminated,
     WriteError,
@@ -70,14 +38,19 @@ from ..fileio import (
     replaced_file,
     temporary_name,
 )
-from ..limits import limit_high
-from .mcap_reader import LogCorrupt, LogError, LogTooLarge, read_mcap  # noqa: F401 (the readers' errors)
+from .log_format import (
+    ENERGY_FIELDS,
+    JOINT_FIELDS,
+    LOOP_FIELD,
+    METADATA_NAME,
+    MODEL_ATTACHMENT,
+    NM_PER_M,
+    SCHEMAS,
+    STATUS_NAME,
+    TRAJECTORY_ATTACHMENT,
+)
 from .portable_model import ASSET_PREFIX
 from .scene import TF_RATE, body_name, frame_transforms, scene_update, tf_stride
-
-MODEL_ATTACHMENT = "capaman.xml"
-TRAJECTORY_ATTACHMENT = "trajectory.json"
-METADATA_NAME = "capaman"
 
 
 @contextlib.contextmanager
@@ -100,74 +73,6 @@ def _signals_held():
             signal.signal(number, signal.SIG_DFL if handler is None else handler)
         if caught:
             signal.raise_signal(caught[0])
-
-
-STATUS_NAME = "capaman_status"  # the last metadata record: complete, stopped_by, steps
-JOINT_FIELDS = (
-    "alpha_plan",
-    "alpha_dot_plan",
-    "alpha_ddot_plan",
-    "alpha_sim",
-    "alpha_dot_sim",
-    "tau_analytic",
-    "tau_inverse",
-    "tau_sim",
-)
-ENERGY_FIELDS = ("mechanical_plan", "mechanical_sim", "power_analytic", "power_sim", "work_analytic", "work_sim")
-TOPICS = ("/tf", "/scene", "/capaman/joints", "/capaman/energy", "/capaman/state")
-STEP_TOPICS = ("/capaman/joints", "/capaman/energy", "/capaman/state")  # one message per recorded step
-LOOP_FIELD = "loop_violation_nm"  # /capaman/joints: the largest loop-constraint error, in nm
-NM_PER_M = 1e9
-
-
-def _vector_schema(description: str) -> dict:
-    return {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": description}
-
-
-_TIME = {"type": "number", "description": "simulation time from the start of the motion (s)"}
-SCHEMAS = {
-    "capaman.Joints": {
-        "title": "capaman.Joints",
-        "type": "object",
-        "properties": {
-            "t": _TIME,
-            "alpha_plan": _vector_schema("planned crank angles (rad)"),
-            "alpha_dot_plan": _vector_schema("planned crank rates (rad/s)"),
-            "alpha_ddot_plan": _vector_schema("planned crank accelerations (rad/s^2)"),
-            "alpha_sim": _vector_schema("simulated crank angles (rad)"),
-            "alpha_dot_sim": _vector_schema("simulated crank rates (rad/s)"),
-            "tau_analytic": _vector_schema("Newton-Euler crank torques of the plan (N m)"),
-            "tau_inverse": _vector_schema("crank torques from MuJoCo's inverse dynamics of the plan (N m)"),
-            "tau_sim": _vector_schema("crank torques the simulated servo applied (N m)"),
-            LOOP_FIELD: {"type": "number", "description": "largest loop-constraint error (nm)"},
-        },
-    },
-    "capaman.Energy": {
-        "title": "capaman.Energy",
-        "type": "object",
-        "properties": {
-            name: {"type": "number", "description": text}
-            for name, text in (
-                ("t", _TIME["description"]),
-                ("mechanical_plan", "kinetic + potential energy of the planned state, MuJoCo (J)"),
-                ("mechanical_sim", "kinetic + potential energy of the simulated state, MuJoCo (J)"),
-                ("power_analytic", "sum of tau_analytic alpha_dot_plan (W)"),
-                ("power_sim", "sum of tau_sim alpha_dot_sim (W)"),
-                ("work_analytic", "running integral of power_analytic (J)"),
-                ("work_sim", "running integral of power_sim (J)"),
-            )
-        },
-    },
-    "capaman.State": {
-        "title": "capaman.State",
-        "type": "object",
-        "properties": {
-            "t": _TIME,
-            "qpos": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qpos"},
-            "qvel": {"type": "array", "items": {"type": "number"}, "description": "MuJoCo qvel"},
-        },
-    },
-}
 
 
 class _SdkErrors(logging.Handler):
@@ -490,99 +395,6 @@ class ReplayLog:
         """qpos and qvel indices of the three cranks (joints ``crank_1`` .. ``crank_3``)."""
         joints = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"crank_{k}") for k in (1, 2, 3)]
         return self.model.jnt_qposadr[joints], self.model.jnt_dofadr[joints]
-
-
-@dataclass
-class RecordedLog:
-    """What a log holds, as read back by :func:`read_log`."""
-
-    path: Path
-    attachments: dict = field(default_factory=dict)  # name -> bytes
-    metadata: dict = field(default_factory=dict)  # name -> {key: value}
-    counts: dict = field(default_factory=dict)  # topic -> messages
-    schemas: dict = field(default_factory=dict)  # topic -> schema name
-    messages: dict = field(default_factory=dict)  # JSON topic -> list of (log_time ns, decoded dict)
-    log_times: dict = field(default_factory=dict)  # topic -> list of ns
-    truncated: bool = False
-    problem: str = ""
-
-    def series(self, topic: str, name: str) -> np.ndarray:
-        """One field of a JSON topic over its messages, as an array."""
-        return np.array([m[name] for _, m in self.messages.get(topic, [])], dtype=float)
-
-    def times(self, topic: str) -> np.ndarray:
-        """Simulation time (s) of each message of a JSON topic: its own ``t``, or (a log without
-        it) its log time since the topic's first message."""
-        messages = self.messages.get(topic, [])
-        if messages and all("t" in m for _, m in messages):
-            return np.array([m["t"] for _, m in messages], dtype=float)
-        return np.array([ns - messages[0][0] for ns, _ in messages], dtype=float) / 1e9 if messages else np.zeros(0)
-
-    @property
-    def duration(self) -> float:
-        """Simulated seconds the recorded states span (their own ``t``)."""
-        t = self.times("/capaman/state")
-        return float(t[-1] - t[0]) if len(t) else 0.0
-
-
-def _count_values(log: RecordedLog, data: bytes, where: str) -> None:
-    """Bound what decoding ``data`` allocates, before it is decoded: at most ``log_message_containers``
-    lists and objects in one message, ``log_values`` values (commas, lists and objects) in all."""
-    containers = data.count(b"[") + data.count(b"{")
-    if containers > limit_high("log_message_containers"):
-        raise LogTooLarge(
-            f"{where} holds {containers:,} JSON lists and objects, more than the limit of "
-            f"{limit_high('log_message_containers')}"
-        )
-    log.__dict__["_values"] = log.__dict__.get("_values", 0) + containers + data.count(b",")
-    if log.__dict__["_values"] > limit_high("log_values"):
-        raise LogTooLarge(f"{log.path}: more than {limit_high('log_values'):,} JSON values in its messages")
-
-
-def read_log(path) -> RecordedLog:
-    """Read every record of an MCAP log in one pass within the limits of
-    :mod:`capaman_sim.limits`, checking every CRC it carries (:mod:`.mcap_reader`). A truncated
-    file is read up to where it ends (``truncated`` is then True and ``problem`` says where);
-    corruption raises :class:`LogCorrupt`, a size beyond a limit :class:`LogTooLarge`, a file that
-    is not MCAP or a JSON message that does not decode :class:`LogError`, each in one line."""
-    from ..trajectory import parse_json
-
-    path = Path(path)
-    log = RecordedLog(path=path)
-
-    def on_message(channel, log_time, data):
-        topic = channel.topic
-        log.counts[topic] = log.counts.get(topic, 0) + 1
-        log.log_times.setdefault(topic, []).append(log_time)
-        if channel.message_encoding == "json" and topic in STEP_TOPICS:  # only what the package reads
-            index = len(log.messages.setdefault(topic, []))
-            _count_values(log, data, f"{path}: the {topic} message {index}")
-            try:
-                message = parse_json(data, f"{path}: the {topic} message {index}")
-            except TrajectoryError as exc:
-                raise LogError(str(exc)) from None
-            if not isinstance(message, dict):
-                raise LogError(f"{path}: the {topic} message {index} is not a JSON object")
-            log.messages[topic].append((log_time, message))
-
-    contents = read_mcap(path, on_message)
-    for channel in contents.channels.values():
-        schema = contents.schemas.get(channel.schema_id)
-        log.schemas[channel.topic] = schema.name if schema is not None else ""
-        log.counts.setdefault(channel.topic, 0)
-    log.attachments, log.metadata = contents.attachments, contents.metadata
-    log.truncated, log.problem = contents.truncated, contents.end
-    return log
-
-
-def require_replay_log(log: RecordedLog) -> None:
-    """Raise :class:`LogError` unless ``log`` has what playback needs."""
-    for name in (MODEL_ATTACHMENT, TRAJECTORY_ATTACHMENT):
-        if name not in log.attachments:
-            raise LogError(f"{log.path} lacks the attachment '{name}' (not a capaman replay log?)")
-    if not log.counts.get("/capaman/state"):
-        detail = " (the file is truncated before its first message)" if log.truncated else ""
-        raise LogError(f"{log.path} has no /capaman/state messages{detail}")
 
 
 def replay_log(

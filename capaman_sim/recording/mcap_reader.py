@@ -115,6 +115,7 @@ class _Walk:
         self.path, self.stream, self.size, self.on_message = path, stream, size, on_message
         self.contents = McapContents(path=path)
         self.first_time = self.last_time = None
+        self.data_crc, self.summary_crc, self.in_data = 0, 0, True  # set by run()
 
     def truncated(self, what: str, ends_complete: bool, offset: int) -> McapContents:
         if ends_complete:  # the file has its footer: a length must have lied
@@ -174,25 +175,20 @@ class _Walk:
             pos += 9 + length
 
     def run(self) -> McapContents:
+        """Walk the records from the magic to the footer (or to where the file ends)."""
         from mcap.exceptions import McapError
         from mcap.opcode import Opcode
-        from mcap.records import Attachment, Channel, Chunk, Footer, Header, Metadata, Schema
 
-        stream, size, path, contents = self.stream, self.size, self.path, self.contents
+        stream, size, path = self.stream, self.size, self.path
         if stream.read(len(MAGIC)) != MAGIC:
             raise LogError(f"{path} is not an MCAP file")
-        ends_complete = False
-        if size >= len(MAGIC) + _FOOTER_TAIL:
-            stream.seek(size - _FOOTER_TAIL)
-            tail = stream.read(_FOOTER_TAIL)
-            ends_complete = tail[-8:] == MAGIC and tail[0] == Opcode.FOOTER and tail[1:9] == struct.pack("<Q", 20)
-            stream.seek(len(MAGIC))
-        data_crc = zlib.crc32(MAGIC)  # the data section's CRC covers the magic too
-        in_data, offset, summary_crc = True, len(MAGIC), 0
+        ends_complete = self._ends_complete()
+        self.data_crc = zlib.crc32(MAGIC)  # the data section's CRC covers the magic too
+        self.in_data, self.summary_crc, offset = True, 0, len(MAGIC)
         while True:
             head = stream.read(9)
             if len(head) < 9:
-                section = "data section" if in_data else "summary"
+                section = "data section" if self.in_data else "summary"
                 return self.truncated(
                     f"inside the record header at byte {offset:,}"
                     if head
@@ -216,54 +212,77 @@ class _Walk:
             body = stream.read(length)
             if len(body) < length:  # the file shrank while being read
                 return self.truncated(f"inside the {name} record at byte {offset:,}", ends_complete, offset)
-            if in_data and opcode != Opcode.DATA_END:
-                data_crc = zlib.crc32(body, zlib.crc32(head, data_crc))
-            elif not in_data:  # the summary CRC runs up to the footer's summary_crc field
-                summary_crc = zlib.crc32(body[:16] if opcode == Opcode.FOOTER else body, zlib.crc32(head, summary_crc))
+            if self.in_data and opcode != Opcode.DATA_END:
+                self.data_crc = zlib.crc32(body, zlib.crc32(head, self.data_crc))
+            elif not self.in_data:  # the summary CRC runs up to the footer's summary_crc field
+                covered = body[:16] if opcode == Opcode.FOOTER else body
+                self.summary_crc = zlib.crc32(covered, zlib.crc32(head, self.summary_crc))
             try:
-                if opcode == Opcode.HEADER:
-                    _parse(Header, body)
-                elif opcode == Opcode.ATTACHMENT:
-                    self.attachment(_parse(Attachment, body), body, offset)
-                elif opcode == Opcode.METADATA:
-                    metadata = _parse(Metadata, body)
-                    contents.metadata[metadata.name] = dict(metadata.metadata)
-                elif opcode == Opcode.CHUNK:
-                    self.chunk(_parse(Chunk, body), offset)
-                elif opcode == Opcode.SCHEMA:
-                    schema = _parse(Schema, body)
-                    contents.schemas[schema.id] = schema
-                elif opcode == Opcode.CHANNEL:
-                    channel = _parse(Channel, body)
-                    contents.channels[channel.id] = channel
-                elif opcode == Opcode.DATA_END:
-                    stored = struct.unpack_from("<I", body)[0]
-                    if stored and stored != data_crc:
-                        raise LogCorrupt(f"{path} is corrupt: its data section fails its CRC (DataEnd)")
-                    in_data, summary_crc = False, 0
-                elif opcode == Opcode.FOOTER:
-                    footer = _parse(Footer, body)
-                    if footer.summary_crc and footer.summary_start and footer.summary_crc != summary_crc:
-                        raise LogCorrupt(f"{path} is corrupt: its summary section fails its CRC")
+                if self.record(opcode, body, length, offset):
                     return self.closing()
-                elif opcode == Opcode.MESSAGE:  # foxglove chunks its messages; accept loose ones all the same
-                    self.message(body, length, f"at byte {offset:,}")
-                elif opcode in (
-                    Opcode.MESSAGE_INDEX,
-                    Opcode.CHUNK_INDEX,
-                    Opcode.ATTACHMENT_INDEX,
-                    Opcode.METADATA_INDEX,
-                    Opcode.STATISTICS,
-                    Opcode.SUMMARY_OFFSET,
-                ):
-                    pass  # indexes: this reader does not seek
-                elif opcode < 0x80:  # 0x80-0xff are the spec's user-defined records: skipped
-                    raise LogCorrupt(f"{path} is corrupt: unknown record type 0x{opcode:02x} at byte {offset:,}")
             except (struct.error, McapError, UnicodeDecodeError) as exc:
                 raise LogCorrupt(
                     f"{path} is corrupt: the {name} record at byte {offset:,} does not decode ({type(exc).__name__})"
                 ) from None
             offset += 9 + length
+
+    def _ends_complete(self) -> bool:
+        """Whether the file ends with a Footer record and the magic (the stream is left after
+        the opening magic)."""
+        from mcap.opcode import Opcode
+
+        if self.size < len(MAGIC) + _FOOTER_TAIL:
+            return False
+        self.stream.seek(self.size - _FOOTER_TAIL)
+        tail = self.stream.read(_FOOTER_TAIL)
+        self.stream.seek(len(MAGIC))
+        return tail[-8:] == MAGIC and tail[0] == Opcode.FOOTER and tail[1:9] == struct.pack("<Q", 20)
+
+    def record(self, opcode: int, body: bytes, length: int, offset: int) -> bool:
+        """Take one top-level record whose bytes are all there; True at the footer."""
+        from mcap.opcode import Opcode
+        from mcap.records import Attachment, Channel, Chunk, Footer, Header, Metadata, Schema
+
+        path, contents = self.path, self.contents
+        if opcode == Opcode.HEADER:
+            _parse(Header, body)
+        elif opcode == Opcode.ATTACHMENT:
+            self.attachment(_parse(Attachment, body), body, offset)
+        elif opcode == Opcode.METADATA:
+            metadata = _parse(Metadata, body)
+            contents.metadata[metadata.name] = dict(metadata.metadata)
+        elif opcode == Opcode.CHUNK:
+            self.chunk(_parse(Chunk, body), offset)
+        elif opcode == Opcode.SCHEMA:
+            schema = _parse(Schema, body)
+            contents.schemas[schema.id] = schema
+        elif opcode == Opcode.CHANNEL:
+            channel = _parse(Channel, body)
+            contents.channels[channel.id] = channel
+        elif opcode == Opcode.DATA_END:
+            stored = struct.unpack_from("<I", body)[0]
+            if stored and stored != self.data_crc:
+                raise LogCorrupt(f"{path} is corrupt: its data section fails its CRC (DataEnd)")
+            self.in_data, self.summary_crc = False, 0
+        elif opcode == Opcode.FOOTER:
+            footer = _parse(Footer, body)
+            if footer.summary_crc and footer.summary_start and footer.summary_crc != self.summary_crc:
+                raise LogCorrupt(f"{path} is corrupt: its summary section fails its CRC")
+            return True
+        elif opcode == Opcode.MESSAGE:  # foxglove chunks its messages; accept loose ones all the same
+            self.message(body, length, f"at byte {offset:,}")
+        elif opcode in (
+            Opcode.MESSAGE_INDEX,
+            Opcode.CHUNK_INDEX,
+            Opcode.ATTACHMENT_INDEX,
+            Opcode.METADATA_INDEX,
+            Opcode.STATISTICS,
+            Opcode.SUMMARY_OFFSET,
+        ):
+            pass  # indexes: this reader does not seek
+        elif opcode < 0x80:  # 0x80-0xff are the spec's user-defined records: skipped
+            raise LogCorrupt(f"{path} is corrupt: unknown record type 0x{opcode:02x} at byte {offset:,}")
+        return False
 
     def attachment(self, attachment, body: bytes, offset: int) -> None:
         stored = struct.unpack_from("<I", body, len(body) - 4)[0]

@@ -26,17 +26,16 @@ from ..limits import check_limit, check_steps, is_finite_number
 from ..model import RobotParameters
 from ..simulation.replay import MODES, ServoGains, dynamic_replay
 from ..trajectory import CubicBSplineTrajectory, parse_json
-from .logs import (
+from .log_format import (
     ENERGY_FIELDS,
     JOINT_FIELDS,
     LOOP_FIELD,
     METADATA_NAME,
     MODEL_ATTACHMENT,
     TRAJECTORY_ATTACHMENT,
-    LogError,
-    read_log,
-    require_replay_log,
 )
+from .log_reader import read_log, require_replay_log
+from .mcap_reader import LogError
 from .portable_model import attached_assets, load_attached_model
 
 METADATA_CHARS = 64  # a metadata number is read from at most this many characters

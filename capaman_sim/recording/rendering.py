@@ -1,4 +1,4 @@
-"""Offscreen rendering of recorded states: MP4 (imageio's bundled ffmpeg), GIF and PNG stills.
+"""Offscreen rendering of recorded states to a video: MP4, GIF or PNG stills (:mod:`.video_files`).
 
 Works headless on a CPU machine through MuJoCo's EGL backend (Mesa llvmpipe) or OSMesa: set
 ``MUJOCO_GL`` before importing mujoco, or call :func:`capaman_sim.recording.gl.select_backend`
@@ -16,7 +16,9 @@ What a video shows:
   bottom right, "start"/"end" top right during the holds;
 * a camera framed on every geom but the floor over the whole motion, from leg 1's side (all
   three legs and cranks in view), at the distance that makes the larger projected extent span
-  :data:`FILL` of the frame; the platform centre's path up to the current frame drawn as a trace.
+  :data:`~capaman_sim.recording.framing.FILL` of the frame (:mod:`.framing`);
+* the platform centre's path up to the current frame drawn as a trace: capsules through some of
+  the frames' centres, passing within :data:`TRACE_TOLERANCE` pixel of every one.
 
 MP4 frames follow at ``fps`` (default 30); GIF frames at 25 frames/s by default (GIF delays come
 in 10 ms units, so 40 ms is exact), each hold being one frame shown for 500 ms. A ``.png`` path
@@ -26,30 +28,29 @@ pattern (``frame_%04d.png``) writes every frame of the motion, numbered from 0.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import functools
 import math
 import warnings
 from pathlib import Path
-from typing import Any
 
 import mujoco
 import numpy as np
 
 from ..errors import CapamanError
-from ..fileio import WriteError, atomic_path, atomic_write
 from ..limits import check_limit
+from .framing import framed_camera, robot_geoms
 from .gl import gl_errors
+from .video_files import write_gif, write_mp4, write_pngs
 
 DEFAULT_SIZE = (640, 480)
 DEFAULT_FPS = 30.0  # MP4 and PNG sequences
 GIF_FPS = 25.0  # GIF delays are multiples of 10 ms: 40 ms per frame is exact
 MIN_SCREEN_SECONDS = 3.0  # the default speed makes the motion last at least this long on screen
 HOLD_SECONDS = 0.5  # first and last pose held this long
-VIEW = (180.0, -30.0)  # camera azimuth and elevation (deg): from leg 1's side, all three legs seen
-FILL = 0.9  # the larger projected extent of the robot spans this fraction of the frame
 TRACE_RGBA = np.array([1.0, 0.75, 0.1, 1.0], dtype=np.float32)
+TRACE_RADIUS = 0.0015  # m
+TRACE_TOLERANCE = 0.01  # pixel: how far the drawn trace may pass from a frame's platform centre
 SUFFIXES = (".mp4", ".gif", ".png")
 
 
@@ -97,119 +98,6 @@ def frame_indices(times, rate: float) -> np.ndarray:
     return nearest
 
 
-def robot_geoms(model: mujoco.MjModel) -> list[int]:
-    """Every geom but planes and height fields (the floor): what the camera frames."""
-    return [
-        g
-        for g in range(model.ngeom)
-        if int(model.geom_type[g]) not in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
-    ]
-
-
-def _sphere_points(n: int = 32) -> np.ndarray:
-    """n nearly uniform unit vectors (Fibonacci sphere)."""
-    k = np.arange(n) + 0.5
-    polar, turn = np.arccos(1 - 2 * k / n), np.pi * (1 + 5**0.5) * k
-    return np.column_stack([np.cos(turn) * np.sin(polar), np.sin(turn) * np.sin(polar), np.cos(polar)])
-
-
-def geom_surface_points(model: mujoco.MjModel, g: int) -> np.ndarray:
-    """Points on geom ``g``'s surface in its own frame (box corners exact, curves sampled)."""
-    G, size = mujoco.mjtGeom, model.geom_size[g].astype(float)
-    kind = int(model.geom_type[g])
-    corners = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
-    if kind == G.mjGEOM_BOX:
-        return corners * size
-    if kind == G.mjGEOM_CYLINDER:
-        angle = np.linspace(0, 2 * np.pi, 32, endpoint=False)
-        ring = size[0] * np.column_stack([np.cos(angle), np.sin(angle)])
-        return np.vstack([np.column_stack([ring, np.full(len(ring), z)]) for z in (-size[1], size[1])])
-    if kind == G.mjGEOM_CAPSULE:
-        ball = _sphere_points() * size[0]
-        return np.vstack([ball + [0, 0, size[1]], ball - [0, 0, size[1]]])
-    if kind == G.mjGEOM_SPHERE:
-        return _sphere_points() * size[0]
-    if kind == G.mjGEOM_ELLIPSOID:
-        return _sphere_points() * size
-    if kind == G.mjGEOM_MESH:
-        mesh = int(model.geom_dataid[g])
-        start = int(model.mesh_vertadr[mesh])
-        return model.mesh_vert[start : start + int(model.mesh_vertnum[mesh])].astype(float)
-    return model.geom_aabb[g, :3] + corners * model.geom_aabb[g, 3:]
-
-
-def robot_points(model: mujoco.MjModel, states) -> np.ndarray:
-    """World surface points (m, 3) of every robot geom at every state of ``states`` (n, nq)."""
-    geoms = robot_geoms(model)
-    local = {g: geom_surface_points(model, g) for g in geoms}
-    data = mujoco.MjData(model)
-    points = []
-    for qpos in np.atleast_2d(states):
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(model, data)
-        points += [data.geom_xpos[g] + local[g] @ data.geom_xmat[g].reshape(3, 3).T for g in geoms]
-    return np.concatenate(points) if points else np.zeros((1, 3))
-
-
-def _camera_axes(azimuth: float, elevation: float):
-    """Forward, right and up unit vectors of MuJoCo's free camera (deg)."""
-    a, e = np.radians(azimuth), np.radians(elevation)
-    forward = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    return forward, right, np.cross(right, forward)
-
-
-def projected_extent(points, lookat, distance, azimuth, elevation, fovy_deg, aspect):
-    """Lower and upper corners, in normalised image coordinates ([-1, 1], x right, y up), of
-    ``points`` seen by a free camera looking at ``lookat`` from ``distance`` (m)."""
-    forward, right, up = _camera_axes(azimuth, elevation)
-    d = points - (lookat - distance * forward)
-    depth = d @ forward
-    half = np.tan(np.radians(fovy_deg) / 2)
-    image = np.column_stack([(d @ right) / (depth * half * aspect), (d @ up) / (depth * half)])
-    return image.min(axis=0), image.max(axis=0)
-
-
-def framed_camera(model: mujoco.MjModel, states, size=DEFAULT_SIZE, view=VIEW, fill: float = FILL) -> mujoco.MjvCamera:
-    """A free camera at ``view`` (azimuth, elevation in deg) that centres the robot over all of
-    ``states`` (n, nq; at most about 30 are used, the last always) and places it at the distance
-    where the larger projected extent spans ``fill`` of the frame (bisection on the distance,
-    then the look-at point moved to centre the projection, repeated until it stays)."""
-    width, height = size
-    aspect = width / height
-    states = np.atleast_2d(states)
-    step = max(1, len(states) // 30)
-    points = robot_points(model, np.vstack([states[::step], states[-1:]]))
-    fovy = float(model.vis.global_.fovy)
-    azimuth, elevation = view
-    _, right, up = _camera_axes(azimuth, elevation)
-    lookat = 0.5 * (points.min(axis=0) + points.max(axis=0))
-    distance = 2.0 * float(np.linalg.norm(np.ptp(points, axis=0))) + 1e-3
-    for _ in range(8):
-        near, far = 1e-3, 20.0 * distance
-        for _ in range(30):  # to 2e-9 of the starting bracket
-            distance = 0.5 * (near + far)
-            lo, hi = projected_extent(points, lookat, distance, azimuth, elevation, fovy, aspect)
-            if max(hi - lo) / 2 > fill:
-                near = distance
-            else:
-                far = distance
-        lo, hi = projected_extent(points, lookat, distance, azimuth, elevation, fovy, aspect)
-        centre = 0.5 * (lo + hi)
-        half = np.tan(np.radians(fovy) / 2) * distance
-        shift = right * centre[0] * half * aspect + up * centre[1] * half
-        lookat = lookat + shift
-        if np.linalg.norm(shift) < 1e-6:
-            break
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.lookat[:] = lookat
-    camera.distance = distance
-    camera.azimuth, camera.elevation = azimuth, elevation
-    return camera
-
-
 @functools.lru_cache(maxsize=8)
 def _font(pixels: int):
     from PIL import ImageFont
@@ -221,31 +109,64 @@ def overlay(
     frame: np.ndarray, top_left: str = "", top_right: str = "", bottom_left: str = "", bottom_right: str = ""
 ) -> np.ndarray:
     """``frame`` (h, w, 3) uint8 with white text on translucent dark boxes in its corners; the
-    font (Pillow's bundled scalable one) is 4.2 % of the frame height."""
+    font (Pillow's bundled scalable one) is 4.2 % of the frame height. Only the boxes are
+    composited (boxes that overlap, in a small frame, together): the rest of the frame is copied."""
     from PIL import Image, ImageDraw
 
-    image = Image.fromarray(frame).convert("RGBA")
-    layer = Image.new("RGBA", image.size, (0, 0, 0, 0))
-    draw = ImageDraw.Draw(layer)
-    width, height = image.size
+    height, width = frame.shape[:2]
     font = _font(max(10, round(0.042 * height)))
     pad = max(3, round(0.012 * height))
+    boxes = []  # (box corners, text origin, text), in drawing order
     for text, (vertical, horizontal) in (
         (top_left, "tl"),
         (top_right, "tr"),
         (bottom_left, "bl"),
         (bottom_right, "br"),
     ):
-        if not text:
+        if text:
+            x0, y0, x1, y1 = _text_box(text, font)
+            x = pad if horizontal == "l" else width - (x1 - x0) - 3 * pad
+            y = pad if vertical == "t" else height - (y1 - y0) - 3 * pad
+            boxes.append(((x, y, x + (x1 - x0) + 2 * pad, y + (y1 - y0) + 2 * pad), (x + pad - x0, y + pad - y0), text))
+    out = np.array(frame, dtype=np.uint8, copy=True)
+    for group in _overlapping(boxes, width, height):
+        left, top = min(b[0][0] for b in group) - 2, min(b[0][1] for b in group) - 2  # 2 px of margin
+        right, bottom = max(b[0][2] for b in group) + 3, max(b[0][3] for b in group) + 3
+        left, top, right, bottom = max(left, 0), max(top, 0), min(right, width), min(bottom, height)
+        if left >= right or top >= bottom:
             continue
-        x0, y0, x1, y1 = draw.multiline_textbbox((0, 0), text, font=font)
-        x = pad if horizontal == "l" else width - (x1 - x0) - 3 * pad
-        y = pad if vertical == "t" else height - (y1 - y0) - 3 * pad
-        draw.rounded_rectangle(
-            [x, y, x + (x1 - x0) + 2 * pad, y + (y1 - y0) + 2 * pad], radius=pad, fill=(0, 0, 0, 140)
-        )
-        draw.multiline_text((x + pad - x0, y + pad - y0), text, font=font, fill=(255, 255, 255, 255))
-    return np.asarray(Image.alpha_composite(image, layer).convert("RGB"))
+        layer = Image.new("RGBA", (right - left, bottom - top), (0, 0, 0, 0))
+        draw = ImageDraw.Draw(layer)
+        for (bx0, by0, bx1, by1), (tx, ty), text in group:
+            draw.rounded_rectangle([bx0 - left, by0 - top, bx1 - left, by1 - top], radius=pad, fill=(0, 0, 0, 140))
+            draw.multiline_text((tx - left, ty - top), text, font=font, fill=(255, 255, 255, 255))
+        under = Image.fromarray(out[top:bottom, left:right]).convert("RGBA")
+        out[top:bottom, left:right] = np.asarray(Image.alpha_composite(under, layer).convert("RGB"))
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _text_box(text: str, font) -> tuple[int, int, int, int]:
+    """Pillow's bounding box of ``text`` drawn at the origin in ``font``."""
+    from PIL import Image, ImageDraw
+
+    x0, y0, x1, y1 = ImageDraw.Draw(Image.new("RGBA", (1, 1))).multiline_textbbox((0, 0), text, font=font)
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def _overlapping(boxes: list, width: int, height: int) -> list[list]:
+    """``boxes`` in groups whose rectangles (with a pixel of margin) overlap, each in drawing order."""
+    groups: list[list] = []
+    for box in boxes:
+        x0, y0, x1, y1 = box[0]
+        touching = [
+            g
+            for g in groups
+            if any(x0 <= b[2] + 1 and b[0] <= x1 + 1 and y0 <= b[3] + 1 and b[1] <= y1 + 1 for b, _, _ in g)
+        ]
+        merged = [b for g in touching for b in g] + [box]
+        groups = [g for g in groups if g not in touching] + [sorted(merged, key=boxes.index)]
+    return groups
 
 
 class FrameRenderer:
@@ -288,13 +209,13 @@ class FrameRenderer:
                 mujoco.mjv_initGeom(
                     geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.zeros(9), TRACE_RGBA
                 )
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.0015, a, b)
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, TRACE_RADIUS, a, b)
                 scene.ngeom += 1
 
     def render(self, qpos, trace=None) -> np.ndarray:
         """One frame of state ``qpos``; ``trace`` (n, 3) world points drawn as a polyline."""
         self._scene(qpos, trace)
-        return self.renderer.render().copy()
+        return self.renderer.render()  # a new array each call
 
     def segmentation(self, qpos) -> np.ndarray:
         """(height, width) geom id seen at each pixel of state ``qpos`` (-1: none)."""
@@ -356,6 +277,78 @@ def _fork_warning_ignored(function):
     return quiet
 
 
+def trace_polylines(points, tolerance: float) -> list[list[int]]:
+    """For each k, the indices of a polyline from ``points[0]`` to ``points[k]`` ((n, 3), m) through
+    some of the points in between, that passes within ``tolerance`` (m) of every point it skips:
+    a trace drawn as a few capsules instead of one per frame. Greedy: a point is kept when the
+    chord from the last kept point to the next one would leave a skipped point farther away."""
+    points = np.asarray(points, dtype=float)
+    kept, polylines = [0], []
+    for k in range(len(points)):
+        if k - kept[-1] >= 2 and _farthest_from_chord(points[kept[-1] : k + 1]) > tolerance:
+            kept.append(k - 1)
+        polylines.append(kept + [k] if k > kept[-1] else list(kept))
+    return polylines
+
+
+def _farthest_from_chord(points: np.ndarray) -> float:
+    """The largest distance (m) of ``points`` from the segment joining the first and the last."""
+    a, ab = points[0], points[-1] - points[0]
+    length = float(ab @ ab)
+    s = np.clip((points - a) @ ab / length, 0.0, 1.0) if length > 0 else np.zeros(len(points))
+    return float(np.max(np.linalg.norm(points - (a + s[:, None] * ab), axis=1)))
+
+
+class _Shots:
+    """The images of one video's frames: each state rendered once with the platform centre's
+    trace up to it (:func:`trace_polylines`, within :data:`TRACE_TOLERANCE` pixel of the path
+    through every frame's centre), and its overlay for each phase it is shown in."""
+
+    TAGS = {"start": "start (held)", "end": "end (held)", "still": "end pose, path traced"}
+
+    def __init__(self, renderer: FrameRenderer, times, qpos, motion, trace: bool, label: str, speed: float):
+        self.renderer, self.times, self.qpos, self.motion = renderer, times, qpos, motion
+        self.label, self.speed, self.duration = label, speed, float(times[-1] - times[0])
+        self.centres = np.array([renderer.platform_centre(qpos[i]) for i in motion]) if trace else None
+        camera, height = renderer.camera, renderer.renderer.height
+        pixel = 2.0 * camera.distance * math.tan(math.radians(renderer.model.vis.global_.fovy) / 2) / height
+        self.polylines = trace_polylines(self.centres, TRACE_TOLERANCE * pixel) if trace else None
+        self._rendered: dict[int, np.ndarray] = {}  # the state rendered last, without its overlay
+        self._shown: dict[tuple[int, str], np.ndarray] = {}  # the frame shown last
+
+    def image(self, i: int, phase: str) -> np.ndarray:
+        """The frame of state ``i`` in ``phase`` (``start``, ``motion``, ``end``, ``still``); a held
+        frame is rendered once, and so is a state shown in two phases (a hold and the motion)."""
+        if (i, phase) not in self._shown:
+            if i not in self._rendered:
+                trace = None
+                if self.polylines is not None and self.centres is not None:
+                    last = int(np.searchsorted(self.motion, i, side="right")) - 1  # the frames up to state i
+                    trace = self.centres[self.polylines[last]]
+                self._rendered = {i: self.renderer.render(self.qpos[i], trace)}
+            clock = f"t = {self.times[i] - self.times[0]:.3f} s / {self.duration:.3f} s"
+            shown = "" if phase == "still" else speed_label(self.speed)
+            image = overlay(self._rendered[i], self.label, self.TAGS.get(phase, ""), clock, shown)
+            self._shown = {(i, phase): image}
+        return self._shown[(i, phase)]
+
+
+def frame_plan(motion, suffix: str, numbered: bool, fps: float) -> list[tuple[int, str]]:
+    """(state index, phase) of every frame of a video of the ``motion`` frames (state indices):
+    in an MP4 each hold is :data:`HOLD_SECONDS` of whole frames, in a GIF one long frame; a
+    numbered PNG series has the motion alone, a still the last state."""
+    hold = int(math.ceil(HOLD_SECONDS * fps - 1e-9))
+    moving = [(int(i), "motion") for i in motion]
+    first, last = int(motion[0]), int(motion[-1])
+    if suffix == ".mp4":
+        return [(first, "start")] * hold + moving + [(last, "end")] * hold
+    if suffix == ".gif":
+        plan = [(first, "start")] + moving + [(last, "end")]
+        check_limit("gif_frames", len(plan), "a GIF's frame count")  # encoded in memory: all held at once
+        return plan
+    return moving if numbered else [(last, "still")]
+
+
 @_fork_warning_ignored
 def render_states(
     model: mujoco.MjModel,
@@ -375,7 +368,8 @@ def render_states(
     on screen (default 30, 25 for a GIF), with ``label`` (e.g. the case and method) in the overlay.
     ``progress(done, total)`` follows the frames. Returns what was written: ``path``, ``files``
     (every file), ``frames`` (frames written), ``fps``, ``speed``, ``seconds`` on screen,
-    ``size``."""
+    ``size``. Raises :class:`~capaman_sim.errors.CapamanError` for a bad path, rate or speed,
+    :class:`RenderingUnavailable` without OpenGL, :class:`~capaman_sim.fileio.WriteError`."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
@@ -383,120 +377,35 @@ def render_states(
     times, qpos = np.asarray(times, dtype=float), np.asarray(qpos)
     if len(times) == 0:
         raise CapamanError("nothing to render: no recorded states")
-    duration = float(times[-1] - times[0])
-    speed = default_speed(duration) if speed is None else check_limit("speed", speed, "the speed")
+    speed = default_speed(float(times[-1] - times[0])) if speed is None else check_limit("speed", speed, "the speed")
     fps = float(fps or (GIF_FPS if suffix == ".gif" else DEFAULT_FPS))
     if not fps > 0:
         raise CapamanError(f"frames per second must be positive, got {fps:g}")
     check_limit("fps", fps, "frames per second")
     numbered = suffix == ".png" and _numbered(path)
     motion = frame_indices(times, fps / speed)
-    hold = int(math.ceil(HOLD_SECONDS * fps - 1e-9))
-    # (state index, phase): the holds are whole frames in an MP4, one long frame in a GIF
-    if suffix == ".mp4":
-        plan = [(motion[0], "start")] * hold + [(i, "motion") for i in motion] + [(motion[-1], "end")] * hold
-    elif suffix == ".gif":
-        plan = [(motion[0], "start")] + [(i, "motion") for i in motion] + [(motion[-1], "end")]
-        check_limit("gif_frames", len(plan), "a GIF's frame count")  # encoded in memory: all held at once
-    elif numbered:
-        plan = [(i, "motion") for i in motion]
-    else:
-        plan = [(motion[-1], "still")]
-    import imageio.v2 as imageio
-    import imageio.v3 as iio
-
-    camera_size = tuple(int(s) for s in size)
+    plan = frame_plan(motion, suffix, numbered, fps)
+    camera_size = (int(size[0]), int(size[1]))
     renderer = FrameRenderer(model, camera_size, camera=framed_camera(model, qpos[motion], camera_size))
-    files, frames, delays = [], 0, []
     try:
-        centres = {int(i): renderer.platform_centre(qpos[i]) for i in motion}
-        # an MP4 is encoded under a temporary name and moved into place once checked; a GIF and
-        # PNG stills are encoded in memory and written atomically: no half-written video is left
-        with atomic_path(path) if suffix == ".mp4" else contextlib.nullcontext() as temp:
-            writer = (
-                imageio.get_writer(
-                    temp, fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="quiet"
-                )
-                if temp is not None
-                else None
-            )
-            gif_frames: list[np.ndarray] = []
-            previous: tuple[tuple[object, str] | None, Any] = (None, None)  # (state, phase) and its image
-            try:
-                for k, (i, phase) in enumerate(plan):
-                    if previous[0] != (i, phase):  # a held pose is rendered once
-                        shown = [centres[int(j)] for j in motion if j <= i] if trace else None
-                        image = renderer.render(qpos[i], np.array(shown) if shown else None)
-                        clock = f"t = {times[i] - times[0]:.3f} s / {duration:.3f} s"
-                        tag = {"start": "start (held)", "end": "end (held)", "still": "end pose, path traced"}.get(
-                            phase, ""
-                        )
-                        image = overlay(image, label, tag, clock, "" if phase == "still" else speed_label(speed))
-                        previous = ((i, phase), image)
-                    image = previous[1]
-                    if writer is not None:
-                        writer.append_data(image)
-                    elif suffix == ".gif":
-                        gif_frames.append(image)
-                        delays.append(1000.0 * HOLD_SECONDS if phase in ("start", "end") else 1000.0 / fps)
-                    else:
-                        target = path.with_name(path.name % k) if numbered else path
-                        atomic_write(target, iio.imwrite("<bytes>", image, extension=".png"))
-                        files.append(target)
-                    frames += 1
-                    if progress is not None:
-                        progress(k + 1, len(plan))
-            except OSError as exc:  # imageio's broken pipe to ffmpeg: the reason is on the disk
-                raise _video_failure(path, temp, exc) from None
-            finally:
-                if writer is not None:
-                    try:
-                        writer.close()
-                    except OSError:
-                        pass  # reported just above, or found by the frame count below
-            if temp is not None:
-                _check_frames(path, temp, frames)
-        if suffix == ".gif":  # imageio's pillow writer takes the delays in milliseconds
-            atomic_write(path, iio.imwrite("<bytes>", np.stack(gif_frames), extension=".gif", duration=delays, loop=0))
-        if suffix != ".png":
-            files = [path]
+        shots = _Shots(renderer, times, qpos, motion, trace, label, speed)
+        if suffix == ".mp4":
+            files, seconds = [path], write_mp4(path, plan, shots.image, fps, progress) / fps
+        elif suffix == ".gif":
+            files, seconds = [path], write_gif(path, plan, shots.image, fps, HOLD_SECONDS, progress)
+        else:
+            files, seconds = write_pngs(path, plan, shots.image, numbered, progress), len(plan) / fps
     finally:
         renderer.close()
-    seconds = sum(delays) / 1000.0 if suffix == ".gif" else frames / fps
     return {
         "path": str(path),
         "files": [str(f) for f in files],
-        "frames": frames,
+        "frames": len(plan),
         "fps": fps,
         "speed": speed,
         "seconds": seconds,
         "size": list(camera_size),
     }
-
-
-def _check_frames(path: Path, temp: Path, count: int) -> None:
-    """Refuse an MP4 that does not hold all its ``count`` frames: ffmpeg on a full disk returns
-    normally with a short file."""
-    import imageio_ffmpeg
-
-    try:
-        written, _ = imageio_ffmpeg.count_frames_and_secs(str(temp))
-    except (RuntimeError, OSError):  # ffmpeg cannot read back what it wrote
-        written = -1
-    if written != count:
-        raise _video_failure(path, temp, None, f"the video holds {max(written, 0)} of {count} frames")
-
-
-def _video_failure(path: Path, temp: Path | None, exc: OSError | None, detail: str = "ffmpeg failed") -> WriteError:
-    """One line for a video that could not be written: the disk's reason if it has one."""
-    import shutil
-
-    try:
-        full = shutil.disk_usage((temp or path).parent).free < (1 << 20)
-    except OSError:
-        full = False
-    reason = "No space left on device" if full else (exc.strerror if exc is not None and exc.strerror else detail)
-    return WriteError(f"cannot write {path}: {reason}")
 
 
 def describe_written(info: dict) -> str:
