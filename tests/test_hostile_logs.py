@@ -466,13 +466,14 @@ def test_sizes_within_the_limits_compile_and_the_png_header_is_the_decoded_size(
     assert list(model.tex_width) == [64, 64] and list(model.tex_height) == [32, 32]
 
 
-def test_play_compiles_the_attached_model_once(good, capsys, monkeypatch):
-    calls = []
-    real = playback.load_attached_model
+def test_play_compiles_the_attached_model_once_and_walks_its_states_once(good, capsys, monkeypatch):
+    calls, walks = [], []
+    real, walk = playback.load_attached_model, playback._walk_states
     monkeypatch.setattr(playback, "load_attached_model", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setattr(playback, "_walk_states", lambda log: walks.append(1) or walk(log))
     code, out, err = play(capsys, good, "--resimulate")
     assert code == 0 and "re-simulated 301 steps" in out, err
-    assert len(calls) == 1
+    assert len(calls) == 1 and len(walks) == 1
 
 
 def test_only_the_read_topics_are_decoded_and_decoded_values_are_bounded(good, capsys, tmp_path, monkeypatch):

@@ -345,3 +345,18 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
         rel=1e-12,
         abs=0,
     )
+
+
+def test_the_portable_model_is_checked_against_the_model_the_caller_runs(model):
+    """``portable_mjcf(..., reference=model)`` holds the log's model to the caller's compiled model
+    (no second compile): a reference that differs (gravity) is refused, the file's own passes."""
+    from capaman_sim.errors import ModelError
+    from capaman_sim.model import default_model_path
+    from capaman_sim.recording.portable_model import portable_mjcf
+
+    xml, assets = portable_mjcf(default_model_path(), reference=mujoco.MjModel.from_xml_path(str(default_model_path())))
+    assert xml.startswith("<mujoco") and assets == {}
+    other = mujoco.MjModel.from_xml_path(str(default_model_path()))
+    other.opt.gravity[2] *= 1.01
+    with pytest.raises(ModelError, match=r"compiles differently \(opt\.gravity\)"):
+        portable_mjcf(default_model_path(), reference=other)

@@ -180,7 +180,25 @@ def check_recorded_messages(log) -> None:
 def recorded_states(log, model: mujoco.MjModel | None = None):
     """t (n,), qpos (n, nq), qvel (n, nv) from ``/capaman/state``: every message a JSON object
     with a finite ``t``, never decreasing, and finite ``qpos`` and ``qvel`` of the lengths of
-    ``model`` (the attached model) or, without it, of the first message."""
+    ``model`` (the attached model) or, without it, of the first message. The messages are walked
+    once per log object (the check, the video and the re-simulation of one command share it);
+    a model's lengths are then checked on the arrays, with the message a walk would have named."""
+    states = log.__dict__.get("_recorded_states")
+    if states is None:
+        states = _walk_states(log)
+        log.__dict__["_recorded_states"] = states
+    if model is not None:
+        for name, array, length, size in (("qpos", states[1], model.nq, "nq"), ("qvel", states[2], model.nv, "nv")):
+            if array.shape[1] != length:  # every message has the first one's length: message 0 is the first wrong
+                raise LogError(
+                    f"{log.path}: /capaman/state message 0: '{name}' must be {length} finite numbers "
+                    f"(the attached model's {size}), got {array.shape[1]} values"
+                )
+    return states
+
+
+def _walk_states(log):
+    """The states of ``/capaman/state``, each message checked (:func:`recorded_states`)."""
     messages = [m for _, m in log.messages.get("/capaman/state", [])]
     if not messages:
         raise LogError(f"{log.path} has no /capaman/state messages")
@@ -189,8 +207,7 @@ def recorded_states(log, model: mujoco.MjModel | None = None):
         value = messages[0].get(name)
         return len(value) if isinstance(value, list) else None
 
-    nq = model.nq if model is not None else first_length("qpos")
-    nv = model.nv if model is not None else first_length("qvel")
+    nq, nv = first_length("qpos"), first_length("qvel")
     previous = -math.inf
     for index, message in enumerate(messages):
         t = message.get("t")
@@ -199,19 +216,17 @@ def recorded_states(log, model: mujoco.MjModel | None = None):
         if t < previous:
             raise LogError(f"{log.path}: /capaman/state message {index} goes back in time")
         previous = t
-        for name, length, size in (("qpos", nq, "nq"), ("qvel", nv, "nv")):
+        for name, length in (("qpos", nq), ("qvel", nv)):
             problem = _vector_problem(message.get(name), length)
             if problem is not None:
-                of = f" (the attached model's {size})" if model is not None else ""
                 count = "a list of" if length is None else str(length)
                 raise LogError(
-                    f"{log.path}: /capaman/state message {index}: '{name}' must be {count} finite "
-                    f"numbers{of}, {problem}"
+                    f"{log.path}: /capaman/state message {index}: '{name}' must be {count} finite numbers, {problem}"
                 )
     return (
         np.array([m["t"] for m in messages], dtype=float),
-        np.array([m["qpos"] for m in messages], dtype=float),
-        np.array([m["qvel"] for m in messages], dtype=float),
+        np.array([m["qpos"] for m in messages], dtype=float).reshape(len(messages), nq or 0),
+        np.array([m["qvel"] for m in messages], dtype=float).reshape(len(messages), nv or 0),
     )
 
 

@@ -376,12 +376,14 @@ def _struct_differences(a, b, prefix: str) -> list[str]:
     return out
 
 
-def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
+def portable_mjcf(path, calibration=None, reference: mujoco.MjModel | None = None) -> tuple[str, dict[str, bytes]]:
     """The self-contained form of the MJCF file ``path`` for a log: the fully resolved MJCF text and
     the file assets it reads ({bare name: bytes}), checked to compile, from memory, to the same
     model as the file -- under ``calibration`` (a :class:`~capaman_sim.calibration.Calibration`,
     default none: the file as it is), written from the calibrated spec, so that the log holds the
-    very model that ran. Raises :class:`~capaman_sim.errors.ModelError`."""
+    very model that ran. ``reference`` is that model, compiled by the caller from ``path`` under
+    ``calibration`` (compiled here when not given): the portable form must compile to it, array
+    for array. Raises :class:`~capaman_sim.errors.ModelError`."""
     path = Path(path)
     if calibration is not None:
         spec, calibration = calibrated_spec(path, calibration)
@@ -434,9 +436,12 @@ def portable_mjcf(path, calibration=None) -> tuple[str, dict[str, bytes]]:
     spec.compiler.savecompiled = False  # full-precision numbers (the default writes 6 digits)
     try:
         xml = spec.to_xml()
-        reference = (
-            mujoco.MjModel.from_xml_path(str(path)) if calibration is None else calibrated_model(path, calibration)[0]
-        )
+        if reference is None:
+            reference = (
+                mujoco.MjModel.from_xml_path(str(path))
+                if calibration is None
+                else calibrated_model(path, calibration)[0]
+            )
     except ValueError as exc:
         raise ModelError(f"model {path} does not compile: {one_line(exc)}") from None
     try:
