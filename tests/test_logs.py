@@ -10,7 +10,8 @@ from mcap.reader import make_reader
 from scipy.integrate import cumulative_trapezoid
 
 from capaman.cli import main
-from capaman_sim.recording.logs import STEP_TOPICS, TOPICS, read_log
+from capaman_sim.recording.log_format import STEP_TOPICS, TOPICS
+from capaman_sim.recording.log_reader import read_log
 from capaman_sim.recording.playback import open_replay_log, resimulate
 from capaman_sim.simulation.assembly import mechanical_energy
 from capaman_sim.simulation.replay import replay_trajectory
@@ -345,3 +346,18 @@ def test_playback_reports_the_verdicts_own_torque_figures(model, params, cases, 
         rel=1e-12,
         abs=0,
     )
+
+
+def test_the_portable_model_is_checked_against_the_model_the_caller_runs(model):
+    """``portable_mjcf(..., reference=model)`` holds the log's model to the caller's compiled model
+    (no second compile): a reference that differs (gravity) is refused, the file's own passes."""
+    from capaman_sim.errors import ModelError
+    from capaman_sim.model import default_model_path
+    from capaman_sim.recording.portable_model import portable_mjcf
+
+    xml, assets = portable_mjcf(default_model_path(), reference=mujoco.MjModel.from_xml_path(str(default_model_path())))
+    assert xml.startswith("<mujoco") and assets == {}
+    other = mujoco.MjModel.from_xml_path(str(default_model_path()))
+    other.opt.gravity[2] *= 1.01
+    with pytest.raises(ModelError, match=r"compiles differently \(opt\.gravity\)"):
+        portable_mjcf(default_model_path(), reference=other)

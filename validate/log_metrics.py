@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from capaman_sim.model import RobotParameters
-from capaman_sim.recording.logs import LOOP_FIELD, NM_PER_M
+from capaman_sim.recording.log_format import LOOP_FIELD, NM_PER_M
 from capaman_sim.recording.playback import model_from_log, recorded_gains, recorded_transient, trajectory_from_log
 
 from .metrics import torque_metrics
