@@ -104,6 +104,15 @@ def test_a_video_pattern_is_refused_before_any_name_is_built(tmp_path, capsys, n
     one_line_error(capsys, "render", "1", "--video", tmp_path / name, match="a numbered PNG pattern takes one integer")
 
 
+@pytest.mark.parametrize("name", ["f_%300d.png", "f_%d_%d.png", "f_%s.png"])
+def test_the_renderer_refuses_the_video_patterns_the_command_refuses(tmp_path, name):
+    """One rule for a video path: the command's check before the run is the renderer's own."""
+    from capaman_sim.recording.rendering import render_states
+
+    with pytest.raises(CapamanError, match="a numbered PNG pattern takes one integer field of at most 12 digits"):
+        render_states(None, [0.0], [[0.0]], tmp_path / name)  # refused before the model is used
+
+
 def test_missing_ffmpeg_is_named(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(tmp_path / "no-ffmpeg"))
     one_line_error(

@@ -30,6 +30,7 @@ import contextlib
 import copy
 import functools
 import math
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -331,16 +332,29 @@ def frame_fill(renderer: FrameRenderer, qpos) -> dict:
     }
 
 
-def _numbered(path: Path) -> bool:
-    """Whether a PNG path is a printf pattern for numbered frames (``frame_%04d.png``)."""
-    if "%" not in path.name:
-        return False
-    try:
-        return path.name % 0 != path.name % 1
-    except (TypeError, ValueError):
+_CONVERSION = re.compile(r"%(?:%|0?([0-9]{0,3})d|.?)")  # a printf field of a file name, or %%
+MAX_FRAME_DIGITS = 12  # the widest frame number of a numbered PNG pattern (f_%012d.png)
+
+
+def video_format(path, what: str = "video file") -> tuple[str, bool]:
+    """The format a video path names: (its suffix, one of :data:`SUFFIXES`; whether it is a
+    numbered PNG pattern such as ``frame_%04d.png``, one file per frame). Raises
+    :class:`CapamanError`, naming the path ``what``, for printf fields in its name other than one
+    integer of at most :data:`MAX_FRAME_DIGITS` digits (``f_%2000000000d.png`` would build a 2 GB
+    name: refused before any name is built) and for another suffix."""
+    name = Path(path).name
+    fields = [m for m in _CONVERSION.finditer(name) if m.group(0) != "%%"]
+    if fields and (
+        len(fields) > 1 or fields[0].group(0)[-1:] != "d" or int(fields[0].group(1) or 0) > MAX_FRAME_DIGITS
+    ):
         raise CapamanError(
-            f"'{path.name}': a numbered PNG pattern takes one integer field, such as frame_%04d.png"
-        ) from None
+            f"{what} {name!r}: a numbered PNG pattern takes one integer field of at most "
+            f"{MAX_FRAME_DIGITS} digits, such as frame_%04d.png"
+        )
+    suffix = Path(path).suffix.lower()
+    if suffix not in SUFFIXES:
+        raise CapamanError(f"{what} must end in .mp4, .gif or .png, got '{name}'")
+    return suffix, suffix == ".png" and bool(fields)
 
 
 def _fork_warning_ignored(function):
@@ -377,9 +391,7 @@ def render_states(
     (every file), ``frames`` (frames written), ``fps``, ``speed``, ``seconds`` on screen,
     ``size``."""
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
-        raise CapamanError(f"video file must end in .mp4, .gif or .png, got '{path.name}'")
+    suffix, numbered = video_format(path)
     times, qpos = np.asarray(times, dtype=float), np.asarray(qpos)
     if len(times) == 0:
         raise CapamanError("nothing to render: no recorded states")
@@ -389,7 +401,6 @@ def render_states(
     if not fps > 0:
         raise CapamanError(f"frames per second must be positive, got {fps:g}")
     check_limit("fps", fps, "frames per second")
-    numbered = suffix == ".png" and _numbered(path)
     motion = frame_indices(times, fps / speed)
     hold = int(math.ceil(HOLD_SECONDS * fps - 1e-9))
     # (state index, phase): the holds are whole frames in an MP4, one long frame in a GIF
