@@ -75,6 +75,5 @@ class Steps:
     def __enter__(self) -> Steps:
         return self
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc) -> None:  # closed whatever happened; an exception goes on
         self.close()
-        return False

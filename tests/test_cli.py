@@ -101,6 +101,28 @@ def test_angles_outside_the_workspace_or_the_cases_range(capsys, tmp_path):
     one_line_error(capsys, "evaluate", "--trajectory", str(trajectory), match="leaves its range [50.000, 130.000] deg")
 
 
+@pytest.mark.parametrize(
+    "command, runs",
+    [
+        (["replay", "TRAJECTORY"], "capaman_sim.simulation.replay.replay_trajectory"),
+        (["render", "TRAJECTORY", "--video", "VIDEO"], "capaman_sim.simulation.replay.dynamic_replay"),
+        (["validate", "--trajectory", "TRAJECTORY", "--out", "OUT"], "validate.report.run_validation"),
+    ],
+)
+def test_every_command_that_runs_a_trajectory_refuses_one_beyond_its_cases_bounds(
+    capsys, tmp_path, monkeypatch, command, runs
+):
+    """The shared preamble: replay, render and validate check a trajectory file against its case's
+    angle bounds (as evaluate does) before anything is simulated."""
+    trajectory = tmp_path / "overshoot.json"  # case 1's 130 deg overshot; inside the crank ranges
+    control = np.radians(np.linspace(50, 140, 12))
+    trajectory.write_text(json.dumps({"case": 1, "T": 0.5, "control_points": [control.tolist()] * 3}))
+    monkeypatch.setattr(runs, lambda *a, **k: pytest.fail("the run started"))
+    names = {"TRAJECTORY": trajectory, "VIDEO": tmp_path / "still.png", "OUT": tmp_path / "v"}
+    argv = [names.get(word, word) for word in command]
+    one_line_error(capsys, *argv, match="leaves its range [50.000, 130.000] deg")
+
+
 def test_the_installed_command_fails_without_a_traceback(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "capaman", "evaluate", "--case", "1", "--T", "0"], capture_output=True, text=True
@@ -347,12 +369,12 @@ def test_two_cases_or_trajectories_with_one_key_are_refused_before_any_run(capsy
 def test_the_exit_status_follows_all_passed_not_the_lines_that_name_failures(capsys, monkeypatch):
     """A figure held to a tolerance but missing from the list that names failing figures (as one
     outside FIGURE_LABELS was) still makes the status 1."""
-    from capaman.cli import EXIT_FIGURE, _verdict_status
+    from capaman.status import EXIT_FIGURE, verdict_status
     from validate import verdict
 
     monkeypatch.setattr(verdict, "failure_lines", lambda v: [])  # a display list that misses the figure
     failing = verdict.Verdict({"unlabelled_figure": 2.0, "fine": 0.1}, {"unlabelled_figure": 1.0, "fine": 1.0})
     assert not failing.all_passed
-    assert _verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0}), failing]) == EXIT_FIGURE
+    assert verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0}), failing]) == EXIT_FIGURE
     assert capsys.readouterr().err == "capaman: case 1: figures 'unlabelled_figure' exceed their tolerances\n"
-    assert _verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0})]) == 0
+    assert verdict_status("case 1", [verdict.Verdict({"fine": 0.1}, {"fine": 1.0})]) == 0

@@ -144,11 +144,12 @@ def test_an_invalid_mujoco_gl_is_one_line(tmp_path):
 
 def test_a_library_exception_is_one_line_exit_2(capsys, monkeypatch):
     import capaman.cli as cli
+    import capaman.commands.evaluate as evaluate
 
     def boom(args):
         raise RuntimeError("Error: engine error\nsecond line \x1b[2J")
 
-    monkeypatch.setattr(cli, "cmd_evaluate", boom)
+    monkeypatch.setattr(evaluate, "cmd_evaluate", boom)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), boom))
     err = one_line_error(capsys, "evaluate", "--case", "1", match="RuntimeError: Error: engine error second line")
