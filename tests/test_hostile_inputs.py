@@ -104,6 +104,15 @@ def test_a_video_pattern_is_refused_before_any_name_is_built(tmp_path, capsys, n
     one_line_error(capsys, "render", "1", "--video", tmp_path / name, match="a numbered PNG pattern takes one integer")
 
 
+@pytest.mark.parametrize("name", ["f_%300d.png", "f_%d_%d.png", "f_%s.png"])
+def test_the_renderer_refuses_the_video_patterns_the_command_refuses(tmp_path, name):
+    """One rule for a video path: the command's check before the run is the renderer's own."""
+    from capaman_sim.recording.rendering import render_states
+
+    with pytest.raises(CapamanError, match="a numbered PNG pattern takes one integer field of at most 12 digits"):
+        render_states(None, [0.0], [[0.0]], tmp_path / name)  # refused before the model is used
+
+
 def test_missing_ffmpeg_is_named(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(tmp_path / "no-ffmpeg"))
     one_line_error(
@@ -135,11 +144,12 @@ def test_an_invalid_mujoco_gl_is_one_line(tmp_path):
 
 def test_a_library_exception_is_one_line_exit_2(capsys, monkeypatch):
     import capaman.cli as cli
+    import capaman.commands.evaluate as evaluate
 
     def boom(args):
         raise RuntimeError("Error: engine error\nsecond line \x1b[2J")
 
-    monkeypatch.setattr(cli, "cmd_evaluate", boom)
+    monkeypatch.setattr(evaluate, "cmd_evaluate", boom)
     parser = cli.build_parser
     monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), boom))
     err = one_line_error(capsys, "evaluate", "--case", "1", match="RuntimeError: Error: engine error second line")
