@@ -96,8 +96,8 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     from optimize.limits import overrides_label, resolve_limits
     from optimize.methods import run_method
     from optimize.pareto import front_marks, pareto_study
-    from validate.plots import plot_front
     from optimize.results import settings_suffix
+    from validate.plots import plot_front
 
     from ..progress import Steps
 
