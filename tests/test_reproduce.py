@@ -178,7 +178,7 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
 def test_a_run_on_the_worker_pool_is_the_run_in_process(params, cases):
     # reproduce starts its GA, CMA-ES and time-scaling runs on spawned workers: where a seeded
     # run goes must change nothing in its result
-    from capaman.reproduce import Ahead
+    from capaman.pool import Ahead
     from optimize.methods import run_method
 
     jobs = {("ga",): ("ga", 400), ("cmaes",): ("cmaes", 300), ("timescale",): ("timescale", None)}
