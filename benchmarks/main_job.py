@@ -97,7 +97,8 @@ def main():
     parser.add_argument("--no-share", action="store_true", help="leave out the evaluation shares")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from capaman.reproduce import FULL, QUICK, pipeline_workers, reproduce
+    from capaman.pool import pipeline_workers
+    from capaman.reproduce import FULL, QUICK, reproduce
 
     settings = QUICK if args.quick else FULL
     load_start = os.getloadavg()
@@ -119,6 +120,8 @@ def main():
     print("  of the first: " + ", ".join(f"{m} {v:.1f} s" for m, v in optimisers.items()))
     print(f"  {'whole run, wall':<44} {wall:9.1f} {goal:9.1f}")
     print(f"  {'whole run, CPU (all processes)':<44} {cpu:9.1f}")
+    workers = pipeline_workers()
+    print(f"  {f'CPUs kept busy: CPU / ({workers} x wall)':<44} {cpu / (workers * wall):9.0%}")
     print(f"  (the report's own figure: {data['wall_time']:.1f} s)")
     if args.no_share:
         return

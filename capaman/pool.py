@@ -1,50 +1,22 @@
 """The worker processes of ``capaman reproduce``: independent jobs (optimisation runs, videos,
-figures) started ahead of need on a pool of spawned processes, one CPU each; and the facts of the
-machine they run on, which the report gives beside every measured time.
+figures: :mod:`capaman.jobs`) started ahead of need on a pool of spawned processes, one CPU each;
+and the facts of the machine they run on, which the report gives beside every measured time.
 
 Each job is a pure function of its arguments (seeded), so where it runs changes no result.
 """
 
 from __future__ import annotations
 
+import functools
+import heapq
 import multiprocessing
 import os
 import platform
-import time
-from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
-
-from capaman_sim.recording.rendering import render_states
-from optimize.methods import run_method
-from validate.figures import plot_crank_angles, plot_platform_path, plot_torques
-
-IN_PROCESS = ("slsqp",)  # JAX-using runs stay in the main process (JAX and fork do not mix)
-
-
-def _run_job(method, params, case, kwargs):
-    """One optimisation run in a worker process, BLAS on one thread (each worker is one CPU's)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
-        return run_method(method, params, case, **kwargs)
-
-
-def render_job(model, t, qpos, path, size, label) -> tuple[dict, float]:
-    """One video in a worker process: what :func:`render_states` wrote and its wall time (s)."""
-    clock = time.perf_counter()
-    video = render_states(model, t, qpos, path, size=size, label=label)
-    return video, time.perf_counter() - clock
-
-
-def figures_job(figures, case, shown, params, title, replays, start_window) -> float:
-    """A case's three figures in a worker process; their wall time (s)."""
-    clock = time.perf_counter()
-    plot_crank_angles(figures["angles"], case, shown)
-    plot_platform_path(figures["path"], params, case, shown)
-    plot_torques(figures["torque"], title, replays, start_window)
-    return time.perf_counter() - clock
 
 
 def _worker_start():
@@ -88,41 +60,117 @@ def machine_facts() -> dict:
 
 
 class Ahead:
-    """Independent jobs started ahead of need: optimisation runs (every method but the
-    JAX-using ones, :data:`IN_PROCESS`) and videos go to a pool of ``workers`` spawned processes
-    (spawn: a forked copy of a process with JAX loaded may deadlock) while the main process goes
-    on; a job runs where it is, when asked for, with ``workers`` = 1. Each job is a pure function
-    of its arguments (seeded), so where it runs changes no result."""
+    """Independent jobs started ahead of need on a pool of ``workers`` spawned processes (spawn:
+    a forked copy of a process with JAX loaded may deadlock) while the main process goes on; a
+    job runs where it is, when asked for, with ``workers`` = 1. Each job is a pure function of its
+    arguments (seeded), so where and when it runs changes no result.
+
+    The pool is given one job per worker at a time, the waiting job of highest ``priority`` next
+    (the main job gives each its estimated seconds plus those of the jobs that wait for it, so
+    that the longest chains start first and the workers stay busy to the end). A job is asked for
+    by its ``key``, as often as wanted; a key given twice is one job."""
 
     def __init__(self, workers: int):
+        self.workers = workers
         self.pool: ProcessPoolExecutor | None = None
         if workers > 1:
             self.pool = ProcessPoolExecutor(
                 workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_start
             )
-        self.jobs: dict[Any, Future | tuple[Callable, tuple]] = {}
+        self.jobs: dict[Any, Future] = {}  # every job given, done or not
+        self._calls: dict[Any, tuple[Callable, tuple]] = {}  # those not started yet
+        self._waiting: list[tuple[float, int, Any]] = []  # heap of (-priority, order given, key)
+        self._running = 0
+        self._closed = False
+        self._lock = threading.Lock()
 
-    def run(self, key, method: str, params, case, **kwargs) -> None:
-        """Start (or note) run ``key`` of ``method`` (:func:`~optimize.methods.run_method` arguments)."""
-        if self.pool is not None and method not in IN_PROCESS:
-            self.jobs[key] = self.pool.submit(_run_job, method, params, case, kwargs)
-        else:
-            self.jobs[key] = (_run_job, (method, params, case, kwargs))
+    def run(self, key, method: str, params, case, priority: float = 0.0, **kwargs) -> None:
+        """Start run ``key`` of ``method`` (:func:`~optimize.methods.run_method` arguments)."""
+        from .jobs import run_job
 
-    def call(self, key, function: Callable, *args) -> None:
-        """Start (or note) ``function(*args)``, a module-level function (a video, figures)."""
-        self.jobs[key] = self.pool.submit(function, *args) if self.pool is not None else (function, args)
+        self.call(key, run_job, method, params, case, kwargs, priority=priority)
+
+    def call(self, key, function: Callable, *args, priority: float = 0.0) -> None:
+        """Start ``function(*args)``, a module-level function (a run, a video, figures)."""
+        with self._lock:
+            if key in self.jobs:
+                return
+            self.jobs[key] = Future()
+            self._calls[key] = (function, args)
+            heapq.heappush(self._waiting, (-priority, len(self.jobs), key))
+        self._dispatch()
+
+    def _dispatch(self, finished: Future | None = None) -> None:
+        """Give the pool waiting jobs while a worker is free (called again as each job ends)."""
+        if finished is not None:
+            with self._lock:
+                self._running -= 1
+        if self.pool is None:
+            return
+        while True:
+            with self._lock:
+                if self._closed or self._running >= self.workers or not self._waiting:
+                    return
+                key = heapq.heappop(self._waiting)[2]
+                function, args = self._calls.pop(key)
+                self._running += 1
+            mine = self.jobs[key]
+            try:
+                theirs = self.pool.submit(function, *args)
+            except RuntimeError as exc:  # the pool was shut down meanwhile
+                mine.set_exception(exc)
+                return
+            theirs.add_done_callback(functools.partial(_pass_on, mine))
+            theirs.add_done_callback(self._dispatch)
+
+    def done(self, key) -> bool:
+        """Whether job ``key`` has ended (without a pool: whether it was run)."""
+        return self.jobs[key].done()
 
     def result(self, key):
         """The job's result, waiting for it (or running it here)."""
-        job = self.jobs.pop(key)
-        if isinstance(job, Future):
-            return job.result()
-        function, args = job
-        return function(*args)
+        job = self.jobs[key]
+        if self.pool is None and not job.done():
+            function, args = self._calls.pop(key)
+            try:
+                job.set_result(function(*args))
+            except BaseException as exc:
+                job.set_exception(exc)
+        return job.result()
+
+    def ready(self, groups: dict, ended: Callable | None = None) -> Iterator:
+        """Each name of ``groups`` ({name: [key, ...]}) once all its jobs have ended, as they end
+        (without a pool: in their order, their jobs run as the caller asks for them);
+        ``ended(key)``, if given, is called once per key as its job is seen to have ended."""
+        left, seen = dict(groups), set()
+
+        def note(keys):
+            for key in keys:
+                if key not in seen and self.done(key):
+                    seen.add(key)
+                    if ended is not None:
+                        ended(key)
+
+        while left:
+            if self.pool is None:
+                name = next(iter(left))
+            else:
+                note(k for keys in left.values() for k in keys)
+                finished = [name for name, keys in left.items() if all(self.done(k) for k in keys)]
+                if not finished:
+                    pending = [self.jobs[k] for keys in left.values() for k in keys if not self.done(k)]
+                    wait(pending, return_when=FIRST_COMPLETED)
+                    continue
+                name = finished[0]
+            keys = left.pop(name)
+            yield name
+            note(keys)
 
     def close(self, failed: bool = False) -> None:
         """Stop the pool: after a failure (an error, Ctrl-C) without waiting for running jobs."""
+        with self._lock:
+            self._closed = True
+            self._waiting.clear()
         if self.pool is None:
             return
         if failed:
@@ -131,3 +179,13 @@ class Ahead:
             for process in processes:  # the executor has no public way to stop a running job
                 process.terminate()
         self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _pass_on(mine: Future, done: Future) -> None:
+    """The outcome of the pool's future ``done`` given to the job's own future ``mine``."""
+    if done.cancelled():
+        mine.cancel()
+    elif done.exception() is not None:
+        mine.set_exception(done.exception())
+    else:
+        mine.set_result(done.result())

@@ -1,14 +1,13 @@
 """One ``capaman reproduce``: the run object that holds its settings, its pool, its output folder
-and its results, with one method per step (the optimisations, each case's validation, video and
-figures, the fronts, the calibrated table, the report)."""
+and its results, with one method per step (start every job; each case's results, validation,
+video and figures; each front's figure; each row of the calibrated table; put the data together;
+write the report)."""
 
 from __future__ import annotations
 
-import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NotRequired, TypedDict
+from typing import Any
 
 from capaman_sim.calibration import calibrated_parameters
 from capaman_sim.calibration_report import calibration_report
@@ -18,73 +17,45 @@ from capaman_sim.recording.logs import replay_log
 from capaman_sim.recording.portable_model import portable_mjcf
 from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
 from capaman_sim.versions import versions
-from optimize.methods import DEFAULT_BUDGETS, run_method
-from optimize.pareto import front_marks, pareto_study, plot_front
+from optimize.methods import DEFAULT_BUDGETS
 from optimize.report import comparison_lines
 from optimize.results import result_name
 from validate.verdict import judge
 
 from .calibrated_table import add_conclusions, ga_statistics, method_summary, paper_row, paper_table_cases
 from .calibration_markdown import paper_table_lines
+from .jobs import figures_job, front_figure_job, front_job, render_job
 from .optima import bounds_problem, front_cases, peak_acceleration, validated_optimum, within_limits
-from .pool import figures_job, machine_facts, render_job
+from .pool import machine_facts
 from .report_markdown import report_markdown
-
-REPOSITORY = Path(__file__).resolve().parent.parent
-REST_METHODS = ("slsqp", "cmaes")  # optimised again with zero end accelerations
-PAPER_PROBLEM = {"mode": "none"}  # optimize.limits overrides: angle bounds only, the paper's eq. 13
-CASE_STEPS = (
-    "rest-accel replay",
-    "replay",
-    "slsqp without limits",
-    "video",
-    "figures",
-)  # after the optimisers, per case
-
-
-class Settings(TypedDict):
-    """The budgets of a run (``capaman.reproduce.FULL`` or ``QUICK``)."""
-
-    budgets: dict[str, int | None]  # per method, in evaluations (None: the method's own)
-    pareto_durations: tuple[float, ...]  # s, the fronts' fixed durations
-    nsga_generations: int
-    video_size: tuple[int, int]  # pixels, width and height
-    ga_seeds: int  # the calibrated table's GA over seeds 0 .. ga_seeds - 1
-    ga_initial_seeds: NotRequired[int]  # and seeded with the initial trajectory (default none)
-
-
-@dataclass
-class CaseRuns:
-    """What one case of the run made: its runs by method (and with zero end accelerations), the
-    optimum of each that was validated, their verdicts, the log and the replays behind it."""
-
-    runs: dict = field(default_factory=dict)
-    rest_runs: dict = field(default_factory=dict)
-    best: Any = None
-    rest_best: Any = None
-    verdict: Any = None
-    rest_verdict: Any = None
-    replays: Any = None
-    log_path: Path | None = None
-    unlimited: Any = None
-    timings: dict[str, float | None] = field(default_factory=dict)
-
-
-def shown_path(path: Path, out: Path) -> str:
-    """``path`` as the report names it: relative to the repository if inside it, else relative to
-    the output folder (never an absolute path of this machine)."""
-    path = Path(path).resolve()
-    try:
-        return path.relative_to(REPOSITORY).as_posix()
-    except ValueError:
-        return Path(os.path.relpath(path, out.resolve())).as_posix()
+from .run_data import (
+    AFTER_CASE,
+    CASE_STEPS,
+    FRONT_SECONDS,
+    PAPER_PROBLEM,
+    REST_METHODS,
+    SECONDS,
+    CaseRuns,
+    Settings,
+    TableRow,
+    case_entry,
+    run_label,
+    run_seconds,
+    shown_path,
+)
 
 
 class ReproduceRun:
     """The pipeline of :func:`capaman.reproduce.reproduce` into the folder ``out`` (its stage) for
     ``cases`` on the model file ``model_path`` under ``calibration``, with the budgets of
-    ``settings``, its independent jobs on ``pool``. ``progress(done, total, text)``, if given, is
-    called as each step starts. :meth:`run` runs it all and returns the report's data."""
+    ``settings``, its jobs on ``pool`` (an :class:`~capaman.pool.Ahead`). ``progress(done, total,
+    text)``, if given, is called as each step starts. :meth:`run` runs it all and returns the
+    report's data.
+
+    Every optimisation run and front is started at once, the longest chain first; each case, each
+    row of the calibrated table and each front is taken up as its runs end, in whatever order
+    they end, and the data are put together in the cases' order at the end, so that the order in
+    which jobs end changes nothing in ``reproduce.json`` or the report."""
 
     def __init__(self, out: Path, settings: Settings, model_path: Path, calibration: str, cases: list, **options):
         quick, self.progress, self.pool = options["quick"], options.get("progress"), options["pool"]
@@ -95,6 +66,7 @@ class ReproduceRun:
         self.model, self.params, self.record = calibrated_parameters(model_path, calibration)
         self.model_xml, self.model_assets = portable_mjcf(model_path, self.record)  # the logs': this very model
         self.model_setting = custom_model(model_path)
+        self.paper_model, self.paper_params, self.paper_record = calibrated_parameters(model_path, "paper")
         self.start = time.perf_counter()
         self.cases, self.fronts = cases, front_cases(cases)
         self.table_cases = paper_table_cases(cases)
@@ -119,25 +91,21 @@ class ReproduceRun:
                 "seed": 0,
             },
         }
-        self.results: list[dict] = []  # every run of the main table, as JSON, for its comparison
-        self.slsqp_runs: dict[str, Any] = {}  # case key: its SLSQP run, read again by its front
-        self.fine_grid: dict[str, bool] = {}  # run: whether it keeps its angle bounds on the finer grid
-        self.verdicts: dict[str, Any] = {}  # validated optimum: its Verdict
+        self.labels: dict[tuple, str] = {}  # a job's key: what the progress calls it
+        self.made: dict[str, CaseRuns] = {}  # case key: what the case made
+        self.rows: dict[str, TableRow] = {}  # case key: its row of the calibrated table
         self.replay_settings = ReplaySettings()
-        self.paper_model, self.paper_params, self.paper_record = calibrated_parameters(model_path, "paper")
 
     def run(self) -> dict:
         """Every step, the report written; the report's data (``all_passed`` inside)."""
-        self.submit_optimisations()
-        for case in self.cases:
-            self.reproduce_case(case)
-        for case in self.fronts:
-            self.trace_front(case)
-        self.data["comparison"] = comparison_lines(self.results, self.cases)
-        # the calibrated table is the paper's problem (no limits): its runs are its own, never this run's
-        self.data["paper_calibration"] = self.calibrated_table()
+        groups = self.submit_jobs()
+        cases = {case.key: case for case in self.cases + self.table_cases}
+        steps = {"case": self.reproduce_case, "table": self.table_case, "front": self.submit_front_figure}
+        self.steps += len({key for keys in groups.values() for key in keys})  # and each job's end
+        for kind, key in self.pool.ready(groups, ended=lambda key: self.step(f"{self.labels[key]}: done")):
+            steps[kind](cases[key])
         self.collect_media()
-        return self.write_report()
+        return self.write_report(self.put_together())
 
     def step(self, text: str) -> None:
         """Show that the step ``text`` starts."""
@@ -161,99 +129,81 @@ class ReproduceRun:
             },
         )
 
-    def bounds_hold(self, result, case) -> bool:
-        """Whether an optimum keeps the case's angle bounds on the finer grid (the reason added
-        to ``data["problems"]`` when not)."""
-        problem = bounds_problem(result, case)
-        if problem is not None:
-            self.data.setdefault("problems", []).append(problem)
-        return problem is None
+    def start_run(self, case, method: str, paper: bool = False, after: float = 0.0, **kwargs) -> tuple:
+        """Start one optimisation run of ``case`` (:func:`~optimize.methods.run_method`'s keyword
+        arguments; on the paper's calibration if ``paper``), ``after`` seconds of jobs waiting
+        for it; its key, which names the run by all that makes it, so that a run asked for twice
+        is made once."""
+        params, record = (self.paper_params, self.paper_record) if paper else (self.params, self.record)
+        calibration = kwargs.get("calibration")
+        described = {**kwargs, "calibration": calibration.name if calibration is not None else None}
+        key = ("run", record.name, case.fingerprint, method, repr(sorted(described.items())))
+        self.labels[key] = run_label(case, method, paper, kwargs)
+        limits = kwargs.get("limits", {}).get("mode")
+        self.pool.run(
+            key, method, params, case, priority=run_seconds(method, kwargs.get("budget"), limits) + after, **kwargs
+        )
+        return key
 
-    def submit_optimisations(self) -> None:
-        """Every optimisation run of the reproduction, started ahead in the order the pipeline needs them."""
-        budgets, pool = self.settings["budgets"], self.pool
-        for case in self.cases:
+    def submit_jobs(self) -> dict:
+        """Every optimisation run and every front's study started; the groups of jobs each step
+        waits for (``("case" | "table" | "front", case)``: the keys of its jobs)."""
+        budgets, groups = self.settings["budgets"], {}
+        for case in self.cases:  # their video and figures wait for them
+            made = self.made[case.key] = CaseRuns()
+            kwargs: dict[str, Any] = {"seed": 0, "calibration": self.record, "after": AFTER_CASE}
             for method, budget in budgets.items():
-                pool.run((case.key, method), method, self.params, case, seed=0, budget=budget, calibration=self.record)
+                made.keys[method] = self.start_run(case, method, budget=budget, **kwargs)
             for method in REST_METHODS:
-                pool.run(
-                    (case.key, method, "accel"),
-                    method,
-                    self.params,
-                    case,
-                    seed=0,
-                    budget=budgets[method],
-                    rest="accel",
-                    calibration=self.record,
+                made.keys[f"{method} accel"] = self.start_run(
+                    case, method, budget=budgets[method], rest="accel", **kwargs
                 )
-        paper = {"limits": PAPER_PROBLEM}  # the paper's problem (no limits): never this run's own optima
-        for case in self.table_cases:
+            made.keys["unlimited"] = self.start_run(
+                case, "slsqp", budget=budgets["slsqp"], limits=PAPER_PROBLEM, **kwargs
+            )
+            groups[("case", case.key)] = list(made.keys.values())
+        for case in self.fronts:
+            durations = self.settings["pareto_durations"]
+            key, priority = ("front", case.key), FRONT_SECONDS * len(durations)
+            self.labels[key] = f"energy-time study of {case.name}"
+            self.pool.call(
+                key, front_job, self.params, case, durations, self.settings["nsga_generations"], priority=priority
+            )
+            groups[("front", case.key)] = [key, self.made[case.key].keys["slsqp"]]
+        for case in self.table_cases:  # the paper's problem (no limits)
+            row = self.rows[case.key] = TableRow()
+            paper: dict[str, Any] = {"paper": True, "limits": PAPER_PROBLEM}
             for method, budget in budgets.items():
-                key = ("paper", case.key, method)
-                pool.run(
-                    key, method, self.paper_params, case, seed=0, budget=budget, calibration=self.paper_record, **paper
+                row.keys[method] = self.start_run(
+                    case, method, seed=0, budget=budget, calibration=self.paper_record, **paper
                 )
             for seed in range(1, int(self.settings["ga_seeds"])):
-                pool.run(
-                    ("paper", case.key, "ga", seed),
-                    "ga",
-                    self.paper_params,
-                    case,
-                    seed=seed,
-                    budget=budgets["ga"],
-                    **paper,
-                )
+                row.seed_keys.append(self.start_run(case, "ga", seed=seed, budget=budgets["ga"], **paper))
             for seed in range(int(self.settings.get("ga_initial_seeds", 0))):
-                pool.run(
-                    ("paper", case.key, "ga initial", seed),
-                    "ga",
-                    self.paper_params,
-                    case,
-                    seed=seed,
-                    budget=budgets["ga"],
-                    seeding="initial",
-                    **paper,
-                )
+                key = self.start_run(case, "ga", seed=seed, budget=budgets["ga"], seeding="initial", **paper)
+                row.initial_keys.append(key)
+            groups[("table", case.key)] = [*row.keys.values(), *row.seed_keys, *row.initial_keys]
+        return groups
 
     def reproduce_case(self, case) -> None:
-        """One case: its optimisers' results, its validated optima replayed and judged, the paper's
-        problem without the limits, its video and figures started; its entry in the data."""
-        made = CaseRuns()
-        self.collect_runs(case, made)
-        self.validate_case(case, made)
-        self.step(f"{case.name} slsqp without the robot's limits (the paper's problem)")
-        made.unlimited = run_method(
-            "slsqp",
-            self.params,
-            case,
-            seed=0,
-            budget=self.settings["budgets"]["slsqp"],
-            calibration=self.record,
-            limits=PAPER_PROBLEM,
-        )
-        made.unlimited.save(self.out / self.result_file(case, "slsqp", limits="none"))
-        figures = self.submit_media(case, made)
-        self.data["cases"][case.key] = self.case_entry(case, made, figures)
-
-    def collect_runs(self, case, made: CaseRuns) -> None:
-        """A case's runs (each method, and with zero end accelerations) saved and checked on the
-        finer grid, and the optimum of each set that is validated."""
-        n, key = case.name, case.key
+        """One case whose runs have ended: its results saved, its validated optima replayed and
+        judged, its video and figures started."""
+        made = self.made[case.key]
         for method in self.settings["budgets"]:
-            self.step(f"{n} {method}")
-            result = made.runs[method] = self.pool.result((key, method))
-            result.save(self.out / self.result_file(case, method))
-            if method == "slsqp":
-                self.slsqp_runs[key] = result
-            self.fine_grid[f"{n}/{method}"] = self.bounds_hold(result, case)
-            self.results.append(result.to_json())
+            self.step(f"{case.name} {method}")
+            made.runs[method] = self.pool.result(made.keys[method])
+            made.runs[method].save(self.out / self.result_file(case, method))
         made.best = validated_optimum(made.runs)
         for method in REST_METHODS:
-            self.step(f"{n} {method}, rest accel")
-            result = made.rest_runs[method] = self.pool.result((key, method, "accel"))
-            result.save(self.out / self.result_file(case, method, "accel"))
-            self.fine_grid[f"{n}/{method}/rest accel"] = self.bounds_hold(result, case)
+            self.step(f"{case.name} {method}, rest accel")
+            made.rest_runs[method] = self.pool.result(made.keys[f"{method} accel"])
+            made.rest_runs[method].save(self.out / self.result_file(case, method, "accel"))
         made.rest_best = validated_optimum(made.rest_runs)
+        self.validate_case(case, made)
+        self.step(f"{case.name} slsqp without the robot's limits (the paper's problem)")
+        made.unlimited = self.pool.result(made.keys["unlimited"])
+        made.unlimited.save(self.out / self.result_file(case, "slsqp", limits="none"))
+        self.submit_media(case, made)
 
     def validate_case(self, case, made: CaseRuns) -> None:
         """The rest-accel optimum replayed and judged; the validated optimum replayed into its
@@ -261,7 +211,7 @@ class ReproduceRun:
         n, key, best = case.name, case.key, made.best
         self.step(f"{n} replay of the rest-accel {made.rest_best.method} optimum, validation")
         rest_replays = replay_trajectory(self.model, self.params, made.rest_best.trajectory, self.replay_settings)
-        made.rest_verdict = self.verdicts[f"{key}_restaccel"] = judge(rest_replays, self.model_path)
+        made.rest_verdict = judge(rest_replays, self.model_path)
         self.step(f"{n} replay of the {best.method} optimum, validation, MCAP log")
         clock = time.perf_counter()
         made.log_path = self.folders["logs"] / f"{key}.mcap"
@@ -280,187 +230,154 @@ class ReproduceRun:
         made.replays = replay_trajectory(
             self.model, self.params, best.trajectory, self.replay_settings, recorder=log.recording
         )
-        made.verdict = self.verdicts[key] = judge(made.replays, self.model_path)
+        made.verdict = judge(made.replays, self.model_path)
         made.timings["replay_and_validation"] = time.perf_counter() - clock
 
-    def submit_media(self, case, made: CaseRuns) -> dict[str, Path]:
-        """A case's video and figures started on the pool (their times filled in by
-        :meth:`collect_media`); the figures' paths."""
+    def submit_media(self, case, made: CaseRuns) -> None:
+        """A case's video and figures started (their times filled in by :meth:`collect_media`)."""
         n, key, best = case.name, case.key, made.best
         self.step(f"{n} video")
-        self.pool.call(
-            ("video", key),
-            render_job,
-            self.model,
-            made.replays.feedback.t,
-            made.replays.feedback.qpos,
-            self.folders["videos"] / f"{key}.mp4",
-            self.settings["video_size"],
-            f"{case.name}, {best.method} optimum",
-        )
+        feedback = made.replays.feedback
+        path, label = self.folders["videos"] / f"{key}.mp4", f"{case.name}, {best.method} optimum"
+        video = (self.model, feedback.t, feedback.qpos, path, self.settings["video_size"], label)
+        self.pool.call(("video", key), render_job, *video, priority=SECONDS["video"])
         made.timings["video"] = None
         self.step(f"{n} figures")
-        figures = {name: self.folders["figures"] / f"{key}_{name}.png" for name in ("angles", "path", "torque")}
+        made.figures = {name: self.folders["figures"] / f"{key}_{name}.png" for name in ("angles", "path", "torque")}
         shown = {
             "initial": case.initial_trajectory(),
             f"optimum ({best.method})": best.trajectory,
             "paper's GA": made.runs["ga"].trajectory,
             f"rest accel ({made.rest_best.method})": made.rest_best.trajectory,
         }
-        start_window = made.verdict.figures["start_window"]
-        title = f"{n} ({best.method} optimum)"
+        plots = (made.figures, case, shown, self.params, f"{n} ({best.method} optimum)", made.replays)
         self.pool.call(
-            ("figures", key), figures_job, figures, case, shown, self.params, title, made.replays, start_window
+            ("figures", key), figures_job, *plots, made.verdict.figures["start_window"], priority=SECONDS["figures"]
         )
         made.timings["figures"] = None
-        return figures
+        made.replays = None  # the figures job has them; they are not kept
 
-    def case_entry(self, case, made: CaseRuns, figures: dict[str, Path]) -> dict:
-        """The case's entry in the data (its video's, filled in by :meth:`collect_media`)."""
-        best, rest_best, unlimited, runs, rest_runs = (
-            made.best,
-            made.rest_best,
-            made.unlimited,
-            made.runs,
-            made.rest_runs,
-        )
-        assert made.log_path is not None
-        return {
-            "name": case.name,
-            "best_method": best.method,
-            "objective": {m: r.objective for m, r in runs.items()},
-            "T": best.T,
-            "energy": best.energy,
-            "E0": best.E0,
-            "T0": best.T0,
-            "validation": made.verdict.to_json(),
-            "peak_torque": max(best.peak_torque),
-            "log": made.log_path.relative_to(self.out).as_posix(),
-            "log_bytes": made.log_path.stat().st_size,
-            **dict.fromkeys(("video", "video_frames", "video_seconds", "video_speed", "video_fps")),
-            "figures": {k: v.relative_to(self.out).as_posix() for k, v in figures.items()},
-            "results": {m: self.result_file(case, m) for m in runs},
-            "wall_time": {**{m: r.wall_time for m, r in runs.items()}, **made.timings},
-            "n_points": best.n_points,
-            "peak_acceleration": peak_acceleration(best.trajectory),
-            "limits": best.settings.get("limits"),
-            "without_limits": {
-                "method": "slsqp",
-                "objective": unlimited.objective,
-                "T": unlimited.T,
-                "peak_acceleration": peak_acceleration(unlimited.trajectory),
-                "peak_torque": max(unlimited.peak_torque),
-                "result": self.result_file(case, "slsqp", limits="none"),
-            },
-            "rest_accel": {
-                "best_method": rest_best.method,
-                "objective": {m: r.objective for m, r in rest_runs.items()},
-                "T": rest_best.T,
-                "energy": rest_best.energy,
-                "peak_torque": max(rest_best.peak_torque),
-                "n_points": rest_best.n_points,
-                "validation": made.rest_verdict.to_json(),
-                "results": {m: self.result_file(case, m, "accel") for m in rest_runs},
-                "wall_time": {m: r.wall_time for m, r in rest_runs.items()},
-            },
-        }
-
-    def trace_front(self, case) -> None:
-        """The energy-time front of ``case``'s motion, plotted with its own SLSQP optimum marked."""
+    def submit_front_figure(self, case) -> None:
+        """The energy-time front of ``case``'s motion, its study ended: its figure started, with
+        the case's own SLSQP optimum marked (SLSQP is deterministic: the case's run, not a second one)."""
         self.step(f"energy-time front of {case.name}")
-        clock = time.perf_counter()
-        settings = self.settings
-        study = pareto_study(
-            self.params, case, durations=settings["pareto_durations"], nsga_generations=settings["nsga_generations"]
-        )
-        ours = self.slsqp_runs[case.key]  # SLSQP is deterministic: the case's own run, not a second one
+        ours = self.pool.result(self.made[case.key].keys["slsqp"])
+        study, _ = self.pool.result(("front", case.key))
         figure = self.folders["figures"] / f"pareto_{case.key}.png"
-        plot_front(figure, study, case, front_marks(self.params, case, study, ours))
-        self.data["fronts"][case.key] = {
+        self.pool.call(
+            ("front figure", case.key), front_figure_job, figure, study, case, self.params, ours, priority=1.0
+        )
+
+    def table_case(self, case) -> None:
+        """One case of the calibrated table whose runs have ended: its results saved, and its
+        validated optimum (the best within the model's limits, since the table optimises the
+        paper's problem) replayed and judged."""
+        row = self.rows[case.key]
+        for method in self.settings["budgets"]:
+            self.step(f"{case.name} {method}, paper calibration")
+            row.runs[method] = self.pool.result(row.keys[method])
+            row.runs[method].save(self.out / self.result_file(case, method, calibration="paper", limits="none"))
+        self.step(
+            f"{case.name} faithful GA over {self.settings['ga_seeds']} seeds (and initial-seeded), paper calibration"
+        )
+        best = row.best = validated_optimum(row.runs, within=lambda r: within_limits(self.paper_params, case, r))
+        self.step(f"{case.name} replay of the validated calibrated optimum, validation")
+        replays = replay_trajectory(self.paper_model, self.paper_params, best.trajectory, ReplaySettings())
+        row.verdict = judge(replays, self.model_path)
+
+    def collect_media(self) -> None:
+        """The videos and figures, made meanwhile: their files and wall times."""
+        for key, made in self.made.items():
+            made.video, made.timings["video"] = self.pool.result(("video", key))
+            made.timings["figures"] = self.pool.result(("figures", key))
+
+    def bounds_hold(self, result, case) -> bool:
+        """Whether an optimum keeps the case's angle bounds on the finer grid (the reason added
+        to ``data["problems"]`` when not)."""
+        problem = bounds_problem(result, case)
+        if problem is not None:
+            self.data.setdefault("problems", []).append(problem)
+        return problem is None
+
+    def put_together(self) -> dict:
+        """Every case's, front's and calibrated row's entry in the data, in the cases' order,
+        with the finer grid's check of every run; the verdicts ({key: Verdict}) of the report."""
+        data, fine_grid, verdicts, results = self.data, {}, {}, []
+        for case in self.cases:
+            made = self.made[case.key]
+            for method, result in made.runs.items():
+                fine_grid[f"{case.name}/{method}"] = self.bounds_hold(result, case)
+                results.append(result.to_json())
+            for method, result in made.rest_runs.items():
+                fine_grid[f"{case.name}/{method}/rest accel"] = self.bounds_hold(result, case)
+            verdicts[f"{case.key}_restaccel"], verdicts[case.key] = made.rest_verdict, made.verdict
+            data["cases"][case.key] = case_entry(case, made, self.out, self.result_file)
+        for case in self.fronts:
+            data["fronts"][case.key] = self.front_entry(case)
+        data["comparison"] = comparison_lines(results, self.cases)
+        # the calibrated table is the paper's problem (no limits): its runs are its own, never this run's
+        data["paper_calibration"] = self.calibrated_table(fine_grid, verdicts)
+        data["bounds_on_finer_grid"] = fine_grid
+        data["all_passed"] = all(v.all_passed for v in verdicts.values()) and all(fine_grid.values())
+        return verdicts
+
+    def front_entry(self, case) -> dict:
+        """A front's entry in the data."""
+        study, seconds = self.pool.result(("front", case.key))
+        figure = self.folders["figures"] / f"pareto_{case.key}.png"
+        return {
             "name": case.name,
             "hypervolume": study["hypervolume"],
             "reference_point": study["reference_point"],
             "figure": figure.relative_to(self.out).as_posix(),
-            "durations": len(settings["pareto_durations"]),
-            "wall_time": time.perf_counter() - clock,
+            "durations": len(self.settings["pareto_durations"]),
+            "wall_time": seconds + self.pool.result(("front figure", case.key)),
             "epsilon_constraint": {"T": study["epsilon_constraint"]["T"], "E": study["epsilon_constraint"]["E"]},
         }
 
-    def calibrated_table(self) -> dict:
+    def calibrated_table(self, fine_grid: dict, verdicts: dict) -> dict:
         """The paper's table on the ``paper`` calibration of the model file: every method of the
-        budgets per case, the GA over ``ga_seeds`` seeds (and seeded with the initial trajectory),
-        and each case's validated optimum (the best within the model's limits, since the table
-        optimises the paper's problem) replayed and judged (its verdict in ``verdicts`` as
-        ``<key>_calpaper``)."""
+        budgets per case, the GA over ``ga_seeds`` seeds (and seeded with the initial trajectory)
+        and each case's validated optimum; each run's check on the finer grid added to
+        ``fine_grid``, each verdict to ``verdicts`` as ``<key>_calpaper``."""
         nominal = calibrated_parameters(self.model_path, "nominal")[1]
         report = calibration_report(nominal, shown_path(self.model_path, self.out))
         seeds = int(self.settings["ga_seeds"])
         table = {"calibration": self.paper_record.to_json(), "report": report, "ga_seeds": seeds, "cases": {}}
         for case in self.table_cases:
-            table["cases"][case.key] = self.table_case(case)
+            row = self.rows[case.key]
+            for method, result in row.runs.items():
+                fine_grid[f"{case.name}/{method}/paper calibration"] = self.bounds_hold(result, case)
+            files = {m: self.result_file(case, m, calibration="paper", limits="none") for m in row.runs}
+            verdicts[f"{case.key}_calpaper"] = row.verdict
+            ga = [row.runs["ga"]] + [self.pool.result(key) for key in row.seed_keys]
+            # the alternative the paper may have used: the initial trajectory in the first population
+            ga_initial = [self.pool.result(key) for key in row.initial_keys]
+            table["cases"][case.key] = {
+                "name": case.name,
+                "title": case.title,
+                "paper": paper_row(case),
+                "E0_paper_units": self.paper_record.unit_factor * row.runs["timescale"].E0,
+                "methods": {m: method_summary(r) for m, r in row.runs.items()},
+                "results": files,
+                "ga_seeds": ga_statistics(ga, case),
+                "ga_initial": ga_statistics(ga_initial, case),
+                "best_method": row.best.method,
+                "validation": row.verdict.to_json(),
+                "n_points": row.best.n_points,
+                "peak_acceleration": peak_acceleration(row.best.trajectory),
+            }
         add_conclusions(table)
         table["lines"] = paper_table_lines(table)
         return table
 
-    def table_case(self, case) -> dict:
-        """One case of the calibrated table: its row, its GA over the seeds, its validated optimum."""
-        runs, files = {}, {}
-        for method in self.settings["budgets"]:
-            self.step(f"{case.name} {method}, paper calibration")
-            runs[method] = self.pool.result(("paper", case.key, method))
-            files[method] = self.result_file(case, method, calibration="paper", limits="none")
-            runs[method].save(self.out / files[method])
-            self.fine_grid[f"{case.name}/{method}/paper calibration"] = self.bounds_hold(runs[method], case)
-        seeds = int(self.settings["ga_seeds"])
-        self.step(f"{case.name} faithful GA over {seeds} seeds (and initial-seeded), paper calibration")
-        ga = [runs["ga"]] + [self.pool.result(("paper", case.key, "ga", seed)) for seed in range(1, seeds)]
-        # the alternative the paper may have used: the initial trajectory in the first population
-        initial = range(int(self.settings.get("ga_initial_seeds", 0)))
-        ga_initial = [self.pool.result(("paper", case.key, "ga initial", seed)) for seed in initial]
-        best = validated_optimum(runs, within=lambda r: within_limits(self.paper_params, case, r))
-        self.step(f"{case.name} replay of the validated calibrated optimum, validation")
-        replays = replay_trajectory(self.paper_model, self.paper_params, best.trajectory, ReplaySettings())
-        verdict = self.verdicts[f"{case.key}_calpaper"] = judge(replays, self.model_path)
-        return {
-            "name": case.name,
-            "title": case.title,
-            "paper": paper_row(case),
-            "E0_paper_units": self.paper_record.unit_factor * runs["timescale"].E0,
-            "methods": {m: method_summary(r) for m, r in runs.items()},
-            "results": files,
-            "ga_seeds": ga_statistics(ga, case),
-            "ga_initial": ga_statistics(ga_initial, case),
-            "best_method": best.method,
-            "validation": verdict.to_json(),
-            "n_points": best.n_points,
-            "peak_acceleration": peak_acceleration(best.trajectory),
-        }
-
-    def collect_media(self) -> None:
-        """The videos and figures, made meanwhile: their files and wall times into each case's entry."""
-        for key, case in self.data["cases"].items():
-            video, seconds = self.pool.result(("video", key))
-            case.update(
-                {
-                    "video": Path(video["path"]).relative_to(self.out).as_posix(),
-                    "video_frames": video["frames"],
-                    "video_seconds": video["seconds"],
-                    "video_speed": video["speed"],
-                    "video_fps": video["fps"],
-                }
-            )
-            case["wall_time"]["video"] = seconds
-            case["wall_time"]["figures"] = self.pool.result(("figures", key))
-
-    def write_report(self) -> dict:
+    def write_report(self, verdicts: dict) -> dict:
         """``reproduce.json`` and ``report.md`` written; the data."""
         data = self.data
-        data["bounds_on_finer_grid"] = self.fine_grid
-        data["all_passed"] = all(v.all_passed for v in self.verdicts.values()) and all(self.fine_grid.values())
         data["wall_time"] = time.perf_counter() - self.start
         data["machine"]["load_average_at_end"] = machine_facts()["load_average_1_5_15_min"]
         write_json(self.out / "reproduce.json", data)  # NaN and infinities refused: JSON has neither
-        atomic_write(self.out / "report.md", report_markdown(data, self.verdicts, self.out))
+        atomic_write(self.out / "report.md", report_markdown(data, verdicts, self.out))
         if self.progress is not None:
             self.progress(self.steps, self.steps, "report written")
         return data
