@@ -25,6 +25,7 @@ GOALS = {False: 60.0, True: 20.0}  # s, the whole run on 2 idle CPUs (full, quic
 STAGE_SHARES = {
     "optimisers, the job's calibration": 0.25,
     "optimisers, rest accel": 0.1,
+    "optimisers, without the robot's limits": 0.05,
     "replays, validation, logs": 0.1,
     "videos": 0.15,
     "figures": 0.1,
@@ -47,6 +48,7 @@ def stages(data: dict) -> dict:
     return {
         "optimisers, the job's calibration": sum(optimisers.values()),
         "optimisers, rest accel": sum(sum(c["rest_accel"]["wall_time"].values()) for c in cases),
+        "optimisers, without the robot's limits": sum(c["without_limits"]["wall_time"] for c in cases),
         "replays, validation, logs": sum(c["wall_time"]["replay_and_validation"] for c in cases),
         "videos": sum(c["wall_time"]["video"] for c in cases),
         "figures": sum(c["wall_time"]["figures"] for c in cases),

@@ -319,6 +319,13 @@ def _timing_lines(data: dict) -> list[str]:
         )
     return lines + [
         "",
+        "Rest accel (SLSQP + CMA-ES) and SLSQP without the robot's limits: "
+        + ", ".join(
+            f"{c['name']} {' + '.join(f'{s:.1f}' for s in c['rest_accel']['wall_time'].values())} s and "
+            f"{c['without_limits']['wall_time']:.1f} s"
+            for c in data["cases"].values()
+        )
+        + ".",
         "Fronts: "
         + ", ".join(f"{f['name']} {f['wall_time']:.1f} s ({f['durations']} durations)" for f in data["fronts"].values())
         + ".",

@@ -146,6 +146,7 @@ def case_entry(case, made: CaseRuns, out: Path, result_file) -> dict:
             "peak_acceleration": peak_acceleration(unlimited.trajectory),
             "peak_torque": max(unlimited.peak_torque),
             "result": result_file(case, "slsqp", limits="none"),
+            "wall_time": unlimited.wall_time,
         },
         "rest_accel": {
             "best_method": rest_best.method,
