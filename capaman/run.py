@@ -147,7 +147,7 @@ class ReproduceRun:
 
     def submit_jobs(self) -> dict:
         """Every optimisation run and every front's study started; the groups of jobs each step
-        waits for (``("case" | "table" | "front", case)``: the keys of its jobs)."""
+        waits for (``("case" | "table" | "front", case key)``: the keys of its jobs)."""
         budgets, groups = self.settings["budgets"], {}
         for case in self.cases:  # their video and figures wait for them
             made = self.made[case.key] = CaseRuns()
