@@ -340,7 +340,7 @@ class ReproduceRun:
         budgets per case, the GA over ``ga_seeds`` seeds (and seeded with the initial trajectory)
         and each case's validated optimum; each run's check on the finer grid added to
         ``fine_grid``, each verdict to ``verdicts`` as ``<key>_calpaper``."""
-        nominal = calibrated_parameters(self.model_path, "nominal")[1]
+        nominal = self.params if self.record.name == "nominal" else calibrated_parameters(self.model_path)[1]
         report = calibration_report(nominal, shown_path(self.model_path, self.out))
         seeds = int(self.settings["ga_seeds"])
         table = {"calibration": self.paper_record.to_json(), "report": report, "ga_seeds": seeds, "cases": {}}

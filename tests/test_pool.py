@@ -1,5 +1,6 @@
 """The pool of ``capaman reproduce`` (``capaman.pool.Ahead``): the longest waiting job first, a job
-asked for twice made once, each group of jobs taken up once all of it has ended."""
+asked for twice made once, each group of jobs taken up once all of it has ended; and what the main
+job gives it (``capaman.run.ReproduceRun.submit_jobs``)."""
 
 import time
 
@@ -62,3 +63,39 @@ def test_a_failed_job_raises_where_its_result_is_asked_for():
             ahead.result("bad")
     finally:
         ahead.close(failed=True)
+
+
+class Recorded:
+    """A pool that only notes what it is given: {key: (priority, what it would run)}."""
+
+    def __init__(self):
+        self.given = {}
+
+    def run(self, key, method, params, case, priority=0.0, **kwargs):
+        self.given.setdefault(key, (priority, method, kwargs))
+
+    def call(self, key, function, *args, priority=0.0):
+        self.given.setdefault(key, (priority, function.__name__, args))
+
+
+@pytest.mark.parametrize("calibration", ["nominal", "paper"])
+def test_the_main_job_asks_for_each_run_once_and_its_cases_runs_first(tmp_path, calibration):
+    from capaman.reproduce import QUICK
+    from capaman.run import ReproduceRun
+    from capaman_sim.cases import all_cases
+    from capaman_sim.model import default_model_path
+
+    pool = Recorded()
+    cases = all_cases()
+    run = ReproduceRun(tmp_path, QUICK, default_model_path(), calibration, cases, quick=True, pool=pool)
+    groups = run.submit_jobs()
+    table = [key for kind, _ in groups if kind == "table" for key in groups[(kind, _)]]
+    unlimited = {run.made[case.key].keys["unlimited"] for case in cases}
+    shared = unlimited & set(table)  # the case's SLSQP without the limits is the table's SLSQP
+    # on the paper calibration, for the five cases with the paper's figures; on the nominal, none
+    assert len(shared) == (5 if calibration == "paper" else 0)
+    runs = [key for keys in groups.values() for key in keys if key[0] == "run"]
+    assert len(pool.given) == len(set(runs)) + 3  # every run once, and three fronts
+    ours = [pool.given[key][0] for case in cases for key in run.made[case.key].keys.values() if key not in shared]
+    theirs = [pool.given[key][0] for key in table if key not in unlimited]
+    assert min(ours) > max(theirs)  # a case's video and figures wait for its runs: they go first
