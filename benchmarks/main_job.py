@@ -25,6 +25,7 @@ GOALS = {False: 60.0, True: 20.0}  # s, the whole run on 2 idle CPUs (full, quic
 STAGE_SHARES = {
     "optimisers, the job's calibration": 0.25,
     "optimisers, rest accel": 0.1,
+    "optimisers, without the robot's limits": 0.05,
     "replays, validation, logs": 0.1,
     "videos": 0.15,
     "figures": 0.1,
@@ -47,6 +48,7 @@ def stages(data: dict) -> dict:
     return {
         "optimisers, the job's calibration": sum(optimisers.values()),
         "optimisers, rest accel": sum(sum(c["rest_accel"]["wall_time"].values()) for c in cases),
+        "optimisers, without the robot's limits": sum(c["without_limits"]["wall_time"] for c in cases),
         "replays, validation, logs": sum(c["wall_time"]["replay_and_validation"] for c in cases),
         "videos": sum(c["wall_time"]["video"] for c in cases),
         "figures": sum(c["wall_time"]["figures"] for c in cases),
@@ -97,7 +99,8 @@ def main():
     parser.add_argument("--no-share", action="store_true", help="leave out the evaluation shares")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from capaman.reproduce import FULL, QUICK, pipeline_workers, reproduce
+    from capaman.pool import pipeline_workers
+    from capaman.reproduce import FULL, QUICK, reproduce
 
     settings = QUICK if args.quick else FULL
     load_start = os.getloadavg()
@@ -119,6 +122,8 @@ def main():
     print("  of the first: " + ", ".join(f"{m} {v:.1f} s" for m, v in optimisers.items()))
     print(f"  {'whole run, wall':<44} {wall:9.1f} {goal:9.1f}")
     print(f"  {'whole run, CPU (all processes)':<44} {cpu:9.1f}")
+    workers = pipeline_workers()
+    print(f"  {f'CPUs kept busy: CPU / ({workers} x wall)':<44} {cpu / (workers * wall):9.0%}")
     print(f"  (the report's own figure: {data['wall_time']:.1f} s)")
     if args.no_share:
         return
