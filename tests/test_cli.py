@@ -105,7 +105,7 @@ def test_angles_outside_the_workspace_or_the_cases_range(capsys, tmp_path):
     "command, runs",
     [
         (["replay", "TRAJECTORY"], "capaman_sim.simulation.replay.replay_trajectory"),
-        (["render", "TRAJECTORY", "--video", "VIDEO"], "capaman_sim.simulation.replay.dynamic_replay"),
+        (["render", "TRAJECTORY", "--video", "VIDEO"], "capaman_sim.simulation.dynamic.dynamic_replay"),
         (["validate", "--trajectory", "TRAJECTORY", "--out", "OUT"], "validate.report.run_validation"),
     ],
 )
