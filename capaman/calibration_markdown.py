@@ -4,7 +4,7 @@ text, the GA over its seeds and the cross-validation of the calibrated optima.""
 
 from __future__ import annotations
 
-from validate.report import figure_table
+from validate.report import metric_table
 
 from .calibrated_table import STUCK_F, T_AGREEMENT
 
@@ -281,7 +281,7 @@ def _table_lines(table: dict, verdicts: dict) -> list[str]:
         "replayed in MuJoCo on the calibrated model:",
         "",
     ]
-    lines += figure_table(
+    lines += metric_table(
         {k: verdicts[k] for k in keys},
         {f"{k}_calpaper": f"{c['name']} ({c['best_method']})" for k, c in table["cases"].items()},
     )

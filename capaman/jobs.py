@@ -8,8 +8,8 @@ import time
 
 from capaman_sim.recording.rendering import render_states
 from optimize.methods import run_method
-from optimize.pareto import front_marks, pareto_study, plot_front
-from validate.figures import plot_crank_angles, plot_platform_path, plot_torques
+from optimize.pareto import front_marks, pareto_study
+from validate.plots import plot_crank_angles, plot_front, plot_platform_path, plot_torques
 
 
 def run_job(method, params, case, kwargs):

@@ -9,7 +9,9 @@ from collections.abc import Callable
 import numpy as np
 
 from capaman_sim.errors import CapamanError
-from capaman_sim.trajectory import check_bounds
+from capaman_sim.trajectory import OPTIMISER_SAMPLES, check_bounds
+
+FINE_GRID_FACTOR = 10  # the bound check of an optimum: ten times the optimiser's samples (2,010 for 201)
 
 
 def validated_optimum(runs: dict, within: Callable | None = None):
@@ -28,14 +30,14 @@ def validated_optimum(runs: dict, within: Callable | None = None):
 def within_limits(params, case, result) -> bool:
     """Whether ``result``'s trajectory keeps the model's limits (``optimize.limits``, the default
     problem) on its check grid."""
-    from optimize.problem import TrajectoryProblem, check_samples
+    from optimize.problem import TrajectoryProblem, checked_samples
 
     problem = TrajectoryProblem(
         params,
         case,
         n_points=result.n_points,
         rest=result.rest,
-        samples=check_samples(result.settings.get("search_samples", 201), result.n_points),
+        samples=checked_samples(result.settings.get("search_samples", OPTIMISER_SAMPLES), result.n_points),
     )
     return bool(problem.evaluate(problem.encode(result.trajectory)[None]).feasible[0])
 
@@ -49,10 +51,10 @@ def peak_acceleration(trajectory) -> float:
 
 
 def bounds_problem(result, case) -> str | None:
-    """Why an optimum breaks the case's angle bounds on a grid ten times finer than the
-    optimiser's (None: it keeps them)."""
+    """Why an optimum breaks the case's angle bounds on a grid :data:`FINE_GRID_FACTOR` times
+    finer than the optimiser's (None: it keeps them)."""
     try:
-        check_bounds(result.trajectory, case.lower, case.upper, 10 * result.settings["search_samples"])
+        check_bounds(result.trajectory, case.lower, case.upper, FINE_GRID_FACTOR * result.settings["search_samples"])
     except CapamanError as exc:
         return f"{case.name} {result.method} (rest {result.rest}): {exc}"
     return None

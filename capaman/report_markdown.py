@@ -9,7 +9,8 @@ import json
 from pathlib import Path
 
 from capaman_sim.recording.rendering import speed_label
-from validate.report import figure_table
+from validate.presentation import failed_metrics
+from validate.report import metric_table
 
 from .calibration_markdown import calibration_words, paper_calibration_markdown
 
@@ -101,7 +102,7 @@ def summary_lines(data: dict, verdicts: dict, out: Path | None = None) -> list[s
         judged = (
             "all figures within tolerance"
             if verdict.all_passed
-            else "**fails** " + ", ".join(f"`{name}`" for name in verdict.failed)
+            else "**fails** " + ", ".join(f"`{name}`" for name in failed_metrics(verdict))
         )
         lines.append(
             f"| {c['name']} | {c['best_method']}, T = {c['T']:.4f} s | {f:.5f} | "
@@ -208,7 +209,7 @@ def _cross_validation_lines(data: dict, verdicts: dict) -> list[str]:
         "motion is reported beside them.",
         "",
     ]
-    lines += figure_table({key: verdicts[key] for key in numbers}, {key: data["cases"][key]["name"] for key in numbers})
+    lines += metric_table({key: verdicts[key] for key in numbers}, {key: data["cases"][key]["name"] for key in numbers})
     lines += [""] + limits_cost_lines(data["cases"])
     lines += [
         "",
@@ -225,7 +226,7 @@ def _cross_validation_lines(data: dict, verdicts: dict) -> list[str]:
     lines += rest_accel_lines(data)
     rest_keys = [key for key in verdicts if key.endswith("_restaccel")]
     lines += ["", "Every figure of the rest-accel optima:", ""]
-    lines += figure_table(
+    lines += metric_table(
         {key: verdicts[key] for key in rest_keys},
         {key: data["cases"][key.removesuffix("_restaccel")]["name"] + " rest accel" for key in rest_keys},
     )

@@ -15,7 +15,8 @@ from capaman_sim.fileio import atomic_write, check_writable_dir, write_json
 from capaman_sim.model import custom_model
 from capaman_sim.recording.logs import replay_log
 from capaman_sim.recording.portable_model import portable_mjcf
-from capaman_sim.simulation.replay import ReplaySettings, replay_trajectory
+from capaman_sim.simulation.replay import replay_trajectory
+from capaman_sim.simulation.settings import ReplaySettings
 from capaman_sim.versions import versions
 from optimize.methods import DEFAULT_BUDGETS
 from optimize.report import comparison_lines
@@ -64,7 +65,8 @@ class ReproduceRun:
         for folder in self.folders.values():
             check_writable_dir(folder)
         self.model, self.params, self.record = calibrated_parameters(model_path, calibration)
-        self.model_xml, self.model_assets = portable_mjcf(model_path, self.record)  # the logs': this very model
+        # the logs' model: this very one, its portable form checked against it
+        self.model_xml, self.model_assets = portable_mjcf(model_path, self.record, reference=self.model)
         self.model_setting = custom_model(model_path)
         self.paper_model, self.paper_params, self.paper_record = calibrated_parameters(model_path, "paper")
         self.start = time.perf_counter()
@@ -252,7 +254,7 @@ class ReproduceRun:
         }
         plots = (made.figures, case, shown, self.params, f"{n} ({best.method} optimum)", made.replays)
         self.pool.call(
-            ("figures", key), figures_job, *plots, made.verdict.figures["start_window"], priority=SECONDS["figures"]
+            ("figures", key), figures_job, *plots, made.verdict.metrics["start_window"], priority=SECONDS["figures"]
         )
         made.timings["figures"] = None
         made.replays = None  # the figures job has them; they are not kept
