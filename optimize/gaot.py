@@ -58,6 +58,8 @@ Deviations from GAOT, each deliberate (``docs/energy-and-optimisation.md`` lists
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.population import Population
@@ -201,8 +203,12 @@ def multi_nonuniform_mutation(x, xl, xu, rng, gen, max_gen, b=SHAPE, **_):
     return _towards_bound(x, xl, xu, up, u, gen, max_gen, b)
 
 
-CROSSOVER_FUNCTIONS = {"arithmetic": arithmetic_crossover, "heuristic": heuristic_crossover, "simple": simple_crossover}
-MUTATION_FUNCTIONS = {
+CROSSOVER_FUNCTIONS: dict[str, Callable[..., tuple[np.ndarray, np.ndarray]]] = {
+    "arithmetic": arithmetic_crossover,
+    "heuristic": heuristic_crossover,
+    "simple": simple_crossover,
+}
+MUTATION_FUNCTIONS: dict[str, Callable[..., np.ndarray]] = {
     "boundary": boundary_mutation,
     "multi_nonuniform": multi_nonuniform_mutation,
     "nonuniform": nonuniform_mutation,
@@ -215,7 +221,8 @@ def rounds(slots) -> list[np.ndarray]:
     in rounds of applications that share no slot, each application after every earlier one it
     shares a slot with: applying the rounds in turn, each at once, is applying them one by one."""
     slots = np.asarray(slots).reshape(len(slots), -1)
-    level, last = np.zeros(len(slots), dtype=int), {}
+    level = np.zeros(len(slots), dtype=int)
+    last: dict[int, int] = {}
     for j, row in enumerate(slots):
         level[j] = max((last[s] + 1 for s in row if s in last), default=0)
         for s in row:
@@ -278,7 +285,8 @@ class GaotGA(Algorithm):
         self.crossovers, self.mutations, self.shape = tuple(crossovers), tuple(mutations), float(shape)
         self.seeding = seeding
         self.initial = None if initial is None else np.asarray(initial, dtype=float)
-        self.X = self.F = self.best_x = None
+        # the population and its best, empty until the run makes them
+        self.X, self.F, self.best_x = np.empty((0, 0)), np.empty(0), np.empty(0)
         self.best_f, self.generation = np.inf, 0
         self.counts = {
             name: {"applied": 0, "changed_applications": 0, "changed_individuals": 0}
@@ -291,7 +299,7 @@ class GaotGA(Algorithm):
     def _initialize_infill(self):
         xl, xu = self.problem.xl, self.problem.xu
         X = xl + self.random_state.random((self.pop_size, self.problem.n_var)) * (xu - xl)
-        if self.seeding == "initial":
+        if self.initial is not None and self.seeding == "initial":  # __init__ refuses "initial" without it
             X[0] = np.clip(self.initial, xl, xu)
         self.gaot_evaluations += self.pop_size
         return Population.new(X=X)

@@ -25,6 +25,7 @@ and SLSQP are deterministic, check the seed as the others do, and record none.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -37,7 +38,7 @@ from . import METHODS
 from .gaot import GaotGA
 from .ladder import ITERATIONS, STAGE_EVALUATIONS, climb, reduced_points
 from .problem import DEFAULT_SAMPLES, PENALTY, PymooProblem, TrajectoryProblem
-from .results import make_result
+from .results import OptimizationResult, make_result
 from .tracker import Tracker
 
 DEFAULT_BUDGETS = {"timescale": 400, "ga": 40_000, "slsqp": 20_000, "cmaes": 20_000}
@@ -108,6 +109,8 @@ def minimum_budget(method: str, n_var: int | None = None, pop_size: int = GA_POP
     if method == "slsqp":
         return TIME_SCALING_EVALUATIONS + STAGE_EVALUATIONS, f"{TIME_SCALING_NEEDS}, then one SLSQP step and its score"
     if method == "cmaes":
+        if n_var is None:
+            raise ValueError("the minimum budget of cmaes needs n_var, the genes of the run's problem")
         popsize = cmaes_population(n_var)
         return TIME_SCALING_EVALUATIONS + popsize, f"{TIME_SCALING_NEEDS}, then one population of {popsize}"
     raise CapamanError(f"unknown method '{method}' (choose from {', '.join(METHODS)})")
@@ -426,7 +429,12 @@ def run_cmaes(
     )
 
 
-RUNNERS = {"timescale": run_timescale, "ga": run_ga, "slsqp": run_slsqp, "cmaes": run_cmaes}
+RUNNERS: dict[str, Callable[..., OptimizationResult]] = {
+    "timescale": run_timescale,
+    "ga": run_ga,
+    "slsqp": run_slsqp,
+    "cmaes": run_cmaes,
+}
 
 
 def run_method(method: str, params, case, seed: int = 0, calibration=None, **kwargs):
