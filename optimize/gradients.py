@@ -1,6 +1,6 @@
-"""Exact gradients of the energy and of eq. 13, by reverse-mode automatic differentiation (JAX) of
-the one implementation of the physics (``capaman_sim.evaluation.energy_and_validity``, the code
-numpy runs too).
+"""Exact gradients of the energy and of eq. 13 (reverse mode) and of the robot's limits, by automatic
+differentiation (JAX) of the one implementation of the physics
+(``capaman_sim.evaluation.energy_and_validity``, the code numpy runs too).
 
 This is the package's only JAX module; ``optimize.methods`` and ``optimize.ladder`` import it
 inside the functions that need it, so nothing else pays for importing JAX.
@@ -17,9 +17,14 @@ inside the functions that need it, so nothing else pays for importing JAX.
 * **Compilation cache.** Before the first compilation the adapter points JAX's persistent
   compilation cache at :func:`cache_directory` (``$CAPAMAN_JAX_CACHE``, else
   ``$XDG_CACHE_HOME/capaman/jax``, else ``~/.cache/capaman/jax``), unless the program has set a
-  cache directory of its own. A cold compilation of the value and gradient costs 4-11 s on a
-  loaded two-core machine; from the cache a new process is ready in about 1 s (trace, lower, load).
-  A cache path that cannot be a writable folder is one warning line, and the run compiles without it.
+  cache directory of its own: a new process then traces and lowers each function but loads its
+  executable instead of compiling it (``docs/benchmarks.md`` gives both times). A cache path that
+  cannot be a writable folder is one warning line, and the run compiles without it.
+* **The robot's limits for SLSQP** (:class:`LimitConstraints`): the values alone by one compiled
+  function, and their Jacobian by another, asked for only where SLSQP takes a step. The Jacobian
+  uses that a sample's torques and slider travels depend on that sample's crank states alone:
+  forward mode with one tangent per state gives every sample's Jacobian at once, and only the
+  spline sampling, linear, is differentiated in reverse mode, for all twelve rows together.
 * **Kinks.** The absolute work integrates |tau_k alpha_dot_k|, which has no derivative where one
   sample's power is exactly zero (a crank at rest for an instant; on the symmetric initial
   trajectories of cases 1, 3 and 4 the middle sample sits there). The objective is kept exactly
@@ -28,8 +33,8 @@ inside the functions that need it, so nothing else pays for importing JAX.
   Clarke subdifferential; the positive work's max(x, 0) gets 1/2 there. SLSQP treats f as smooth:
   at a kink it may stop, "successfully", where f is not stationary. ``optimize.ladder`` is how the
   optimiser copes (coarse rungs first, every stage scored with the exact f and the best kept).
-  Away from kinks the gradient agrees with central differences to their round-off
-  (``tests/test_gradients.py``; the measured figure is in ``docs/energy-and-optimisation.md``).
+  Away from kinks the gradient agrees with central differences (``tests/test_gradients.py`` holds
+  the bound; the measured figure is in ``docs/energy-and-optimisation.md``).
 """
 
 from __future__ import annotations
@@ -40,13 +45,14 @@ import sys
 import time
 import weakref
 from pathlib import Path
+from typing import cast
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from capaman_sim.evaluation import energy_and_validity, finite_energy
-from capaman_sim.model import RobotParameters
+from capaman_sim.model import RobotParameters, Structure
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RobotParameters) if f.name != "layout")  # traced numbers
 _COMPILED: dict = {}
@@ -82,7 +88,7 @@ def _configure() -> None:
     run compiles without the cache: JAX would warn at every entry it fails to read or write."""
     if _SETUP["configured"]:
         return
-    if not jax.config.jax_compilation_cache_dir:
+    if not jax.config.values.get("jax_compilation_cache_dir"):
         directory = cache_directory()
         problem = cache_problem(directory)
         if problem is None:
@@ -108,6 +114,12 @@ class TracedParameters:
         self.__dict__.update(values)
 
 
+def traced(structure: Structure, values: dict) -> RobotParameters:
+    """:class:`TracedParameters` where the physics takes a :class:`~capaman_sim.model.RobotParameters`:
+    it reads the same fields, as arrays of the trace."""
+    return cast(RobotParameters, TracedParameters(structure, values))
+
+
 def model_values(params: RobotParameters) -> dict:
     """The traced numbers of ``params`` as float64 JAX arrays (made once per model)."""
     if params not in _VALUES:
@@ -123,9 +135,7 @@ def _compiled(kind: str, structure, samples: int, measure: str):
         _configure()
 
         def energy(values, control, duration):
-            return energy_and_validity(
-                TracedParameters(structure, values), control, duration, samples, measure, taps=True
-            )
+            return energy_and_validity(traced(structure, values), control, duration, samples, measure, taps=True)
 
         if kind == "value_and_grad":  # one flat array out: (E, valid, dE/dT, dE/dcontrol...), one transfer
 
@@ -156,9 +166,9 @@ class ExactEnergy:
         self.params, self.samples, self.measure = params, int(samples), measure
         self._function = _compiled("value_and_grad", params.structure, samples, measure)
         self._values = model_values(params)
-        self.setup_seconds = None  # wall time of the first call: trace and compile, or cache load
+        self.setup_seconds: float | None = None  # wall time of the first call: trace and compile, or cache load
 
-    def __call__(self, control_points, duration):
+    def __call__(self, control_points, duration) -> tuple[float, bool, np.ndarray, float]:
         """(E, valid, dE/dcontrol (3, N_p + 2), dE/dT) of one trajectory: control points
         (3, N_p + 2) rad, duration T s; E in the measure's unit, finite but meaningless where not
         ``valid`` (outside the workspace)."""
@@ -185,7 +195,7 @@ class ExactObjective:
         self.A, self.c = problem.gene_map()
         self.calls = 0
 
-    def __call__(self, x):
+    def __call__(self, x) -> tuple[float, np.ndarray, float, bool]:
         """(f, grad f (n_var,), E, valid) at genes ``x`` (n_var,)."""
         self.calls += 1
         p, x = self.problem, np.asarray(x, dtype=float)
@@ -195,7 +205,7 @@ class ExactObjective:
         gradient = np.empty_like(x)
         gradient[:-1] = k1 / p.E0 * (self.A.T @ d_control.ravel())
         gradient[-1] = k1 / p.E0 * d_duration * p.T0 + k2
-        valid = valid and np.isfinite(energy)
+        valid = valid and bool(np.isfinite(energy))
         return k1 * energy / p.E0 + k2 * x[-1], gradient, energy, valid
 
 
@@ -227,10 +237,18 @@ KS_RHO = 500.0
 SLSQP_MARGIN = 1e-6  # relative: SLSQP's final point may violate its constraints by round-off
 
 
-def _limit_function(structure, samples: int):
+def _limit_function(structure: Structure, samples: int, jacobian: bool):
     """Jitted (values, control, duration, scales) -> (KS of tau/tau_ref, -tau/tau_ref, s/b, -s/b
-    per leg (12,), their Jacobian w.r.t. control (12, 3, N_p + 2) and duration (12,), valid)."""
-    key = ("limits", structure, int(samples), KS_RHO)
+    per leg (12,), valid), and with ``jacobian`` their Jacobian w.r.t. control (12, 3, N_p + 2) and
+    duration (12,) between them.
+
+    The Jacobian is assembled where it is cheap: the torques and slider travels of a sample depend
+    on that sample's nine crank states (alpha, alpha_dot, alpha_ddot of the three legs) alone, so
+    forward mode with nine tangents, each the same unit state at every sample, gives every
+    sample's (6 x 9) Jacobian in one pass; the KS weights contract it over the outputs, and reverse
+    mode pulls the resulting state cotangents back through the spline sampling (linear) to the
+    control points and the duration, twelve rows at once."""
+    key = ("limits", structure, int(samples), KS_RHO, jacobian)
     if key not in _COMPILED:
         _configure()
         from capaman_sim.dynamics import rnea_leg_first
@@ -238,28 +256,49 @@ def _limit_function(structure, samples: int):
 
         from .limits import knot_states
 
-        def aggregates(values, control, duration, scales):
-            params = TracedParameters(structure, values)
-            _, a, a_dot, a_ddot = spline_samples(control, duration, samples, True)
-            tau_platform, tau_legs, _, motion = rnea_leg_first(params, a, a_dot, a_ddot, None, False)
-            knots = rnea_leg_first(params, *knot_states(control, duration), None, False)  # where alpha_ddot peaks
-            tau = jnp.concatenate([tau_platform + tau_legs, knots[0] + knots[1]], axis=-1) * scales[0]
-            slider = motion.slider * scales[1]
-            pad = jnp.full((3, tau.shape[-1] - slider.shape[-1]), -jnp.inf)  # the knots hold no slider figure
-            slider = jnp.concatenate([slider, pad], axis=-1)
-            z = jnp.concatenate([tau, -tau, slider, jnp.concatenate([-motion.slider * scales[1], pad], axis=-1)])
-            top = jax.lax.stop_gradient(jnp.max(z, axis=-1, keepdims=True))
-            ks = top[:, 0] + jnp.log(jnp.sum(jnp.exp(KS_RHO * (z - top)), axis=-1)) / KS_RHO
-            return ks, jnp.all(motion.valid)
+        def states(control, duration, taps=True):  # (3 derivatives, 3 legs, grid + knots)
+            grid = spline_samples(control, duration, samples, taps)[1:]
+            knots = knot_states(control, duration)  # where alpha_ddot peaks
+            return jnp.stack([jnp.concatenate([g, k], axis=-1) for g, k in zip(grid, knots, strict=True)])
 
-        def function(values, control, duration, scales):
-            ks, pullback, valid = jax.vjp(
-                lambda c, d: aggregates(values, c, d, scales), control, duration, has_aux=True
+        def pointwise(values, state):  # every sample's torques and slider travels from its own state
+            tau_platform, tau_legs, _, motion = rnea_leg_first(
+                traced(structure, values), state[0], state[1], state[2], None, False
             )
-            d_control, d_duration = jax.vmap(pullback)(jnp.eye(ks.shape[0], dtype=ks.dtype))
-            return ks, d_control, d_duration, valid
+            return tau_platform + tau_legs, motion.slider, motion.valid
 
-        _COMPILED[key] = jax.jit(function)
+        def rows(tau, slider):  # the 12 normalised quantities (12, grid + knots); the knots hold no slider figure
+            pad = jnp.full((3, tau.shape[-1] - samples), -jnp.inf)
+            slider = jnp.concatenate([slider[..., :samples], pad], axis=-1)
+            return jnp.concatenate([tau, -tau, slider, jnp.concatenate([-slider[:, :samples], pad], axis=-1)])
+
+        def ks_of(z):  # KS per row and its gradient dKS/dz (the softmax weights)
+            top = jnp.max(z, axis=-1, keepdims=True)
+            weights = jnp.exp(KS_RHO * (z - top))
+            total = jnp.sum(weights, axis=-1)
+            return top[:, 0] + jnp.log(total) / KS_RHO, weights / total[:, None]
+
+        def values_only(values, control, duration, scales):
+            tau, slider, valid = pointwise(values, states(control, duration))
+            return ks_of(rows(tau * scales[0], slider * scales[1]))[0], jnp.all(valid[:samples])
+
+        def with_jacobian(values, control, duration, scales):
+            state = states(control, duration)
+            # the same linear map by the dense basis: its transpose is a product, the taps' a scatter
+            pullback = jax.vjp(lambda c, d: states(c, d, False), control, duration)[1]
+            tangents = jnp.eye(9, dtype=state.dtype).reshape(9, 3, 3, 1) * jnp.ones_like(state)
+            (tau, slider, valid), (d_tau, d_slider, _) = jax.vmap(
+                lambda tangent: jax.jvp(lambda s: pointwise(values, s), (state,), (tangent,)), out_axes=(None, 0)
+            )(tangents)
+            ks, weights = ks_of(rows(tau * scales[0], slider * scales[1]))
+            d_slider = jnp.concatenate([d_slider[..., :samples], jnp.zeros_like(d_tau[..., samples:])], axis=-1)
+            d_tau, d_slider = d_tau * scales[0], d_slider * scales[1]
+            d_z = jnp.concatenate([d_tau, -d_tau, d_slider, -d_slider], axis=1)  # (9 states, 12, grid + knots)
+            cotangents = jnp.moveaxis((d_z * weights).reshape(3, 3, 12, -1), 2, 0)  # (12, 3, 3, grid + knots)
+            d_control, d_duration = jax.vmap(pullback)(cotangents)
+            return ks, d_control, d_duration, jnp.all(valid[:samples])
+
+        _COMPILED[key] = jax.jit(with_jacobian if jacobian else values_only)
     return _COMPILED[key]
 
 
@@ -275,7 +314,8 @@ class LimitConstraints:
 
     Rows of limits that are off (infinite) are left out; each row keeps a relative margin
     :data:`SLSQP_MARGIN` so that SLSQP's final point is feasible, not at round-off beyond.
-    ``servo=False`` leaves the servo bound's rows out."""
+    ``servo=False`` leaves the servo bound's rows out. :meth:`values` gives g alone, the
+    call g and its Jacobian; ``calls`` counts the calls."""
 
     def __init__(self, problem, servo: bool = True):
         self.problem = problem
@@ -291,7 +331,8 @@ class LimitConstraints:
             if np.isfinite(bound):
                 rows = operator(eye, problem.T0)[:, legs, :].reshape(3 * (n + 2), -1).T  # (rows, 3 (N + 2))
                 self.linear.append((rows / bound, power))
-        self.quadratic = None  # the servo bound: (D4 rows per leg group (legs, N_p - 2, 3 (N_p + 2)), scale)
+        # the servo bound: (D4 rows per leg group (legs, N_p - 2, 3 (N_p + 2)), scale)
+        self.quadratic: tuple[np.ndarray, float] | None = None
         if servo and limits.servo_active and n >= 4:
             from .limits import jerk_steps
 
@@ -307,7 +348,8 @@ class LimitConstraints:
                     self.dynamic.append((6 * block + 3 + k, -bounds[k, 0] / scale))
         self.scales = np.array([1.0 / tau_ref, 1.0 / b])
         if self.dynamic:
-            self._function = _limit_function(problem.params.structure, problem.samples)
+            self._function = _limit_function(problem.params.structure, problem.samples, False)
+            self._jacobian = _limit_function(problem.params.structure, problem.samples, True)
             self._values = model_values(problem.params)
         self.calls = 0
 
@@ -315,7 +357,50 @@ class LimitConstraints:
     def active(self) -> bool:
         return bool(self.linear or self.dynamic or self.quadratic is not None)
 
-    def __call__(self, x):
+    def _dynamic(self, x: np.ndarray, jacobian: bool) -> tuple:
+        """The compiled KS rows at genes ``x``: (ks (12,), valid), with ``jacobian`` also
+        d ks / d control (12, 3, N_p + 2) and d ks / d T (12,) before valid."""
+        p = self.problem
+        control = (self.A @ x[:-1] + self.c).reshape(3, p.n_points + 2)
+        function = self._jacobian if jacobian else self._function
+        with jax.enable_x64(True):
+            out = function(self._values, control, np.float64(x[-1] * p.T0), self.scales)
+            return tuple(np.asarray(v) for v in out)
+
+    def values(self, x) -> np.ndarray:
+        """g (m,) at genes ``x`` (n_var,), as :meth:`__call__` without the Jacobian."""
+        x = np.asarray(x, dtype=float)
+        control = self.A @ x[:-1] + self.c
+        values = []
+        for rows, power in self.linear:
+            level = rows @ control * x[-1] ** -power
+            values += [1 - SLSQP_MARGIN - level, 1 - SLSQP_MARGIN + level]
+        if self.quadratic is not None:
+            values.append(1 - SLSQP_MARGIN - self._servo_ratio(self.quadratic, x, control)[0])
+        if self.dynamic:
+            ks, valid = self._dynamic(x, False)
+            values.append(self._dynamic_rows(ks, bool(valid)))
+        return np.concatenate(values) if values else np.zeros(0)
+
+    @staticmethod
+    def _servo_ratio(quadratic: tuple, x: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r per leg group, the jerk steps at T = T0 (legs, N - 2)) of the servo bound's rows
+        ``quadratic`` (:attr:`quadratic`)."""
+        rows, scale = quadratic
+        steps = rows @ control  # the jerk steps at T = T0 (times T0^3)
+        square = scale * np.sum(steps**2, axis=-1) / x[-1] ** 7  # r^2
+        return np.sqrt(np.maximum(square, 1e-300)), steps
+
+    def _dynamic_rows(self, ks: np.ndarray, valid: bool) -> np.ndarray:
+        """g of the finite torque and slider bounds from the KS values; -1 (infeasible) each
+        outside the workspace."""
+        index = [i for i, _ in self.dynamic]
+        if not (valid and np.all(np.isfinite(ks))):
+            return np.full(len(index), -1.0)
+        bound = np.array([v for _, v in self.dynamic])
+        return bound * (1 - SLSQP_MARGIN) - ks[index] - SLSQP_MARGIN
+
+    def __call__(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(g (m,), dg/dx (m, n_var)) at genes ``x`` (n_var,); g >= 0 where every limit holds."""
         self.calls += 1
         p, x = self.problem, np.asarray(x, dtype=float)
@@ -333,32 +418,20 @@ class LimitConstraints:
                 jacobians.append(jac)
         if self.quadratic is not None:  # 1 - r >= 0 per leg group, r = sqrt(c sum dj^2 / T) / delta
             rows, scale = self.quadratic
-            steps = rows @ control  # (legs, N - 2): the jerk steps at T = T0 (times T0^3)
-            square = scale * np.sum(steps**2, axis=-1) / x[-1] ** 7  # r^2
-            ratio = np.sqrt(np.maximum(square, 1e-300))
+            ratio, steps = self._servo_ratio(self.quadratic, x, control)
             values.append(1 - SLSQP_MARGIN - ratio)
             jac = np.empty((len(steps), len(x)))
             jac[:, :-1] = -(scale / x[-1] ** 7 / ratio)[:, None] * (np.einsum("li,lij->lj", steps, rows) @ self.A)
             jac[:, -1] = 3.5 * ratio / x[-1]
             jacobians.append(jac)
         if self.dynamic:
-            with jax.enable_x64(True):
-                ks, d_control, d_duration, valid = (
-                    np.asarray(v)
-                    for v in self._function(
-                        self._values, control.reshape(3, p.n_points + 2), np.float64(x[-1] * p.T0), self.scales
-                    )
-                )
+            ks, d_control, d_duration, valid = self._dynamic(x, True)
             index = [i for i, _ in self.dynamic]
-            bound = np.array([v for _, v in self.dynamic])
+            values.append(self._dynamic_rows(ks, bool(valid)))
+            jac = np.zeros((len(index), len(x)))  # outside the workspace: no direction (f returns its cap)
             if bool(valid) and np.all(np.isfinite(ks)):
-                values.append(bound * (1 - SLSQP_MARGIN) - ks[index] - SLSQP_MARGIN)
-                jac = np.empty((len(index), len(x)))
                 jac[:, :-1] = -(d_control[index].reshape(len(index), -1) @ self.A)
                 jac[:, -1] = -d_duration[index] * p.T0
-            else:  # outside the workspace: infeasible, no direction (the objective returns its cap)
-                values.append(np.full(len(index), -1.0))
-                jac = np.zeros((len(index), len(x)))
             jacobians.append(jac)
         if not values:
             return np.zeros(0), np.zeros((0, len(x)))

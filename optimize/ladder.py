@@ -30,6 +30,7 @@ that only points within them are kept.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
@@ -98,7 +99,7 @@ def lift_map(coarse: TrajectoryProblem, full: TrajectoryProblem):
     return _LIFTS[key]
 
 
-def _stage_function(objective, tracker: Tracker, M, m0, best: dict):
+def _stage_function(objective, tracker: Tracker, M, m0, best: dict) -> Callable:
     """SLSQP's (f, gradient) of a stage's genes y: the full genes ``M @ y + m0`` (``M`` None: y
     are the full genes) scored by ``objective``, each call counted against ``tracker``'s budget
     (one evaluation stays for the stage's score: :class:`BudgetExhausted` before it), the stage's
@@ -120,26 +121,91 @@ def _stage_function(objective, tracker: Tracker, M, m0, best: dict):
 
 def _limit_constraints(limits, M, m0) -> tuple:
     """SLSQP's inequality constraints of a stage's genes y: the robot's limits on the full genes
-    ``M @ y + m0`` (:class:`~optimize.gradients.LimitConstraints`, g >= 0) with their Jacobian
-    pulled back to y, evaluated once per point; none where no limit is active."""
+    ``M @ y + m0`` (:class:`~optimize.gradients.LimitConstraints`, g >= 0), none where no limit is
+    active. SLSQP reads the values at every point it tries and the Jacobian only where it takes a
+    step (about one point in four): the values come alone, the Jacobian (pulled back to y) only
+    when asked for."""
     if not limits.active:
         return ()
     cache: dict = {}
 
-    def values(y):
+    def jacobian(y):
         key = np.asarray(y, dtype=float).tobytes()
         if key not in cache:
             cache.clear()
-            g, jac = limits(_lift(M, m0, y))
-            cache[key] = (g, jac if M is None else jac @ M)
+            jac = limits(_lift(M, m0, y))[1]
+            cache[key] = jac if M is None else jac @ M
         return cache[key]
 
-    return ({"type": "ineq", "fun": lambda y: values(y)[0], "jac": lambda y: values(y)[1]},)
+    return ({"type": "ineq", "fun": lambda y: limits.values(_lift(M, m0, y)), "jac": jacobian},)
 
 
 def _lift(M, m0, y):
     """The full genes of a stage's genes ``y`` (``M`` None: the stage is the full problem)."""
     return y if M is None else M @ y + m0
+
+
+def _rung(problem: TrajectoryProblem, level: int) -> tuple[TrajectoryProblem, np.ndarray | None, np.ndarray | None]:
+    """(the problem with N_p = ``level``, M, m0) of one stage: ``problem`` itself and no lift at
+    its own N_p, else the coarser problem of the same case and settings and :func:`lift_map`."""
+    if level == problem.n_points:
+        return problem, None, None
+    rung = TrajectoryProblem(
+        problem.params,
+        problem.case,
+        n_points=level,
+        samples=problem.samples,
+        measure=problem.measure,
+        weights=problem.weights,
+        T_bounds=problem.T_bounds,
+        rest=problem.rest,
+        limits=problem.limits,
+    )
+    M, m0 = lift_map(rung, problem)
+    return rung, M, m0
+
+
+def _stage_counts(levels: tuple, iterations: tuple) -> list[tuple[int, int]]:
+    """(SLSQP iterations, those where a limit binds) per stage: the rungs get the first counts, the
+    full genes the last, which only refines a rung's point (a problem as coarse as the first rung
+    has no rung below it and gets the first count)."""
+
+    def per_stage(counts: tuple) -> tuple:
+        return counts[: len(levels) - 1] + (counts[-1] if len(levels) > 1 else counts[0],)
+
+    return list(zip(per_stage(iterations), per_stage(BOUND_ITERATIONS), strict=True))
+
+
+def _run_stage(problem, rung, M, m0, y0, maxiter: int, objective, tracker: Tracker, limits) -> tuple:
+    """One SLSQP stage from ``y0`` (clipped to the rung's box) within the budget; its result
+    lifted, clipped to the full box and scored, and if it lies a hair beyond a limit, the same
+    shape a little slower scored as well. Returns (SLSQP's message, iterations, f of the stage)."""
+    y0 = np.clip(y0, rung.xl, rung.xu)
+    best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
+    constraints = _limit_constraints(limits, M, m0)
+    message, nit = "budget exhausted", 0
+    try:
+        found = minimize(
+            _stage_function(objective, tracker, M, m0, best),
+            y0,
+            jac=True,
+            method="SLSQP",
+            bounds=list(zip(rung.xl, rung.xu, strict=True)),
+            constraints=constraints,
+            options={"maxiter": maxiter, "ftol": FTOL},
+        )
+        y, message, nit = found.x, str(found.message), int(found.nit)
+    except BudgetExhausted:
+        y = best["y"]
+    x = np.clip(_lift(M, m0, y), problem.xl, problem.xu)
+    f_stage = float(tracker.penalised_f(x[None])[0])
+    if limits.active and tracker.remaining() >= len(REPAIR_STRETCH) and not problem.evaluate(x[None]).feasible[0]:
+        # SLSQP ends within its own tolerance of the limits, a hair beyond some: the same shape
+        # a little slower (every limit but the slider travel eases with T) is scored as well
+        stretched = np.repeat(x[None], len(REPAIR_STRETCH), axis=0)
+        stretched[:, -1] = np.minimum(stretched[:, -1] * (1 + REPAIR_STRETCH), problem.xu[-1])
+        tracker.penalised_f(stretched)
+    return message, nit, f_stage
 
 
 def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, iterations=ITERATIONS, progress=None):
@@ -154,66 +220,23 @@ def climb(problem: TrajectoryProblem, objective, tracker: Tracker, start_x_of, i
     limits = LimitConstraints(problem)
     candidates = (reduced_points(problem.rest), MIDDLE_RUNG, problem.n_points)
     levels = tuple(sorted({m for m in candidates if problem.pinned + 2 <= m <= problem.n_points}))
-    stages, x_current = [], None
-    # rungs get the first counts; the full genes the last, which only refines a rung's point (a
-    # problem as coarse as the first rung has no rung below it and gets the first count)
-    counts = iterations[: len(levels) - 1] + (iterations[-1] if len(levels) > 1 else iterations[0],)
-    bound_counts = BOUND_ITERATIONS[: len(levels) - 1] + (
-        BOUND_ITERATIONS[-1] if len(levels) > 1 else BOUND_ITERATIONS[0],
-    )
-    for level, maxiter, bound_maxiter in zip(levels, counts, bound_counts, strict=True):
+    stages: list[dict] = []
+    x_current = None
+    for level, (maxiter, bound_maxiter) in zip(levels, _stage_counts(levels, iterations), strict=True):
         if tracker.remaining() < STAGE_EVALUATIONS:
             break
-        start = time.perf_counter()
-        calls = objective.calls
-        if level == problem.n_points:
-            rung, M, m0 = problem, None, None
-        else:
-            rung = TrajectoryProblem(
-                problem.params,
-                problem.case,
-                n_points=level,
-                samples=problem.samples,
-                measure=problem.measure,
-                weights=problem.weights,
-                T_bounds=problem.T_bounds,
-                rest=problem.rest,
-                limits=problem.limits,
-            )
-            M, m0 = lift_map(rung, problem)
+        start, calls = time.perf_counter(), objective.calls
+        rung, M, m0 = _rung(problem, level)
         if x_current is None:
             y0 = start_x_of(rung)
         elif M is None:
             y0 = x_current
         else:  # the best point so far, projected on this rung
             y0 = np.linalg.lstsq(M, x_current - m0, rcond=None)[0]
-        y0 = np.clip(y0, rung.xl, rung.xu)
-        best = {"f": np.inf, "y": y0}  # the stage's best valid point, kept if the budget ends it
-        constraints = _limit_constraints(limits, M, m0)
-        if limits.active and iterations == ITERATIONS and np.min(limits(_lift(M, m0, y0))[0], initial=np.inf) < BINDING:
+        binding = limits.active and np.min(limits.values(_lift(M, m0, np.clip(y0, rung.xl, rung.xu))), initial=np.inf)
+        if limits.active and iterations == ITERATIONS and binding < BINDING:
             maxiter = bound_maxiter
-        message, nit = "budget exhausted", 0
-        try:
-            found = minimize(
-                _stage_function(objective, tracker, M, m0, best),
-                y0,
-                jac=True,
-                method="SLSQP",
-                bounds=list(zip(rung.xl, rung.xu, strict=True)),
-                constraints=constraints,
-                options={"maxiter": maxiter, "ftol": FTOL},
-            )
-            y, message, nit = found.x, str(found.message), int(found.nit)
-        except BudgetExhausted:
-            y = best["y"]
-        x = np.clip(_lift(M, m0, y), problem.xl, problem.xu)
-        f_stage = float(tracker.penalised_f(x[None])[0])
-        if limits.active and tracker.remaining() >= len(REPAIR_STRETCH) and not problem.evaluate(x[None]).feasible[0]:
-            # SLSQP ends within its own tolerance of the limits, a hair beyond some: the same shape
-            # a little slower (every limit but the slider travel eases with T) is scored as well
-            stretched = np.repeat(x[None], len(REPAIR_STRETCH), axis=0)
-            stretched[:, -1] = np.minimum(stretched[:, -1] * (1 + REPAIR_STRETCH), problem.xu[-1])
-            tracker.penalised_f(stretched)
+        message, nit, f_stage = _run_stage(problem, rung, M, m0, y0, maxiter, objective, tracker, limits)
         if tracker.best_x is not None:
             x_current = tracker.best_x.copy()
         stages.append(

@@ -269,8 +269,13 @@ def test_the_limit_constraints_have_exact_jacobians_and_bound_what_the_problem_c
     x = problem.initial_x() + 0.002 * rng.standard_normal(problem.n_var)
     x[-1] = 1.3
     g, jac = constraints(x)
+    # the values alone, as SLSQP reads them between Jacobians: their own compiled function, the
+    # same rows to round-off (measured 0 or 2e-16)
+    assert np.max(np.abs(constraints.values(x) - g)) < 1e-13
     h = 1e-6
-    numeric = np.array([(constraints(x + h * e)[0] - constraints(x - h * e)[0]) / (2 * h) for e in np.eye(len(x))]).T
+    numeric = np.array(
+        [(constraints.values(x + h * e) - constraints.values(x - h * e)) / (2 * h) for e in np.eye(len(x))]
+    ).T
     assert np.max(np.abs(numeric - jac)) < 4e-5 * np.max(np.abs(jac))
     for scale in (1.3, 0.6, 0.35):  # slower to faster: within, then beyond some limit
         x[-1] = scale
