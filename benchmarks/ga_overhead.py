@@ -2,6 +2,9 @@
 
     python3 benchmarks/ga_overhead.py [--case 1] [--seeding uniform|initial] [--repeat 2]
 
+``--seeding`` defaults to the run's own (``optimize.methods.default_seeding``: "initial" under the
+model's limits, where a uniform first population holds no feasible motion).
+
 Prints the figures; asserts nothing. A short warm-up run comes first (caches, compilation), then
 ``--repeat`` runs of the default 200 x 200, seed 0. "outside" is everything else a run does: the
 generations' operators and bookkeeping, pymoo's frame, and the result's scoring on the check grid.
@@ -19,7 +22,7 @@ from optimize.methods import run_ga
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", default="1")
-    parser.add_argument("--seeding", default="uniform", choices=("uniform", "initial"))
+    parser.add_argument("--seeding", default=None, choices=("uniform", "initial"))
     parser.add_argument("--repeat", type=int, default=2)
     args = parser.parse_args()
     inside = [0.0]
@@ -39,8 +42,8 @@ def main():
         result = run_ga(params, case, seed=0, seeding=args.seeding)
         total = time.process_time() - start
         print(
-            f"{case.name} ga ({args.seeding}): CPU {total:.2f} s, in evaluations {inside[0]:.2f} s, outside "
-            f"{total - inside[0]:.2f} s; {result.evaluations} evaluations, f = {result.objective:.4f}"
+            f"{case.name} ga ({result.settings['seeding']}): CPU {total:.2f} s, in evaluations {inside[0]:.2f} s, "
+            f"outside {total - inside[0]:.2f} s; {result.evaluations} evaluations, f = {result.objective:.4f}"
         )
 
 
