@@ -1,8 +1,9 @@
 """SLSQP on the full N_p = 80 problem by a resolution ladder, with exact gradients.
 
-SLSQP started on all 3 x 78 + 1 genes of case 3 needs 200-300 iterations to pass the reduced
+SLSQP started on all the genes of the full problem needs hundreds of iterations to pass the reduced
 basis's optimum, and near a kink of |tau alpha_dot| (``optimize.gradients``) a well-preconditioned
-start can stop early at a point where f is not stationary. The ladder climbs instead: SLSQP in
+start can stop early at a point where f is not stationary (``docs/benchmarks.md`` gives the figures
+behind this design). The ladder climbs instead: SLSQP in
 nested subspaces of the N_p = 80 problem, coarse first,
 
     rung N_p = 8 (10 under rest accel)  ->  rung N_p = 20  ->  the N_p = 80 genes themselves.
@@ -13,9 +14,9 @@ x = M y + m0 (affine: :func:`lift_map`). Every rung therefore evaluates the one 
 and its exact reverse-mode gradient (M^T grad f), compiled once. A rung's genes have their own box
 as SLSQP's bounds; its result, lifted, is clipped to the full genes' box, inside which the angle
 bounds hold on every time grid (:meth:`~optimize.problem.TrajectoryProblem.gene_map`); the last
-stage has that box as SLSQP's bounds. (Holding each rung's lifted genes in the full box by 2 x 235
-linear constraints gave the same f, 2e-4 either way, in 30 % more time.) The coarse rungs take the
-big steps cheaply and step over kinks, which the full genes then only refine.
+stage has that box as SLSQP's bounds (holding each rung's lifted genes in the full box by linear
+constraints instead gave the same f in more time). The coarse rungs take the big steps cheaply and
+step over kinks, which the full genes then only refine.
 
 Every stage is scored with the exact f of eq. 13 (numpy, the same implementation) and the best
 point so far is kept: a stage can never make the result worse, and the objective reported is never
@@ -24,7 +25,8 @@ anything but the paper's. Iterations per stage: 60, 60 and 10 (SLSQP, ftol 1e-10
 
 The robot's limits (``optimize.limits``) are SLSQP's inequality constraints in every stage, on the
 full genes (:class:`~optimize.gradients.LimitConstraints`, pulled back to a rung's genes by M), so
-that only points within them are kept.
+that only points within them are kept; their Jacobian is computed only at the points where SLSQP
+asks for it.
 """
 
 from __future__ import annotations
