@@ -146,11 +146,13 @@ def _compiled(kind: str, structure, samples: int, measure: str):
                 head = jnp.stack([value, valid.astype(value.dtype), d_duration])
                 return jnp.concatenate([head, jnp.ravel(d_control)])
         elif kind == "batch":
-            function = lambda values, control, duration: finite_energy(*energy(values, control, duration))  # noqa: E731
+
+            def function(values, control, duration):
+                return finite_energy(*energy(values, control, duration))
         elif kind == "map":  # one trajectory at a time through the batch, in a compiled loop
-            function = lambda values, control, duration: jax.lax.map(  # noqa: E731
-                lambda one: finite_energy(*energy(values, one[0], one[1])), (control, duration)
-            )
+
+            def function(values, control, duration):
+                return jax.lax.map(lambda one: finite_energy(*energy(values, one[0], one[1])), (control, duration))
         else:
             raise ValueError(kind)
         _COMPILED[key] = jax.jit(function)

@@ -292,7 +292,10 @@ def _recover_full(problem_reduced: TrajectoryProblem, x, params, case, weights, 
         genes = problem.encode(CubicBSplineTrajectory.from_points(trajectory(knots).T, T))
     checked = problem.checked()  # scored as results are, on the check grid
     scores = checked.evaluate(genes[None])
-    finite = lambda value: float(value) if np.isfinite(value) else None  # noqa: E731  (strict JSON)
+
+    def finite(value) -> float | None:  # strict JSON: no inf or NaN
+        return float(value) if np.isfinite(value) else None
+
     return {
         "n_points": DEFAULT_POINTS,
         "objective": finite(scores.objective[0]),
