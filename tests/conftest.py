@@ -1,6 +1,6 @@
 """The tests' fixtures (the model, its parameters, the cases, the model variants, a seeded
 generator). Helpers the tests import live in plain modules beside it (``model_variants.py``,
-``cli_run.py``, ``mcap_craft.py``): a conftest is pytest's to load, not a module to import."""
+``cli_run.py``, ``mcap_craft.py``, ``small_budgets.py``): a conftest is pytest's to load, not a module to import."""
 
 import os
 
@@ -12,6 +12,7 @@ import pytest  # noqa: E402
 from capaman_sim.cases import all_cases  # noqa: E402
 from capaman_sim.model import RobotParameters, load_model  # noqa: E402
 from model_variants import VARIANT_EDITS, edited_model  # noqa: E402
+from small_budgets import small_quick  # noqa: E402
 
 
 @pytest.fixture(scope="session", params=sorted(VARIANT_EDITS))
@@ -42,24 +43,26 @@ def rng():
     return np.random.default_rng(20261213)
 
 
-# The smallest budgets that still run every stage of `capaman reproduce` (each optimiser's
-# minimum plus a little, a two-point front of two NSGA-II generations, thumbnail videos): for the
-# tests that prove the pipeline runs on an input (a case file, a model), not how good its optima are.
-SMALL_REPRODUCE = {
-    "budgets": {"timescale": None, "ga": 400, "slsqp": 300, "cmaes": 300},
-    "pareto_durations": (0.3, 0.6),
-    "nsga_generations": 2,
-    "video_size": (160, 120),
-    "ga_seeds": 1,
-}
-
-
 @pytest.fixture
 def small_reproduce():
-    """``capaman reproduce --quick`` on :data:`SMALL_REPRODUCE` for the test that takes it (its own
-    patch, which a test's ``monkeypatch.undo()`` leaves in place)."""
-    import capaman.reproduce
+    """``capaman reproduce --quick`` on :data:`small_budgets.SMALL_REPRODUCE` for the test that
+    takes it."""
+    with small_quick() as settings:
+        yield settings
 
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(capaman.reproduce, "QUICK", SMALL_REPRODUCE)
-        yield SMALL_REPRODUCE
+
+def pytest_collection_modifyitems(config, items):
+    """The tests of an ``xdist_group`` (those sharing one expensive run) first, the largest group
+    first: pytest-xdist's loadgroup sends a group to one worker whole, so that the longest unit
+    of work starts at once while the other worker takes the single tests (pyproject's addopts)."""
+    sizes = {}
+    for item in items:
+        group = item.get_closest_marker("xdist_group")
+        if group is not None:
+            sizes[group.args[0]] = sizes.get(group.args[0], 0) + 1
+
+    def rank(item):
+        group = item.get_closest_marker("xdist_group")
+        return -sizes[group.args[0]] if group is not None else 0
+
+    items.sort(key=rank)  # stable: the order within a group, and of the rest, stays

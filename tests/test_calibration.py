@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from capaman.cli import build_parser
+from capaman.cli import build_parser, main
 from capaman_sim.calibration import (
     CALIBRATIONS,
     Calibration,
@@ -125,24 +125,26 @@ def test_calibrate_command_prints_and_writes_the_fit_the_hypotheses_and_case_3s_
     assert code == 2 and "drop --calibration" in err
 
 
-def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsys, tmp_path, paper, monkeypatch):
+# the smallest budget every method takes (the GA's one generation of 200): these runs prove what a
+# calibrated result records and names, not how good it is
+BUDGET = 200
+# the tests of one set of calibrated runs share it on one pytest-xdist worker (tests/conftest.py)
+CALIBRATED_RUNS = pytest.mark.xdist_group("calibrated runs")
+
+
+@pytest.fixture(scope="module")
+def calibrated_runs(tmp_path_factory):
+    """``capaman --calibration paper optimize --case all --method all --budget 200``: its folder."""
+    out = tmp_path_factory.mktemp("calibrated") / "results"
+    argv = ["--calibration", "paper", "optimize", "--case", "all", "--method", "all", "--budget", str(BUDGET)]
+    assert main([*argv, "--out", str(out)]) == 0
+    return out
+
+
+@CALIBRATED_RUNS
+def test_every_method_on_every_case_records_the_calibration_and_names_its_file(calibrated_runs, paper):
     _, calibrated, record = paper
-    out = tmp_path / "results"
-    code, text, err = run(
-        capsys,
-        "--calibration",
-        "paper",
-        "optimize",
-        "--case",
-        "all",
-        "--method",
-        "all",
-        "--budget",
-        "400",
-        "--out",
-        out,
-    )
-    assert code == 0, err
+    out = calibrated_runs
     files = sorted(p.name for p in out.iterdir())
     assert len(files) == 20 and all(
         name.endswith("_calpaper_seed0.json" if name.split("_")[1] in SEEDED_METHODS else "_calpaper.json")
@@ -154,7 +156,14 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
         case = load_case(document["case"])
         # E0 on the optimisers' grid, where the fit computes it (the result's own E0 is on its check grid)
         assert document["search"]["E0"] == pytest.approx(initial_energy_at(calibrated, case), rel=1e-12)
-    result = out / "case2_slsqp_budget400_calpaper.json"
+
+
+@CALIBRATED_RUNS
+def test_a_calibrated_result_evaluates_validates_and_renders_on_the_calibrated_model(
+    capsys, tmp_path, paper, calibrated_runs
+):
+    _, _, record = paper
+    result = calibrated_runs / f"case2_slsqp_budget{BUDGET}_calpaper.json"
     code, text, err = run(
         capsys, "--calibration", "paper", "evaluate", "--trajectory", result, "--json", tmp_path / "e.json"
     )
@@ -184,10 +193,13 @@ def test_every_command_runs_on_the_calibrated_model_and_its_results_say_so(capsy
     code, text, err = run(capsys, "--calibration", "paper", "render", result, "--video", tmp_path / "still.png")
     assert code == 0 and (tmp_path / "still.png").is_file(), err
 
+
+def test_pareto_runs_on_the_calibrated_model_and_records_it(capsys, tmp_path, paper, monkeypatch):
     import functools
 
     import optimize.pareto
 
+    _, _, record = paper
     monkeypatch.setattr(
         optimize.pareto,
         "pareto_study",

@@ -104,7 +104,7 @@ def test_settings_that_change_the_result_name_its_file(capsys, tmp_path):
     assert json.loads((tmp_path / "case1_timescale_w0-1.json").read_text())["weights"] == [0.0, 1.0]
 
 
-def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, unnumbered, monkeypatch, small_reproduce):
+def test_a_custom_case_file_in_validate(capsys, tmp_path, unnumbered):
     code, text, err = run(capsys, "validate", "--cases", unnumbered, "--no-convergence", "--out", tmp_path / "v")
     assert code == 0, err
     assert (
@@ -112,6 +112,8 @@ def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, un
         and (tmp_path / "v" / "my_motion_torque.png").is_file()
     )
 
+
+def test_a_custom_case_file_in_pareto(capsys, tmp_path, unnumbered, monkeypatch):
     import optimize.methods
     import optimize.pareto
 
@@ -127,8 +129,9 @@ def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, un
     study = json.loads((tmp_path / "p" / "pareto_my_motion.json").read_text())
     assert study["case_key"] == "my_motion" and not any("paper" in mark for mark in study["marks"])
     assert (tmp_path / "p" / "pareto_my_motion.png").is_file()
-    monkeypatch.undo()
 
+
+def test_a_custom_case_file_in_reproduce(capsys, tmp_path, unnumbered, small_reproduce):
     code, text, err = run(capsys, "reproduce", "--quick", "--cases", unnumbered, "--out", tmp_path / "r")
     assert code == 0, err
     data = json.loads((tmp_path / "r" / "reproduce.json").read_text())
@@ -142,14 +145,16 @@ def test_custom_case_files_in_validate_pareto_and_reproduce(capsys, tmp_path, un
         assert f"]({link})" in report and (tmp_path / "r" / link).is_file(), link
 
 
-def test_the_same_seed_gives_the_same_result_for_every_method(params, cases):
-    budgets = {"timescale": 100, "ga": 400, "slsqp": 300, "cmaes": 300}
-    for method, budget in budgets.items():
-        for seed in (0, 2**32 - 1):
-            first = run_method(method, params, cases[1], seed=seed, budget=budget)
-            again = run_method(method, params, cases[1], seed=seed, budget=budget)
-            assert first.objective == again.objective and first.T == again.T, (method, seed)
-            assert (first.control_points == again.control_points).all()
+@pytest.mark.parametrize(("method", "budget"), [("timescale", 100), ("ga", 400), ("slsqp", 300), ("cmaes", 300)])
+def test_the_same_seed_gives_the_same_result_for_every_method(params, cases, method, budget):
+    for seed in (0, 2**32 - 1):
+        first = run_method(method, params, cases[1], seed=seed, budget=budget)
+        again = run_method(method, params, cases[1], seed=seed, budget=budget)
+        assert first.objective == again.objective and first.T == again.T, (method, seed)
+        assert (first.control_points == again.control_points).all()
+
+
+def test_cmaes_in_two_threads_at_once_gives_the_sequential_results(params, cases):
     # CMA-ES draws from its own generator: threads running at once give the sequential results
     sequential = {seed: run_method("cmaes", params, cases[0], seed=seed, budget=300).objective for seed in (1, 2)}
     threaded = {}

@@ -9,19 +9,34 @@ import pytest
 from mcap.reader import make_reader
 
 from capaman.cli import main
+from capaman_sim.calibration import calibrated_parameters
+from capaman_sim.cases import all_cases, load_case
 from capaman_sim.recording.logs import STEP_TOPICS, TOPICS
 from optimize import SEEDED_METHODS
+from optimize.methods import run_method
+from small_budgets import SMALL_REPRODUCE_SLSQP_CONVERGED, small_quick
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
+# the tests of the one run below share it: under pytest-xdist (pyproject.toml) they go to one worker
+# together, the run first (the largest group), while the other worker takes the rest of the suite
+ONE_RUN = pytest.mark.xdist_group("reproduce")
+
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    """``capaman reproduce --quick`` on the smallest budgets that run every stage
+    with SLSQP's converged (:data:`small_budgets.SMALL_REPRODUCE_SLSQP_CONVERGED`): what it writes,
+    links and judges. What CMA-ES and the GA reach on the quick run's own budgets is tested run by
+    run below."""
     out = tmp_path_factory.mktemp("reproduce")
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    with small_quick(SMALL_REPRODUCE_SLSQP_CONVERGED):
+        assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     return out, json.loads((out / "reproduce.json").read_text())
 
 
+@ONE_RUN
 def test_report_compares_with_the_paper_and_links_every_file(reproduced):
     out, data = reproduced
     report = (out / "report.md").read_text()
@@ -39,6 +54,7 @@ def test_report_compares_with_the_paper_and_links_every_file(reproduced):
     assert '"mujoco"' in report  # settings and versions
 
 
+@ONE_RUN
 def test_report_shows_every_figure_inline_and_names_no_path_of_this_machine(reproduced):
     out, data = reproduced
     report = (out / "report.md").read_text()
@@ -60,6 +76,7 @@ def test_report_shows_every_figure_inline_and_names_no_path_of_this_machine(repr
     assert "Wall times (s) measured on" in report[: report.index("## Cross-validation")]
 
 
+@ONE_RUN
 def test_every_optimum_passes_every_figure_at_the_models_timestep(reproduced):
     # no refinement: each verdict is taken at the model's 0.5 ms; the rest-accel optima pass the
     # feedback-alone figure over the whole motion at 1 %, with no start window at all
@@ -75,6 +92,7 @@ def test_every_optimum_passes_every_figure_at_the_models_timestep(reproduced):
     assert "Zero end accelerations (`--rest accel`)" in (out / "report.md").read_text()
 
 
+@ONE_RUN
 def test_the_validated_optimum_is_the_best_of_every_method_and_basis_and_within_the_limits(reproduced):
     # the optimum replayed is the lowest f on the check grid among all the runs of a case (SLSQP's
     # N_p = 80 optimum among them), each run under the robot's limits; its verdict decides the exit
@@ -100,6 +118,7 @@ def test_the_validated_optimum_is_the_best_of_every_method_and_basis_and_within_
     assert report.count("**✗**") == failing
 
 
+@ONE_RUN
 def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reproduced):
     _, data = reproduced
     for case in data["cases"].values():
@@ -107,6 +126,7 @@ def test_better_optimisers_beat_the_ga_and_the_time_scaling_in_every_case(reprod
         assert min(f["slsqp"], f["cmaes"]) < min(f["ga"], f["timescale"])
 
 
+@ONE_RUN
 def test_logs_have_every_topic_per_step_and_both_attachments(reproduced):
     out, data = reproduced
     for _n, case in data["cases"].items():
@@ -122,6 +142,7 @@ def test_logs_have_every_topic_per_step_and_both_attachments(reproduced):
             assert {a.name for a in reader.iter_attachments()} == {"capaman.xml", "trajectory.json"}
 
 
+@ONE_RUN
 def test_videos_have_the_expected_frames(reproduced):
     import imageio.v3 as iio
 
@@ -133,10 +154,12 @@ def test_videos_have_the_expected_frames(reproduced):
         assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.1
 
 
+@ONE_RUN
 def test_the_papers_table_on_the_calibrated_model(reproduced):
     # the calibration reproduces the paper's durations by time scaling alone (cases 1, 2, 4, 5;
-    # measured within 0.009 s) and every better optimiser beats the paper's f, in the quick run's
-    # budgets too (CMA-ES at 3,000 evaluations; at 800 it does not on case 3)
+    # measured within 0.009 s; time scaling has no budget); the table shows each run's f beside the
+    # paper's, eq. 13 at the paper's own optimum, and says where the better optimisers beat it (on
+    # the quick run's own budgets they do on every case: the test after this one)
     out, data = reproduced
     table = data["paper_calibration"]
     rows = table["cases"]
@@ -145,11 +168,12 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
     for key in ("case1", "case2", "case4", "case5"):
         assert abs(rows[key]["methods"]["timescale"]["T"] - rows[key]["paper"]["T"]) <= 0.02, key
     for key, row in rows.items():
-        for method in ("slsqp", "cmaes"):
-            assert row["methods"][method]["f"] < row["paper"]["f"], (key, method)
-        # GAOT's 200 x 200 with the initial trajectory seeded moves off it, in the quick run too (from
-        # GAOT's uniform start it ends at f 4.9-11.8: docs/calibration.md)
-        assert row["ga_initial"]["f"][0] < 0.99, key
+        p, case = row["paper"], load_case(key)
+        (k1, k2), T0 = case.weights, case.T0
+        assert p["f"] == pytest.approx(k1 * (1 + p["dE"]) + k2 * p["T"] / T0, rel=1e-12), key
+        # SLSQP on the quick run's own budget here (small_budgets.py); CMA-ES on its own: the next test
+        assert row["methods"]["slsqp"]["f"] < p["f"] and table["better_below_paper_f"][key], key
+        assert len(row["ga_initial"]["f"]) == 1  # the GA seeded with the initial trajectory, seed 0
         assert row["validation"]["all_passed"]
         for method, link in row["results"].items():
             document = json.loads((out / link).read_text())
@@ -175,6 +199,27 @@ def test_the_papers_table_on_the_calibrated_model(reproduced):
     assert f"{table['calibration']['gravity']:.5f} m/s^2" in section
 
 
+@pytest.mark.parametrize("key", ["case1", "case2", "case3", "case3_fitted", "case4", "case5"])
+def test_the_quick_runs_cmaes_beats_the_papers_f_on_the_calibrated_model_and_its_seeded_ga_moves(key):
+    # the quick run's own budgets, run by run as its calibrated table runs them (the paper's
+    # problem, seed 0; where a run goes changes nothing: the worker-pool test below): CMA-ES beats
+    # the paper's f on every case at its 3,000 evaluations (at 800 it does not on case 3; SLSQP, on
+    # the quick run's budget in the run above, does too), and GAOT's 200 x 200 with the initial
+    # trajectory seeded moves off it (from GAOT's uniform start it ends at f 4.9-11.8:
+    # docs/calibration.md)
+    from capaman.reproduce import PAPER_PROBLEM, QUICK, paper_table_cases
+
+    case = next(c for c in paper_table_cases(all_cases()) if c.key == key)
+    _, paper, record = calibrated_parameters(None, "paper")
+    p, (k1, k2) = case.paper_optimum, case.weights
+    paper_f = k1 * p["E_opt"] / p["E0"] + k2 * p["T_opt"] / case.T0  # eq. 13 at the paper's own optimum
+    budgets = QUICK["budgets"]
+    cmaes = run_method("cmaes", paper, case, seed=0, budget=budgets["cmaes"], calibration=record, limits=PAPER_PROBLEM)
+    assert cmaes.objective < paper_f, (cmaes.objective, paper_f)
+    seeded = run_method("ga", paper, case, seed=0, budget=budgets["ga"], seeding="initial", limits=PAPER_PROBLEM)
+    assert seeded.objective < 0.99
+
+
 def test_a_run_on_the_worker_pool_is_the_run_in_process(params, cases):
     # reproduce starts its GA, CMA-ES and time-scaling runs on spawned workers: where a seeded
     # run goes must change nothing in its result
@@ -193,6 +238,7 @@ def test_a_run_on_the_worker_pool_is_the_run_in_process(params, cases):
         ahead.close()
 
 
+@ONE_RUN
 def test_the_report_opens_with_one_summary_screen(reproduced):
     """Before any table: per case its best optimum, f beside the paper's, its replay's verdict and
     the links to its log, video and result; the viewer screenshot's place is named."""
