@@ -51,18 +51,41 @@ def small_reproduce():
         yield settings
 
 
+def _group(item) -> str | None:
+    """The ``xdist_group`` a test file gave ``item``, if any."""
+    mark = item.get_closest_marker("xdist_group")
+    return None if mark is None else str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
+
+
+def _module_fixture(item) -> bool:
+    """Whether ``item`` takes a module-scoped fixture of its own file (made once per worker that
+    runs any of its users)."""
+    definitions = item._fixtureinfo.name2fixturedefs  # pytest's per-item fixture closure
+    return any(
+        defs and defs[-1].scope == "module" and defs[-1].baseid == item.nodeid.split("::")[0]
+        for defs in (definitions.get(name) for name in item.fixturenames)
+    )
+
+
 def pytest_collection_modifyitems(config, items):
-    """The tests of an ``xdist_group`` (those sharing one expensive run) first, the largest group
-    first: pytest-xdist's loadgroup sends a group to one worker whole, so that the longest unit
-    of work starts at once while the other worker takes the single tests (pyproject's addopts)."""
+    """Units of work for pytest-xdist's loadgroup (pyproject's addopts): the users of a test
+    file's module-scoped fixture join one group (named by the file), so that the fixture is made
+    once and not once per worker; then the groups a test file names (those sharing one expensive
+    run, such as ``capaman reproduce``), largest first, then the other groups, then the single
+    tests, so that the longest units start at once. xdist keeps this order
+    (``--no-loadscope-reorder``)."""
+    for item in items:
+        if _group(item) is None and _module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     sizes = {}
     for item in items:
-        group = item.get_closest_marker("xdist_group")
-        if group is not None:
-            sizes[group.args[0]] = sizes.get(group.args[0], 0) + 1
+        if _group(item) is not None:
+            sizes[_group(item)] = sizes.get(_group(item), 0) + 1
 
     def rank(item):
-        group = item.get_closest_marker("xdist_group")
-        return -sizes[group.args[0]] if group is not None else 0
+        group = _group(item)
+        if group is None:
+            return (2, 0)
+        return (1, 0) if group.endswith(".py") else (0, -sizes[group])
 
     items.sort(key=rank)  # stable: the order within a group, and of the rest, stays
