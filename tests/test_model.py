@@ -314,7 +314,7 @@ def _limited(spec):
 
 
 def test_the_motors_torque_limits_are_read_and_intersected(params):
-    from conftest import edited_model
+    from model_variants import edited_model
 
     np.testing.assert_array_equal(params.torque_limit, [[-4, 4]] * 3)  # the shipped gearmotors
     limited = RobotParameters.from_model(edited_model(_limited))
@@ -339,7 +339,7 @@ def _follower_range_with_margin(spec):
 
 
 def test_the_crank_range_is_every_joint_range_of_the_leg_mapped_to_alpha_less_its_margin(params):
-    from conftest import edited_model
+    from model_variants import edited_model
 
     np.testing.assert_allclose(np.degrees(params.crank_range), [[20, 160]] * 3)
     assert params.crank_range_joint == tuple((f"crank_{k}",) * 2 for k in (1, 2, 3))
@@ -358,7 +358,7 @@ def test_the_crank_range_is_every_joint_range_of_the_leg_mapped_to_alpha_less_it
 
 
 def test_a_tilted_base_and_an_unnamed_joint_are_named_as_they_are():
-    from conftest import edited_model
+    from model_variants import edited_model
 
     def tilted(spec):  # leg 1's base turned 11.5 deg about X: its Z axis is no longer up
         spec.body("base_1").quat = [np.cos(0.1), np.sin(0.1), 0, 0]
