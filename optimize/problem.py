@@ -50,8 +50,7 @@ s = t / T, whose basis matrices are computed once (``capaman_sim.trajectory.basi
 **The check grid.** The optimisers search on ``samples`` points (201), where the trapezoidal rule
 falls short of the absolute work: on a smooth integrand f its error is -(h^2 / 12) (f'(T) - f'(0)),
 and |tau alpha_dot| climbs steeply from zero at an optimum's start and falls back at its stop, so
-E comes out low there (0.6-0.7 % at SLSQP's full-resolution optima, 3.1 % at its energy-only optimum
-at T = 3 s) and an optimiser drifts towards the shapes where it does; the energy-time front's
+E comes out low there and an optimiser drifts towards the shapes where it does; the energy-time front's
 long-duration minima came out below the work against gravity, a strict lower bound. Every result
 and every front point is therefore scored again, by the same trapezoidal rule, on a grid
 :data:`CHECK_FACTOR` times finer (:meth:`TrajectoryProblem.checked`: 4,001 samples), E0 too, and

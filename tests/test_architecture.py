@@ -196,6 +196,47 @@ def test_the_cycle_check_sees_a_cycle_made_of_imports_inside_functions(tmp_path)
     assert import_cycles(sorted((tmp_path / "pkg").glob("*.py")), tmp_path) == []
 
 
+MAX_MODULE_LINES = 500  # one job per module: a file over this has grown a second job
+MAX_FUNCTION_LINES = 80  # docstring included; a longer function says why in its docstring
+
+
+def size_problems(path: Path, root: Path = ROOT) -> list[str]:
+    """The module ``path`` (a file of the tree at ``root``) if it is over
+    :data:`MAX_MODULE_LINES` lines, and each function or method in it over
+    :data:`MAX_FUNCTION_LINES` whose docstring does not say why ("longer than 80 lines because")."""
+    name = str(path.relative_to(root))
+    source = path.read_text()
+    problems = [f"{name}: {len(source.splitlines())} lines"] if len(source.splitlines()) > MAX_MODULE_LINES else []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            length = node.end_lineno - node.lineno + 1
+            reason = "longer than 80 lines because" in " ".join((ast.get_docstring(node) or "").lower().split())
+            if length > MAX_FUNCTION_LINES and not reason:
+                problems.append(f"{name}:{node.lineno} {node.name}: {length} lines")
+    return problems
+
+
+def test_every_module_and_function_keeps_to_its_size():
+    assert [problem for path in project_files() for problem in size_problems(path)] == []
+
+
+def test_the_size_check_sees_a_long_module_and_a_long_function_unless_it_says_why(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    body = "".join(f"    x{i} = {i}\n" for i in range(79))
+    (tmp_path / "pkg" / "short.py").write_text(f"def f():\n{body}")  # 80 lines: allowed
+    (tmp_path / "pkg" / "long.py").write_text(f"def g():\n{body}    return x0\n")
+    why = '    """Longer than 80 lines because its steps share one state."""\n'
+    (tmp_path / "pkg" / "said.py").write_text(f"def h():\n{why}{body}")
+    (tmp_path / "pkg" / "big.py").write_text("x = 1\n" * (MAX_MODULE_LINES + 1))
+    found = {p.name: size_problems(p, tmp_path) for p in sorted((tmp_path / "pkg").glob("*.py"))}
+    assert found == {
+        "big.py": ["pkg/big.py: 501 lines"],
+        "long.py": ["pkg/long.py:1 g: 81 lines"],
+        "said.py": [],
+        "short.py": [],
+    }
+
+
 @pytest.mark.parametrize("path", list(project_files()), ids=lambda p: str(p.relative_to(ROOT)))
 def test_each_module_imports_only_the_layers_below_it(path):
     assert layering_problems(path) == []
